@@ -1,0 +1,60 @@
+"""Fossen kinematics of Eqs. 1-3: R(eta), T(eta), J(eta) and J(eta)^-1 (pure NumPy).
+
+Eq. 2 and Eq. 3 as printed have slips (../shared/paper_notes.md): R's elements (1,3) and (3,1)
+are Fossen's zyx values here, and J^-1 = blockdiag(R^T, T^-1), since T is not orthogonal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
+    """R(eta) of Eq. 2 (corrected), body -> NED: R = Rz(psi) Ry(theta) Rx(phi)."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    cp, sp = np.cos(psi), np.sin(psi)
+    return np.array(
+        [
+            [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st],
+            [sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
+
+
+def t_matrix(phi: float, theta: float) -> np.ndarray:
+    """T(eta) of Eq. 2: Euler-angle rates = T [p, q, r] (singular at theta = +-pi/2)."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, tt = np.cos(theta), np.tan(theta)
+    return np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / ct, cf / ct]])
+
+
+def t_inverse(phi: float, theta: float) -> np.ndarray:
+    """T(eta)^-1 (Eq. 3, corrected): [p, q, r] = T^-1 Euler-angle rates."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    return np.array([[1.0, 0.0, -st], [0.0, cf, ct * sf], [0.0, -sf, ct * cf]])
+
+
+def jacobian(eta: np.ndarray) -> np.ndarray:
+    """J(eta) of Eq. 2 (6x6): eta_dot = J(eta) nu (Eq. 1)."""
+    _, _, _, phi, theta, psi = np.asarray(eta, dtype=float)
+    j = np.zeros((6, 6))
+    j[:3, :3] = rotation(phi, theta, psi)
+    j[3:, 3:] = t_matrix(phi, theta)
+    return j
+
+
+def jacobian_inverse(eta: np.ndarray) -> np.ndarray:
+    """J(eta)^-1 = blockdiag(R^T, T^-1) (Eq. 3, corrected)."""
+    _, _, _, phi, theta, psi = np.asarray(eta, dtype=float)
+    j = np.zeros((6, 6))
+    j[:3, :3] = rotation(phi, theta, psi).T
+    j[3:, 3:] = t_inverse(phi, theta)
+    return j
+
+
+def wrap_angle(a):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
