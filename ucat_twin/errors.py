@@ -1,0 +1,29 @@
+"""The project's exceptions. Each refines the built-in it specialises, and its message names
+what was expected and what came (field, value, allowed values)."""
+
+from __future__ import annotations
+
+
+class UcatError(Exception):
+    """Base class of every error ucat-twin raises on purpose."""
+
+
+class ConfigError(UcatError, ValueError):
+    """A parameter or argument with an impossible value (names the parameter, value, allowed)."""
+
+
+class ScenarioError(ConfigError):
+    """A scenario file that cannot be loaded: names the file, the field, the value, what is allowed."""
+
+
+class PhysicsError(UcatError, RuntimeError):
+    """The simulation diverged (NaN, infinity, MuJoCo warning): names the simulated time and quantity."""
+
+    def __init__(self, message: str, t: float | None = None, quantity: str | None = None):
+        super().__init__(message)
+        self.t = t
+        self.quantity = quantity
+
+
+class OutputError(UcatError, OSError):
+    """An output path that cannot be written."""
