@@ -1,0 +1,194 @@
+"""Guidance of Sec. 4.1: Eq. 45 filter (corrected sign), Eqs. 46-48 set-points, Eq. 49 headings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ucat_twin.errors import ConfigError
+from ucat_twin.guidance import Guidance, Reference, ReferenceFilter
+from ucat_twin.kinematics import wrap_angle
+from ucat_twin.params import GuidanceParams
+
+DT = 0.01
+
+
+def run_lap(heading: str, eta0=np.zeros(6), n: int = 10472, offset=None):
+    """Guidance over n ticks with a robot that sits exactly on eta_d (plus ``offset`` (6,))."""
+    g = Guidance(heading=heading)
+    g.reset(eta0)
+    eta = np.array(eta0, dtype=float)
+    refs = []
+    for k in range(n):
+        r = g.step(k * DT, eta)
+        refs.append(r)
+        eta = r.eta_d.copy() if offset is None else r.eta_d + offset
+    return g, refs
+
+
+# -- Eq. 45 ---------------------------------------------------------------------------------
+def test_filter_first_steps_by_hand():
+    # gamma = 5, dt = 0.01, unit step from rest at 0:
+    # k=0: acc = 25 * (1 - 0) = 25 -> pos 0, vel 0.25
+    # k=1: acc = -2*5*0.25 - 25*(0 - 1) = 22.5 -> pos 0.0025, vel 0.475
+    # k=2: pos = 0.0025 + 0.01*0.475 = 0.00725
+    f = ReferenceFilter(gamma=5.0, dt=0.01, n=1)
+    f.reset([0.0])
+    assert f.acceleration([1.0])[0] == pytest.approx(25.0)
+    f.step([1.0])
+    assert (f.position[0], f.velocity[0]) == pytest.approx((0.0, 0.25))
+    assert f.acceleration([1.0])[0] == pytest.approx(22.5)
+    f.step([1.0])
+    assert (f.position[0], f.velocity[0]) == pytest.approx((0.0025, 0.475))
+    f.step([1.0])
+    assert f.position[0] == pytest.approx(0.00725)
+
+
+def test_filter_step_response_matches_critically_damped_analytic():
+    # continuous solution of eta'' + 2 g eta' + g^2 (eta - 1) = 0 from rest: 1 - (1 + g t) e^(-g t)
+    g = 5.0
+    f = ReferenceFilter(gamma=g, dt=DT, n=1)
+    f.reset([0.0])
+    positions = []
+    for _ in range(400):
+        positions.append(f.position[0])
+        f.step([1.0])
+    t = np.arange(400) * DT
+    analytic = 1.0 - (1.0 + g * t) * np.exp(-g * t)
+    # explicit Euler error is O(g dt) = 5% of the transition's slope, measured 0.0079
+    assert np.max(np.abs(np.array(positions) - analytic)) < 0.01
+    assert np.all(np.diff(positions) >= 0.0)  # critically damped: no overshoot
+    assert positions[-1] == pytest.approx(1.0, abs=1e-4)  # the printed sign of Eq. 45 diverges
+
+
+def test_filter_lags_a_ramp_by_two_over_gamma():
+    f = ReferenceFilter(gamma=5.0, dt=DT, n=1)
+    f.reset([0.0])
+    for k in range(2000):
+        f.step([0.1 * k * DT])
+    t_end = 2000 * DT
+    assert (0.1 * t_end - f.position[0]) / 0.1 == pytest.approx(2.0 / 5.0, abs=0.02)
+
+
+# -- Eqs. 46-48 -----------------------------------------------------------------------------
+def test_setpoints_of_eqs_46_to_48_and_initial_offsets():
+    eta0 = np.array([0.5, -0.3, 0.8, 0.0, 0.0, 0.2])
+    g = Guidance(heading="tangent")
+    g.reset(eta0)
+    assert (g.x_i, g.y_i) == (0.5, -0.3)
+    r0 = g.step(0.0, eta0)
+    np.testing.assert_allclose(r0.eta_d, eta0)  # eta_d starts at the robot's pose, at rest
+    np.testing.assert_allclose(r0.eta_d_dot, 0.0)
+    np.testing.assert_allclose(r0.eta_p[:5], [0.5, -0.3, 0.3, 0.0, 0.0], atol=1e-12)
+    ref = None
+    for k in range(1, 1001):
+        ref = g.step(k * DT, eta0)
+    # t = 10 s: cos(0.6) = 0.8253356149, sin(0.6) = 0.5646424734
+    # x_p = 0.5 + 1.2 * (1 - 0.8253356149) = 0.7095972621; y_p = -0.3 + 0.75 * 0.5646424734 = 0.1234818551
+    np.testing.assert_allclose(ref.eta_p[:3], [0.7095972621, 0.1234818551, 0.3], atol=1e-9)
+
+
+def test_time_origin_is_the_first_step():
+    g = Guidance(heading="tangent")
+    g.reset(np.zeros(6))
+    r = None
+    for k in range(101):
+        r = g.step(5.0 + k * DT, np.zeros(6))
+    # 1 s after the start: x_p = 1.2 (1 - cos 0.06) = 0.0021593520, y_p = 0.75 sin 0.06 = 0.0449730040
+    np.testing.assert_allclose(r.eta_p[:2], [0.0021593520, 0.0449730040], atol=1e-9)
+
+
+def test_depth_tracks_z_p_and_second_derivative_is_eq_45():
+    g, refs = run_lap("los", n=500)
+    r = refs[-1]
+    assert r.eta_d[2] == pytest.approx(0.3, abs=1e-3)
+    acc = -2 * 5.0 * r.eta_d_dot - 25.0 * (r.eta_d - r.eta_p)
+    np.testing.assert_allclose(r.eta_d_ddot, acc, atol=1e-12)
+
+
+def test_lookahead_is_the_filter_run_ahead_exactly():
+    g = Guidance(heading="los")
+    g.reset(np.zeros(6))
+    ahead = {}
+    actual = {}
+    for k in range(400):
+        r = g.step(k * DT, np.zeros(6))
+        actual[k] = r.eta_d[:2].copy()
+        ahead[k + 20] = np.array(g.lookahead_xy(k * DT))  # zeta = 0.2 s = 20 ticks
+    for k in range(20, 400):
+        np.testing.assert_allclose(ahead[k], actual[k], atol=1e-12)
+
+
+# -- Eq. 49 ---------------------------------------------------------------------------------
+def test_los_heading_is_continuous_through_pi_over_a_lap():
+    # the path tangent turns from +pi/2 (east) through 0, -pi/2, -pi (crossing +-pi at
+    # omega t = 3 pi / 2) to -3 pi / 2 after one lap; psi_p must follow without a 2 pi jump
+    g, refs = run_lap("los")
+    psi_p = np.array([r.eta_p[5] for r in refs])
+    psi_d = np.array([r.eta_d[5] for r in refs])
+    assert np.max(np.abs(np.diff(psi_p[1:]))) < 0.01
+    assert np.max(np.abs(np.diff(psi_d))) < 0.05  # the start (heading 0 -> pi/2) is the fastest
+    assert np.max(np.abs(np.diff(psi_d[200:]))) < 0.01
+    assert psi_p.min() < -math.pi - 0.5  # it went past -pi, unwrapped
+    assert psi_p[-1] == pytest.approx(math.pi / 2 - 2 * math.pi, abs=0.05)
+    t = np.arange(len(refs)) * DT
+    tangent = np.arctan2(0.75 * 0.06 * np.cos(0.06 * t), 1.2 * 0.06 * np.sin(0.06 * t))
+    # on the reference, LOS aims along the path (measured max 0.029 rad after 5 s)
+    assert np.max(np.abs(wrap_angle(psi_p - tangent)[500:])) < 0.05
+
+
+def test_los_heading_unwraps_from_the_initial_heading():
+    eta0 = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 4 * math.pi])  # a heading counted two turns up
+    g, refs = run_lap("los", eta0=eta0, n=301)
+    tangent = math.atan2(0.75 * 0.06 * math.cos(0.18), 1.2 * 0.06 * math.sin(0.18))  # t = 3 s: 1.287 rad
+    assert refs[-1].eta_p[5] == pytest.approx(4 * math.pi + tangent, abs=0.05)
+
+
+def test_los_corrects_a_cross_track_error():
+    # robot 0.1 m west (y - 0.1) of the reference while the path heads north (omega t = pi / 2):
+    # LOS turns it east (psi_p > 0); the tangent reading does not
+    n = int(round((math.pi / 2 / 0.06) / DT))
+    offset = np.array([0.0, -0.1, 0.0, 0.0, 0.0, 0.0])
+    _, refs = run_lap("los", n=n, offset=offset)
+    _, refs_t = run_lap("tangent", n=n, offset=offset)
+    psi_los, psi_tan = refs[-1].eta_p[5], refs_t[-1].eta_p[5]
+    assert abs(wrap_angle(psi_tan)) < 0.05
+    assert wrap_angle(psi_los) > 1.0  # ~ atan2(0.1, 0.009): it aims back at the path
+
+
+def test_printed_eq_49_points_backwards():
+    # Finding: x_d lags x_p by 2 / gamma = 0.4 s > zeta = 0.2 s, so x_d(t + zeta) - x_p(t)
+    # points back along the path: the printed Eq. 49 gives the tangent + pi.
+    g, refs = run_lap("paper", n=3001)
+    t = 30.0
+    tangent = math.atan2(0.75 * 0.06 * math.cos(0.06 * t), 1.2 * 0.06 * math.sin(0.06 * t))
+    assert abs(wrap_angle(refs[-1].eta_p[5] - tangent)) > math.pi - 0.1
+
+
+# -- input checks ---------------------------------------------------------------------------
+def test_bad_inputs_raise_config_errors():
+    with pytest.raises(ConfigError, match="heading must be one of los, paper, tangent; got 'north'"):
+        Guidance(heading="north")
+    with pytest.raises(ConfigError, match="dt must be a finite number > 0, got 0"):
+        Guidance(dt=0)
+    with pytest.raises(ConfigError, match="GuidanceParams.gamma must be a finite number > 0, got -1"):
+        Guidance(GuidanceParams(gamma=-1.0))
+    g = Guidance()
+    with pytest.raises(ConfigError, match=r"called before reset\(eta0\)"):
+        g.step(0.0, np.zeros(6))
+    with pytest.raises(ConfigError, match="eta0 must be 6 finite numbers"):
+        g.reset(np.zeros(5))
+    g.reset(np.zeros(6))
+    g.step(1.0, np.zeros(6))
+    with pytest.raises(ConfigError, match="t = 0.5 s is before the last step's time 1.0 s"):
+        g.step(0.5, np.zeros(6))
+
+
+def test_reference_fields_are_six_vectors():
+    _, refs = run_lap("los", n=3)
+    r = refs[-1]
+    assert isinstance(r, Reference)
+    for a in (r.eta_p, r.eta_d, r.eta_d_dot, r.eta_d_ddot):
+        assert a.shape == (6,)
