@@ -1,0 +1,444 @@
+"""Tests of the pool scene (ucat_twin/scene.py): the marker floor texture read back from its pixels,
+the pool geometry in the compiled model, the cameras, and that the pool leaves the robot's mass
+and fluid forces alone. One test renders (EGL, in a subprocess) and skips when EGL is missing."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import mujoco
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from ucat_twin.errors import ConfigError
+from ucat_twin.frames import pose_to_mj
+from ucat_twin.params import GuidanceParams, PoolParams, WaterParams
+from ucat_twin.scene import (
+    CHASE_OFFSET_MJ,
+    POOL_START_NED,
+    add_pool,
+    configure_scene,
+    marker_codes,
+    marker_floor_texture,
+    marker_layout,
+)
+
+PPM = 480  # default px_per_m of marker_floor_texture
+HULL_HALF = (0.28, 0.165, 0.10)  # m, semi-axes of the test hull (MuJoCo body frame)
+
+
+def robot_spec(density: float = 997.0) -> mujoco.MjSpec:
+    """A tiny robot of our own: a free ellipsoid "hull" with a fluid shape and one small fin body."""
+    spec = mujoco.MjSpec()
+    spec.option.density = density
+    spec.option.viscosity = 0.00089
+    spec.option.timestep = 0.002
+    hull = spec.worldbody.add_body(name="hull")
+    hull.add_freejoint()
+    hull.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=list(HULL_HALF), mass=19.0, rgba=[0.95, 0.55, 0.1, 1.0]
+    )
+    for g in hull.geoms:
+        g.fluid_ellipsoid = 1  # fluidshape="ellipsoid"
+    fin = hull.add_body(name="fin", pos=[0.226, -0.2, 0.0])
+    fin.add_joint(name="fin_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+    fin.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.09, 0.003], mass=0.1, fluid_ellipsoid=1)
+    return spec
+
+
+@pytest.fixture(scope="module")
+def texture() -> np.ndarray:
+    return marker_floor_texture()
+
+
+@pytest.fixture(scope="module")
+def pool_model() -> mujoco.MjModel:
+    spec = robot_spec()
+    add_pool(spec)
+    return spec.compile()
+
+
+def _place(model: mujoco.MjModel, data: mujoco.MjData, eta_ned) -> None:
+    pos, quat = pose_to_mj(np.asarray(eta_ned, float))
+    data.qpos[:3] = pos
+    data.qpos[3:7] = quat
+    mujoco.mj_forward(model, data)
+
+
+# --------------------------------------------------------------------------------------------
+# The texture, read back from its pixels
+# --------------------------------------------------------------------------------------------
+
+
+def detect_markers(img: np.ndarray, bits: int = 4) -> list[dict]:
+    """Find dark bordered squares: connected dark components whose bounding box is a square with an
+    all-dark one-cell ring; decode their inner bits (each cell must be uniform)."""
+    dark = img.mean(axis=2) < 128
+    labels, _ = ndimage.label(dark)
+    cells = bits + 2
+    found = []
+    for k, sl in enumerate(ndimage.find_objects(labels), start=1):
+        h, w = sl[0].stop - sl[0].start, sl[1].stop - sl[1].start
+        if h != w or h % cells or h < 2 * cells:
+            continue
+        c = h // cells
+        block = dark[sl]
+        ring = np.ones((h, w), bool)
+        ring[c:-c, c:-c] = False
+        if not block[ring].all():
+            continue
+        inner = block[c:-c, c:-c].reshape(bits, c, bits, c)
+        means = inner.mean(axis=(1, 3))
+        assert np.all((means == 0) | (means == 1)), "a marker cell is not uniform"
+        found.append(
+            dict(
+                side_px=h,
+                row=sl[0].start + h / 2,
+                col=sl[1].start + w / 2,
+                bits=means.astype(int),
+            )
+        )
+    return found
+
+
+def test_texture_is_deterministic_grey_uint8(texture):
+    assert texture.shape == (1440, 1920, 3)
+    assert texture.dtype == np.uint8
+    assert np.array_equal(texture, marker_floor_texture())
+    assert np.array_equal(texture[..., 0], texture[..., 1]) and np.array_equal(texture[..., 0], texture[..., 2])
+    assert set(np.unique(texture)) == {16, 240}
+
+
+def test_texture_has_72_big_and_216_small_distinct_markers(texture):
+    found = detect_markers(texture)
+    sizes = sorted({m["side_px"] for m in found})
+    assert sizes == [48, 120]  # 0.1 m and 0.25 m at 480 px/m
+    big = [m for m in found if m["side_px"] == 120]
+    small = [m for m in found if m["side_px"] == 48]
+    assert len(big) == 72 and len(small) == 216
+    # 288 distinct patterns, also under rotation (ArUco-like: identity and orientation readable)
+    keys = []
+    for m in found:
+        rots = {np.rot90(m["bits"], k).tobytes() for k in range(4)}
+        assert len(rots) == 4, "a marker looks the same after a rotation"
+        keys.append(rots)
+    for i in range(len(keys)):
+        for j in range(i + 1, len(keys)):
+            assert not (keys[i] & keys[j]), f"markers {i} and {j} share a pattern up to rotation"
+
+
+def test_texture_marker_positions_cover_the_4_by_3_grid(texture):
+    found = detect_markers(texture)
+    x = np.array([m["col"] for m in found]) / PPM - 2.0  # NED x, m
+    y = np.array([m["row"] for m in found]) / PPM - 1.5  # NED y, m
+    half = np.array([m["side_px"] for m in found]) / PPM / 2
+    assert np.all(x - half >= -2.0) and np.all(x + half <= 2.0)
+    assert np.all(y - half >= -1.5) and np.all(y + half <= 1.5)
+    # the markers span the grid: within 0.1 m of every edge
+    assert (x - half).min() < -1.9 and (x + half).max() > 1.9
+    assert (y - half).min() < -1.4 and (y + half).max() > 1.4
+    # regular layout: large markers on a 9 x 8 lattice, small ones in 9 columns of 24
+    big = np.array([(xi, yi) for xi, yi, m in zip(x, y, found) if m["side_px"] == 120])
+    small = np.array([(xi, yi) for xi, yi, m in zip(x, y, found) if m["side_px"] == 48])
+    bx, by = np.unique(np.round(big[:, 0], 3)), np.unique(np.round(big[:, 1], 3))
+    sx, sy = np.unique(np.round(small[:, 0], 3)), np.unique(np.round(small[:, 1], 3))
+    assert (len(bx), len(by), len(sx), len(sy)) == (9, 8, 9, 24)
+    np.testing.assert_allclose(np.diff(bx), 4.0 / 9, atol=1.5 / PPM)
+    np.testing.assert_allclose(np.diff(by), 3.0 / 8, atol=1.5 / PPM)
+    np.testing.assert_allclose(np.diff(sy), 3.0 / 24, atol=1.5 / PPM)
+    # white quiet zone: neighbouring markers are at least one small-marker cell (1/60 m) apart
+    boxes = np.column_stack([x - half, x + half, y - half, y + half])
+    for i, b in enumerate(boxes):
+        gx = np.maximum(boxes[:, 0] - b[1], b[0] - boxes[:, 1])
+        gy = np.maximum(boxes[:, 2] - b[3], b[2] - boxes[:, 3])
+        gap = np.delete(np.maximum(gx, gy), i)
+        assert gap.min() >= 0.1 / 6 - 1.0 / PPM
+
+
+def test_texture_matches_the_layout(texture):
+    """The image draws marker_layout()'s markers at their documented pixel places and codes."""
+    found = detect_markers(texture)
+    by_place = {(round(m["col"]), round(m["row"])): m for m in found}
+    layout = marker_layout()
+    assert len(layout) == 288
+    for mk in layout:
+        col = round((mk.center[0] + 2.0) * PPM)
+        row = round((mk.center[1] + 1.5) * PPM)
+        hit = [by_place[(c, r)] for c in (col - 1, col, col + 1) for r in (row - 1, row, row + 1) if (c, r) in by_place]
+        assert len(hit) == 1, f"marker {mk.index} not found at pixel ({col}, {row})"
+        assert hit[0]["side_px"] == round(mk.size * PPM)
+        code = int(sum(int(b) << k for k, b in enumerate(hit[0]["bits"].ravel())))
+        assert code == mk.code
+
+
+def test_texture_other_resolution_scales():
+    img = marker_floor_texture(240)
+    assert img.shape == (720, 960, 3)
+    sizes = sorted(m["side_px"] for m in detect_markers(img))
+    assert sizes.count(24) == 216 and sizes.count(60) == 72
+
+
+@pytest.mark.parametrize("bad", [500, 0, 2048, 480.0, "480"])
+def test_texture_rejects_bad_px_per_m(bad):
+    with pytest.raises(ConfigError, match=r"px_per_m = .* is not allowed.*multiple of 120"):
+        marker_floor_texture(bad)
+
+
+def test_marker_codes_distance_and_seed():
+    codes = marker_codes(50, bits=4, seed=7)
+    assert codes == marker_codes(50, bits=4, seed=7)
+    assert codes != marker_codes(50, bits=4, seed=8)
+    grids = [((c >> np.arange(16)) & 1).reshape(4, 4) for c in codes]
+    for i, g in enumerate(grids):
+        for k in (1, 2, 3):
+            assert np.sum(np.rot90(g, k) != g) >= 3
+        for h in grids[i + 1 :]:
+            assert min(np.sum(np.rot90(h, k) != g) for k in range(4)) >= 3
+    with pytest.raises(ConfigError, match=r"n = 100 codes of 2x2 bits"):
+        marker_codes(100, bits=2)
+
+
+# --------------------------------------------------------------------------------------------
+# The pool in the compiled model
+# --------------------------------------------------------------------------------------------
+
+
+def test_floor_at_minus_depth_and_grid_4_by_3(pool_model, texture):
+    m = pool_model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    g = m.geom("pool_floor")
+    assert g.type[0] == mujoco.mjtGeom.mjGEOM_PLANE
+    np.testing.assert_allclose(d.geom("pool_floor").xpos, [0.0, 0.0, -1.30], atol=1e-12)
+    np.testing.assert_allclose(d.geom("pool_floor").xmat.reshape(3, 3), np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(g.size[:2], [2.0, 1.5])  # plane half sizes: 4 m along x, 3 m along y
+    mat = m.mat(g.matid[0].item())
+    tex = m.tex(int(mat.texid[mujoco.mjtTextureRole.mjTEXROLE_RGB]))
+    assert (tex.width[0], tex.height[0], tex.nchannel[0]) == (texture.shape[1], texture.shape[0], 3)
+    np.testing.assert_allclose(m.mat_texrepeat[g.matid[0]], [1.0, 1.0])
+    assert not m.mat_texuniform[g.matid[0]]
+
+
+def test_floor_and_walls_hold_the_robot():
+    """Physically: the robot sinks onto the floor at -1.30 m, and thrown at each wall it stays in."""
+    spec = robot_spec(density=0.0)  # no fluid drag, so nothing but the pool can stop it
+    add_pool(spec)
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    _place(m, d, [0, 0, 1.0, 0, 0, 0])
+    for _ in range(750):
+        mujoco.mj_step(m, d)
+    assert abs(d.qpos[2] - (-1.30 + HULL_HALF[2])) < 0.01
+    inner_x, inner_y = 2.0 + PoolParams().wall_margin, 1.5 + PoolParams().wall_margin
+    m.opt.gravity[:] = 0.0
+    for v in ([3.0, 0, 0], [-3.0, 0, 0], [0, 3.0, 0], [0, -3.0, 0]):
+        mujoco.mj_resetData(m, d)
+        _place(m, d, [0, 0, 0.3, 0, 0, 0])
+        d.qvel[:3] = v
+        extreme = 0.0
+        for _ in range(1000):
+            mujoco.mj_step(m, d)
+            extreme = max(extreme, abs(d.qpos[0]) / inner_x, abs(d.qpos[1]) / inner_y)
+        assert extreme < 1.0, f"robot thrown at {v} left the pool"
+        assert extreme > 0.85, f"robot thrown at {v} never reached the wall"
+
+
+def test_walls_enclose_centre_grid_and_path(pool_model):
+    m = pool_model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    walls = [n for n in (m.geom(i).name for i in range(m.ngeom)) if n.startswith("pool_wall_")]
+    assert len(walls) == 4
+    centre = np.array([0.0, 0.0, -0.65])
+    for name in walls:
+        gid = m.geom(name).id
+        assert m.geom_contype[gid] and m.geom_conaffinity[gid]
+        pos, half = d.geom_xpos[gid], m.geom_size[gid]
+        axis = int(np.argmin(half[:2]))  # the thin horizontal direction
+        inner = pos[axis] - np.sign(pos[axis]) * half[axis]
+        # the centre and the whole grid lie on the inner side, a bit inside
+        grid_edge = 2.0 if axis == 0 else 1.5
+        assert abs(inner) > grid_edge + 0.1
+        assert np.sign(pos[axis]) * (inner - centre[axis]) > 0
+        # walls reach from below the floor to above the water surface
+        assert pos[2] - half[2] <= -1.30 + 1e-9 and pos[2] + half[2] > 0.0
+    # the paper's ellipse from POOL_START_NED, padded by the robot's half length, lies over the grid
+    gp = GuidanceParams()
+    t = np.linspace(0, 2 * np.pi / gp.omega_x, 400)
+    xs = POOL_START_NED[0] + gp.l_x * (1 - np.cos(gp.omega_x * t))
+    ys = POOL_START_NED[1] + gp.l_y * np.sin(gp.omega_y * t)
+    pad = HULL_HALF[0]
+    assert np.all(np.abs(xs) + pad < 2.0) and np.all(np.abs(ys) + pad < 1.5)
+    np.testing.assert_allclose([xs.min() + xs.max(), ys.min() + ys.max()], [0.0, 0.0], atol=1e-2)
+
+
+def test_pool_start_pose():
+    np.testing.assert_allclose(POOL_START_NED, [-1.2, 0.0, 0.3, 0.0, 0.0, np.pi / 2])
+
+
+def test_cameras_and_offscreen_buffer(pool_model):
+    m = pool_model
+    assert m.vis.global_.offwidth >= 1280 and m.vis.global_.offheight >= 720
+    d = mujoco.MjData(m)
+    _place(m, d, POOL_START_NED)
+    top = m.camera("top")
+    assert m.cam_projection[top.id] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    xmat = d.cam("top").xmat.reshape(3, 3)
+    np.testing.assert_allclose(xmat[:, 2], [0, 0, 1], atol=1e-12)  # looks along -z: straight down
+    np.testing.assert_allclose(xmat[:, 0], [1, 0, 0], atol=1e-12)  # image right = north
+    assert d.cam("top").xpos[2] > 0.0  # above the water
+    half_h = top.fovy[0] / 2  # orthographic: fovy is the visible height in metres
+    for aspect in (16 / 9, 4 / 3):
+        assert half_h >= 1.5 + 0.25 and half_h * aspect >= 2.0 + 0.25  # grid and walls in view
+    # chase: follows the hull at a constant world offset and orientation,
+    # looking straight at it, under water and inside the walls all along the path
+    chase = m.camera("chase")
+    assert chase.mode[0] == mujoco.mjtCamLight.mjCAMLIGHT_TRACK
+    assert m.body(chase.bodyid[0].item()).name == "hull"
+    hull = m.body("hull").id
+    mat0 = None
+    gp = GuidanceParams()
+    for t in np.linspace(0, 2 * np.pi / gp.omega_x, 13):
+        eta = POOL_START_NED.copy()
+        eta[0] += gp.l_x * (1 - np.cos(gp.omega_x * t))
+        eta[1] += gp.l_y * np.sin(gp.omega_y * t)
+        eta[3:6] = [0.2 * np.sin(t), -0.1, t]  # any attitude: the camera must not follow it
+        _place(m, d, eta)
+        cam = d.cam("chase")
+        np.testing.assert_allclose(cam.xpos - d.xpos[hull], CHASE_OFFSET_MJ, atol=1e-9)
+        if mat0 is None:
+            mat0 = cam.xmat.copy()
+        np.testing.assert_allclose(cam.xmat, mat0, atol=1e-9)
+        view = -cam.xmat.reshape(3, 3)[:, 2]
+        to_robot = d.xpos[hull] - cam.xpos
+        assert view @ to_robot / np.linalg.norm(to_robot) > 0.9999
+        assert -1.30 < cam.xpos[2] < 0.0
+        assert abs(cam.xpos[0]) < 2.25 and abs(cam.xpos[1]) < 1.75
+
+
+def test_pool_changes_neither_mass_nor_fluid_forces():
+    alone = robot_spec().compile()
+    spec = robot_spec()
+    add_pool(spec)
+    pooled = spec.compile()
+    assert (alone.nbody, alone.nv, alone.nq) == (pooled.nbody, pooled.nv, pooled.nq)
+    np.testing.assert_array_equal(alone.body_mass, pooled.body_mass)
+    np.testing.assert_array_equal(alone.body_inertia, pooled.body_inertia)
+    np.testing.assert_array_equal(alone.body_ipos, pooled.body_ipos)
+    for m in (alone, pooled):
+        assert m.opt.density == 997.0 and np.all(m.opt.wind == 0)
+    # new geoms belong to the world body, which the fluid model never touches
+    new = [i for i in range(pooled.ngeom) if pooled.geom(i).name.startswith(("pool_", "water_"))]
+    assert new and all(pooled.geom_bodyid[i] == 0 for i in new)
+    # same state -> same fluid and passive forces, and no contact at the recommended start
+    for nu in ([0.4, -0.2, 0.1, 0.3, -0.5, 0.8, 2.0], [-1.0, 0.5, -0.3, 0.0, 0.2, -1.5, -4.0]):
+        out = []
+        for m in (alone, pooled):
+            d = mujoco.MjData(m)
+            _place(m, d, POOL_START_NED)
+            d.qvel[:] = nu
+            mujoco.mj_forward(m, d)
+            out.append((d.qfrc_fluid.copy(), d.qfrc_passive.copy(), d.ncon))
+        assert np.abs(out[0][0]).max() > 1.0  # the fluid model is active: the check is not vacuous
+        np.testing.assert_array_equal(out[0][0], out[1][0])
+        np.testing.assert_array_equal(out[0][1], out[1][1])
+        assert out[1][2] == 0
+
+
+def test_add_pool_rejects_bad_input():
+    with pytest.raises(ConfigError, match=r'no body named "hull"'):
+        add_pool(mujoco.MjSpec())
+    spec = robot_spec()
+    add_pool(spec)
+    with pytest.raises(ConfigError, match="called twice"):
+        add_pool(spec)
+    with pytest.raises(ConfigError, match=r"WaterParams.depth = -1.0 m is not allowed"):
+        add_pool(robot_spec(), WaterParams(depth=-1.0))
+    with pytest.raises(ConfigError, match=r"PoolParams.tiles = \(20, 8\)"):
+        add_pool(robot_spec(), pool=PoolParams(tiles=(20, 8)))
+
+
+def test_configure_scene_sets_fog_and_drops_shadows(pool_model):
+    scn = mujoco.MjvScene(pool_model, maxgeom=100)
+    assert scn.flags[mujoco.mjtRndFlag.mjRND_FOG] == 0  # MuJoCo's default: the reason for the helper
+    configure_scene(scn)
+    assert scn.flags[mujoco.mjtRndFlag.mjRND_FOG] == 1
+    assert scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] == 0
+    assert scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] == 0
+    fog0, fog1 = pool_model.vis.map.fogstart, pool_model.vis.map.fogend
+    assert 0 < fog0 * pool_model.stat.extent < 1.3 < fog1 * pool_model.stat.extent  # metres
+
+
+# --------------------------------------------------------------------------------------------
+# Rendering (EGL in a subprocess; skipped where EGL is unavailable)
+# --------------------------------------------------------------------------------------------
+
+_RENDER_SCRIPT = textwrap.dedent(
+    """
+    import json, os, sys
+    os.environ["MUJOCO_GL"] = "egl"
+    import mujoco, numpy as np
+    sys.path.insert(0, {tests!r})
+    from test_scene import robot_spec, _place
+    from ucat_twin.scene import add_pool, configure_scene, POOL_START_NED
+    spec = robot_spec(); add_pool(spec); m = spec.compile(); d = mujoco.MjData(m)
+    try:
+        r = mujoco.Renderer(m, 360, 640)
+    except Exception as e:
+        print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+    _place(m, d, POOL_START_NED)
+    out = {{}}
+    configure_scene(r.scene)
+    r.update_scene(d, "top"); top = r.render().astype(float)
+    configure_scene(r.scene, fog=False)
+    r.update_scene(d, "top"); top_nofog = r.render().astype(float)
+    configure_scene(r.scene)
+    r.update_scene(d, "chase"); chase = r.render().astype(float)
+    np.save(os.environ["SCENE_OUT"] + "/top.npy", top_nofog)
+    out["chase_centre"] = chase[170:190, 310:330].mean(axis=(0, 1)).tolist()
+    out["fog_changes_image"] = float(np.abs(top - top_nofog).mean())
+    print(json.dumps(out))
+    """
+)
+
+
+def test_rendered_views(tmp_path, texture):
+    script = _RENDER_SCRIPT.format(tests=os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, MUJOCO_GL="egl", SCENE_OUT=str(tmp_path))
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"EGL unavailable: {out['skip']}")
+    # the chase camera has the (orange) hull in the middle of its image
+    r, g, b = out["chase_centre"]
+    assert r > 150 and r > b + 60
+    assert out["fog_changes_image"] > 1.0
+    # the top view shows the texture the right way round: north right, east down
+    img = np.load(tmp_path / "top.npy").mean(axis=2)
+    h, w = img.shape
+    m = robot_spec()
+    add_pool(m)
+    fovy = m.compile().camera("top").fovy[0]
+    px = fovy / h  # m per pixel
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    x = (u + 0.5 - w / 2) * px  # world x = NED x
+    y_ned = (v + 0.5 - h / 2) * px  # image down = MuJoCo -y = NED +y
+    inside = (np.abs(x) < 1.95) & (np.abs(y_ned) < 1.45) & ~((np.abs(x + 1.2) < 0.5) & (np.abs(y_ned) < 0.5))
+    tex = texture.mean(axis=2)
+    cols = ((x + 2.0) * PPM).astype(int).clip(0, tex.shape[1] - 1)
+    rows = ((y_ned + 1.5) * PPM).astype(int).clip(0, tex.shape[0] - 1)
+    blur = ndimage.uniform_filter(tex, size=int(round(px * PPM)))  # what a pixel averages over
+
+    def corr(t):
+        return np.corrcoef(img[inside], t[rows[inside], cols[inside]])[0, 1]
+
+    right = corr(blur)  # about 0.98 at 640 x 360 (0.75 with the rows flipped: the layout repeats)
+    assert right > 0.9, right
+    for flipped in (blur[::-1], blur[:, ::-1], blur[::-1, ::-1]):
+        assert right > corr(flipped) + 0.15
