@@ -1,0 +1,349 @@
+"""Offscreen MP4 renders (ucat_twin.render): options, frame timing, the 2-second render in a child
+process (decodes, frame count, size, not blank), rendering leaves the physics unchanged, and an
+interrupted render leaves no file under the final name.
+
+The rendering tests need offscreen OpenGL through EGL (on a machine without a GPU, Mesa's
+software EGL); they skip with the reason when a probe process cannot create an EGL context.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ucat_twin import render
+from ucat_twin.errors import ConfigError
+from ucat_twin.loop import Simulation
+from ucat_twin.runlog import RunLog
+from ucat_twin.scenario import SCENARIO_DIR, load_scenario
+
+PY = sys.executable
+REPO = Path(__file__).resolve().parents[1]
+SMALL = dict(width=320, height=180, fps=30)
+DURATION = 2.0
+
+
+def _egl_probe() -> tuple[bool, str]:
+    code = (
+        "import os; os.environ['MUJOCO_GL'] = 'egl'\n"
+        "import mujoco\n"
+        "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody></mujoco>')\n"
+        "r = mujoco.Renderer(m, 16, 16); r.update_scene(mujoco.MjData(m)); r.render(); print('ok')\n"
+    )
+    try:
+        p = subprocess.run([PY, "-c", code], capture_output=True, text=True, timeout=60,
+                           env={**os.environ, "MUJOCO_GL": "egl"})
+    except subprocess.TimeoutExpired:
+        return False, "EGL probe timed out"
+    if p.returncode == 0 and "ok" in p.stdout:
+        return True, ""
+    tail = (p.stderr or p.stdout).strip().splitlines()[-1:] or ["no output"]
+    return False, f"offscreen EGL rendering unavailable: {tail[0]}"
+
+
+_EGL = _egl_probe()
+needs_egl = pytest.mark.skipif(not _EGL[0], reason=_EGL[1] or "EGL unavailable")
+
+
+def _scenario(name: str = "fr_smc", duration: float = DURATION):
+    return load_scenario(SCENARIO_DIR / f"{name}.toml").with_overrides(duration=duration)
+
+
+# ---------------------------------------------------------------------------- no GL needed
+def test_options_take_the_scenarios_render_section_and_explicit_values_win():
+    sc = _scenario()
+    o = render.RenderOptions().resolve(sc)
+    assert (o.width, o.height, o.fps, o.camera) == (sc.render.width, sc.render.height, sc.render.fps,
+                                                    sc.render.camera)
+    o = render.RenderOptions(width=320, height=180, fps=24, camera="top").resolve(sc)
+    assert (o.width, o.height, o.fps, o.camera) == (320, 180, 24, "top")
+
+
+class _Args:
+    width, height, fps, camera = 640, None, None, "top"
+
+
+def test_options_from_cli_args_leave_none_to_the_scenario():
+    o = render.RenderOptions.from_args(_Args())
+    assert (o.width, o.height, o.fps, o.camera) == (640, None, None, "top")
+    r = o.resolve(_scenario())
+    assert (r.width, r.height, r.fps, r.camera) == (640, 540, 30, "top")
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(width=161), "width = 161 is not allowed; it must be an even integer in [16, 3840]"),
+        (dict(height=4000), "height = 4000 is not allowed; it must be an even integer in [16, 3840]"),
+        (dict(fps=0), "fps = 0 is not allowed; it must be an integer in [1, 120]"),
+        (dict(camera="side"), "camera = 'side' is not allowed; it must be one of chase, top"),
+        (dict(crf=60), "crf = 60 is not allowed; it must be an integer in [0, 51]"),
+        (dict(trail_seconds=-1.0), "trail_seconds = -1.0 is not allowed; it must be a finite number > 0 (s)"),
+    ],
+)
+def test_bad_options_raise_config_error_naming_option_value_and_allowed(kwargs, message):
+    with pytest.raises(ConfigError) as exc:
+        render.RenderOptions(**kwargs).resolve(None)
+    assert str(exc.value) == message
+    assert isinstance(exc.value, ValueError)
+
+
+def test_frame_count_rounds_duration_times_fps():
+    assert render.frame_count(2.0, 30) == 60
+    assert render.frame_count(104.72, 30) == 3142  # one lap: 3141.6 -> 3142 frames
+    assert render.frame_count(0.01, 30) == 1
+
+
+def test_chase_camera_stays_inside_the_pool_walls():
+    box = ((-2.2, 2.2), (-1.7, 1.7))
+    d_free = render.chase_distance([0.0, 0.0, -0.3], 90.0, -12.0, box)
+    assert d_free == render.CHASE_DISTANCE  # mid-pool: the full distance
+    for look, az in (([0.0, -1.0, -0.3], 90.0), ([1.6, 0.0, -0.3], 180.0), ([-1.5, 1.2, -0.3], 315.0)):
+        d = render.chase_distance(look, az, -12.0, box)
+        a, e = np.radians(az), np.radians(-12.0)
+        cam = np.asarray(look) - d * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+        assert render.CHASE_MIN_DISTANCE <= d < render.CHASE_DISTANCE
+        assert box[0][0] < cam[0] < box[0][1] and box[1][0] < cam[1] < box[1][1], (look, az, cam)
+    assert render.chase_distance([0.0, -1.69, -0.3], 90.0, -12.0, box) == render.CHASE_MIN_DISTANCE
+    assert render.chase_distance([0.0, 0.0, -0.3], 90.0, -12.0, None) == render.CHASE_DISTANCE
+
+
+def test_render_many_checks_targets_before_starting_processes(tmp_path):
+    with pytest.raises(ConfigError, match="one per scenario"):
+        render.render_many([_scenario()], [], render.RenderOptions(**SMALL))
+    with pytest.raises(ConfigError, match="width = 15"):
+        render.render_many([_scenario()], [tmp_path / "a.mp4"], render.RenderOptions(width=15))
+    assert not list(tmp_path.iterdir())
+
+
+def test_fault_clock_records_onset_at_the_tick_the_fault_was_applied():
+    clock = render.FaultClock(0.0)
+    clock.observe(0.01, {})
+    clock.observe(0.02, {})
+    clock.observe(0.03, {"FR": "dead"})  # injected between the ticks ending at 0.02 and 0.03
+    clock.observe(0.04, {"FR": "dead"})
+    assert clock.onset == {"FR": ("dead", 0.02)}
+    clock.observe(0.05, {"FR": "dead", "RL": "stuck"})
+    assert clock.onset["RL"] == ("stuck", 0.04) and clock.onset["FR"] == ("dead", 0.02)
+    clock.observe(0.06, {})  # healed
+    assert clock.onset == {}
+
+
+def test_caption_names_scenario_controller_time_fault_and_allocation():
+    sc = load_scenario(SCENARIO_DIR / "fr_fails_mid_smc.toml").with_overrides(duration=31.0)
+    sim = Simulation(sc, scene=False)
+    clock = render.FaultClock(sim.t)
+    lines = [text for text, _ in render.caption_lines(sim, clock)]
+    assert lines[0].startswith("fr_fails_mid_smc") and "SMC" in lines[0]
+    assert lines[2] == "all fins healthy"
+    while sim.t < 30.05:
+        sim.tick()
+        clock.observe(sim.t, sim.twin.faults)
+    lines = render.caption_lines(sim, clock)
+    assert lines[1][0] == f"t = {sim.t:6.1f} s"
+    assert lines[2][0] == "fault: FR dead since 30.0 s"
+    assert lines[2][1][0] > 200 and lines[2][1][1] < 150  # drawn in red
+    assert "without FR" in lines[3][0]
+
+
+def test_reference_path_is_the_ellipse_of_eqs_46_47_from_the_initial_position():
+    sim = Simulation(_scenario("nominal_smc"), scene=False)
+    eta0 = sim.twin.true_state().eta
+    pts = render.reference_path_mj(sim)  # MuJoCo world: x north, y west, z up
+    x, y_east, depth = pts[:, 0], -pts[:, 1], -pts[:, 2]
+    np.testing.assert_allclose(pts[0], [eta0[0], -eta0[1], -0.3], atol=1e-12)  # starts at x_i, y_i
+    np.testing.assert_allclose(pts[0], pts[-1], atol=1e-9)  # one closed lap
+    assert np.isclose(x.max() - x.min(), 2 * 1.2, atol=1e-3)  # 2 L_x (Table 3)
+    assert np.isclose(y_east.max() - y_east.min(), 2 * 0.75, atol=1e-3)  # 2 L_y
+    np.testing.assert_allclose(depth, 0.3)  # z_p (Eq. 48)
+
+
+# ---------------------------------------------------------------------------- rendering
+@pytest.fixture(scope="module")
+def small_render(tmp_path_factory):
+    """One 2-second render of fr_smc (FR dead from t = 0) at 160 x 90, 30 fps, in a child process
+    through render_many (as the CLI does)."""
+    if not _EGL[0]:
+        pytest.skip(_EGL[1])
+    out = tmp_path_factory.mktemp("render")
+    sc = _scenario("fr_smc")
+    video = out / "fr_smc.mp4"
+    res = render.render_many([sc], [video], render.RenderOptions(**SMALL), runs_dir=out / "runs",
+                             processes=1, progress=False)
+    return sc, out, video, res[0]
+
+
+@needs_egl
+def test_two_second_render_decodes_with_expected_frames_and_size(small_render):
+    import imageio.v2 as imageio
+
+    sc, out, video, res = small_render
+    assert res["ok"], res.get("error")
+    assert res["video"] == str(video) and video.is_file()
+    assert not [p.name for p in out.iterdir() if ".tmp" in p.name]  # no temporary file left
+    frames = np.stack(list(imageio.mimread(video, memtest=False)))
+    # frame k at t = k / fps for k < round(duration x fps): 2 s x 30 fps = 60 frames
+    assert frames.shape == (60, 180, 320, 3)
+    assert res["frames"] == 60
+    meta = imageio.get_reader(video).get_meta_data()
+    assert meta["codec"] == "h264" and abs(meta["fps"] - 30) < 1e-6
+    probe = subprocess.run(
+        [_ffmpeg(), "-hide_banner", "-i", str(video)], capture_output=True, text=True
+    ).stderr
+    assert "yuv420p" in probe
+    # not blank: below the caption (rows >= 40 %) every frame shows the robot, the floor markers
+    # and the path (plain water alone has a pixel std of about 1), and the scene moves
+    below = frames[:, int(0.4 * 180):].reshape(len(frames), -1)
+    stds = below.std(axis=1)
+    assert stds.min() > 15.0, stds.min()
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 1.0
+
+
+@needs_egl
+def test_render_child_writes_the_runs_metrics_and_log(small_render):
+    sc, out, video, res = small_render
+    folder = out / "runs" / sc.name
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["complete"] is True and metrics["scenario"] == sc.name
+    log = RunLog.read_csv(folder / "log.csv")
+    assert len(log) == sc.n_ticks
+    assert res["metrics"]["rms"] == metrics["rms"]
+
+
+@needs_egl
+def test_rendering_does_not_change_the_physics(small_render):
+    """The child's log (rendered) equals a headless run of the same scenario, bit for bit."""
+    sc, out, video, res = small_render
+    headless = Simulation(sc).run()
+    rendered_log = RunLog.read_csv(out / "runs" / sc.name / "log.csv")
+    assert rendered_log.data.shape == headless.log.data.shape
+    assert np.array_equal(rendered_log.data, headless.log.data)  # CSV holds repr-exact floats
+    rendered_metrics = json.loads((out / "runs" / sc.name / "metrics.json").read_text())
+    assert rendered_metrics == json.loads(json.dumps(headless.metrics))
+
+
+@needs_egl
+def test_in_process_render_matches_headless_run_and_draws_the_faulty_fin_red(tmp_path):
+    """Same scenario in this process, with and without a FrameRenderer reading every tick."""
+    import mujoco
+    from mujoco.rendering.classic import gl_context
+
+    if not getattr(gl_context.GLContext, "__module__", "").startswith("mujoco.egl"):
+        pytest.skip("MuJoCo was imported in this process before MUJOCO_GL=egl was set")
+    sc = _scenario("fr_smc", 0.5)
+    headless = Simulation(sc).run()
+    sim = Simulation(sc)
+    qpos0 = sim.twin.model.qpos0.copy()
+    rgba0 = sim.twin.model.geom_rgba.copy()
+    frames = []
+    with render.FrameRenderer(sim, render.RenderOptions(width=320, height=180, antialias=0)) as fr:
+        def grab(s):
+            fr.observe(s)
+            if s.tick_count % 10 == 0:
+                frames.append(fr.render(s).copy())
+
+        rendered = sim.run(on_tick=grab)
+        # the faulty fin FR is red in the scene, the model's colours are untouched
+        red = np.asarray(render.FAULT_RGBA["dead"], dtype=np.float32)
+        fr_geoms = fr._fin_geoms["FR"]
+        scene_geoms = [fr._renderer.scene.geoms[i] for i in range(fr._renderer.scene.ngeom)]
+        fr_scene = [g for g in scene_geoms if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in fr_geoms]
+        assert fr_scene and all(np.allclose(g.rgba, red) for g in fr_scene)
+        others = [g for g in scene_geoms if g.objtype == mujoco.mjtObj.mjOBJ_GEOM
+                  and g.objid in fr._fin_geoms["RL"]]
+        assert others and not any(np.allclose(g.rgba, red) for g in others)
+    assert np.array_equal(rendered.log.data, headless.log.data)
+    assert rendered.metrics == headless.metrics
+    assert np.array_equal(sim.twin.model.qpos0, qpos0) and np.array_equal(sim.twin.model.geom_rgba, rgba0)
+    assert len(frames) == 5 and all(f.shape == (180, 320, 3) for f in frames)
+    import imageio.v2 as imageio
+
+    imageio.imwrite(tmp_path / "still.png", frames[-1])
+    # strongly red pixels exist (the dead FR fin) in the chase view
+    f = frames[-1].astype(int)
+    assert np.count_nonzero((f[..., 0] > 150) & (f[..., 1] < 80) & (f[..., 2] < 80)) > 20
+
+
+@needs_egl
+def test_a_diverging_run_gives_ok_false_with_its_log_and_the_other_renders_go_on(tmp_path):
+    from ucat_twin.scenario import scenario_from_dict
+
+    d = _scenario("nominal_smc", 1.0).to_dict()
+    d["name"], d["water"]["net_buoyancy"] = "diverges", 1e6  # N: MuJoCo's qacc blows up at once
+    bad = scenario_from_dict(d)
+    good = _scenario("nominal_smc", 0.5)
+    res = render.render_many([bad, good], [tmp_path / "bad.mp4", tmp_path / "good.mp4"],
+                             render.RenderOptions(width=160, height=90), runs_dir=tmp_path / "runs",
+                             processes=2, progress=False)
+    assert res[0]["ok"] is False and "simulation failed" in res[0]["error"] and "diverged" in res[0]["error"]
+    assert res[0]["metrics"]["complete"] is False
+    metrics = json.loads((tmp_path / "runs" / "diverges" / "metrics.json").read_text())
+    assert metrics["complete"] is False
+    log = RunLog.read_csv(tmp_path / "runs" / "diverges" / "log.csv")
+    assert 1 <= len(log) < bad.n_ticks  # the log up to the failure
+    assert res[1]["ok"] is True and (tmp_path / "good.mp4").is_file() and res[1]["frames"] == 15
+    assert not [p.name for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+
+@needs_egl
+def test_render_still_writes_a_png_of_the_requested_time(tmp_path):
+    import imageio.v2 as imageio
+    from mujoco.rendering.classic import gl_context
+
+    if not getattr(gl_context.GLContext, "__module__", "").startswith("mujoco.egl"):
+        pytest.skip("MuJoCo was imported in this process before MUJOCO_GL=egl was set")
+    out = render.render_still(_scenario("fr_smc", 1.0), 0.5, tmp_path / "still.png",
+                              render.RenderOptions(width=320, height=180))
+    image = imageio.imread(out)
+    assert image.shape == (180, 320, 3) and image[int(0.4 * 180):].std() > 15.0
+    assert [p.name for p in tmp_path.iterdir()] == ["still.png"]
+    with pytest.raises(ConfigError, match="t = 5.0 is not allowed"):
+        render.render_still(_scenario("fr_smc", 1.0), 5.0, tmp_path / "late.png")
+
+
+def _ffmpeg() -> str:
+    import imageio_ffmpeg
+
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+@needs_egl
+def test_sigterm_during_render_leaves_no_mp4_and_no_temporary_file(tmp_path):
+    """SIGTERM to a `render_many` job mid-render: the children delete their temporary MP4s."""
+    video = tmp_path / "nominal_smc.mp4"
+    code = (
+        "import sys\n"
+        "from ucat_twin import render\n"
+        "from ucat_twin.scenario import SCENARIO_DIR, load_scenario\n"
+        "sc = load_scenario(SCENARIO_DIR / 'nominal_smc.toml').with_overrides(duration=60.0)\n"
+        f"render.render_many([sc], [{str(video)!r}], render.RenderOptions(width=160, height=90),"
+        " processes=1, progress=False)\n"
+        "print('finished')\n"
+    )
+    p = subprocess.Popen([PY, "-c", code], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "MUJOCO_GL": "egl"})
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not [q for q in tmp_path.iterdir() if ".tmp" in q.name]:
+            assert p.poll() is None, p.communicate()
+            time.sleep(0.05)
+        tmp = [q for q in tmp_path.iterdir() if ".tmp" in q.name]
+        assert tmp, "the render never started writing"
+        time.sleep(1.0)  # the encoder is writing frames now
+        p.send_signal(signal.SIGTERM)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert "finished" not in stdout
+    assert p.returncode != 0
+    assert not video.exists()
+    assert list(tmp_path.iterdir()) == [], stderr
