@@ -51,6 +51,32 @@ class WaterParams:
 
 
 @dataclass(frozen=True)
+class PoolParams:
+    """The pool scene around the water of :class:`WaterParams` (used by :mod:`ucat_twin.scene`).
+    The grid is centred on the earth origin: x in [-pool_x/2, pool_x/2], y in [-pool_y/2, pool_y/2]."""
+
+    big_marker: float = 0.25
+    """m, side of a large floor marker, black border included (Paper, Sec. 4.1: 72 of 0.25 m)."""
+    small_marker: float = 0.10
+    """m, side of a small floor marker, black border included (Paper, Sec. 4.1: 216 of 0.1 m)."""
+    tiles: tuple[int, int] = (9, 8)
+    """-, marker tiles along earth x and y; each tile holds one large marker and a column of three
+    small ones, so 9 x 8 tiles give the paper's 72 + 216 markers (Twin layout; the paper's Fig. 5b
+    layout is not specified, and it counts 328 markers in all, which 72 + 216 do not add up to)."""
+    marker_bits: int = 4
+    """-, inner bit grid of a marker (marker_bits x marker_bits) inside a one-cell black border,
+    like ArUco's DICT_4X4 (Twin)."""
+    marker_seed: int = 2023
+    """-, seed of the procedural marker codes (Twin)."""
+    wall_margin: float = 0.25
+    """m, horizontal distance from the grid's edge to the inner face of each wall (Twin)."""
+    wall_thickness: float = 0.05
+    """m, thickness of the four pool walls (Twin)."""
+    rim_height: float = 0.20
+    """m, height of the pool rim (wall tops) above the water surface (Twin)."""
+
+
+@dataclass(frozen=True)
 class HullParams:
     mass: float = 19.0
     """kg, total dry mass of the robot, fins included (Lab sim)."""
@@ -69,6 +95,13 @@ class HullParams:
     net_buoyancy: float = 0.5
     """N, buoyancy minus weight, positive = floats up (Twin: the paper says 'slightly positive',
     Sec. 4.1-4.2, and its depth offsets come from it; 0.5 N is our documented default)."""
+    fluid_semi_axes: tuple[float, float, float] = (0.28, 0.14, 0.0453)
+    """m, semi-axes (body x, y, z) of the hull's MuJoCo fluid ellipsoid (Twin calibration: not the
+    visual hull; chosen with fluid_coef so that hull + idle fins reproduce the reference surge,
+    heave and yaw damping, see tests/test_twin_hydro.py and the README)."""
+    fluid_coef: tuple[float, float, float, float, float] = (2.665, 0.0, 1.494, 0.0, 0.0)
+    """-, MuJoCo fluidcoef of the hull ellipsoid: blunt drag, slender drag, angular drag, Kutta
+    lift, Magnus lift (Twin calibration; lift terms 0: the reference model has none)."""
 
 
 @dataclass(frozen=True)
@@ -101,6 +134,21 @@ class FinParams:
     """rad, largest oscillation amplitude (Lab sim: above 1.2 rad all fins are scaled down)."""
     a_min: float = 0.1
     """rad, below this amplitude the real fin stops (Lab sim)."""
+    added_inertia: float = 0.0145
+    """kg m^2, inertia of the water the blade moves, about the hinge axis (Twin: 2-D strip theory
+    of a flat plate, rho pi c^2/4 (d^2 + c^2/32) x span with c = chord, d = r_c); hinge armature."""
+    fluid_coef: tuple[float, float, float, float, float] = (0.6, 0.02, 1.5, 1.0, 0.0)
+    """-, MuJoCo fluidcoef of a blade: blunt drag (flat plate normal C_d ~ 1.2 in MuJoCo's
+    rho C A v^2 form without 1/2), slender drag (skin friction ~ 0.02), angular drag (default),
+    Kutta lift (default), Magnus lift 0 (a flat plate is no rotor) (Twin)."""
+    servo_kp: float = 400.0
+    """N m/rad, fin servo stiffness (Twin: tuned so a fin tracks 1.2 rad at 2 Hz, see README)."""
+    servo_kv: float = 5.0
+    """N m s/rad, fin servo damping on the velocity error, with the set-point's rate fed forward
+    (Twin: about critical damping with the blade's inertia plus added inertia)."""
+    servo_torque_max: float = 10.0
+    """N m, limit of the total servo torque on a hinge (Twin: about twice the peak torque of the
+    1.2 rad, 2 Hz oscillation, about 4.5 N m; a set-point jump is then followed at a motor's pace)."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +161,13 @@ class AllocationParams:
     """m, pitch moment arm M_theta (Paper, Eq. 5)."""
     m_psi: float = 0.29
     """m, yaw moment arm M_psi (Paper, Eq. 5)."""
+    zero_force_tol: float = 1e-12
+    """-, a fin force at or below zero_force_tol times the largest fin force of the same demand
+    is treated as exactly zero (its zero-direction is held; Twin: removes round-off forces)."""
+    polygon_sides: int = 64
+    """-, sides of the regular polygon inscribed in each fin's force disc |(H, V)| <= f_max used
+    by the constrained allocation's linear programmes (Twin: 64 sides lose at most 0.12 % of
+    f_max in the worst direction)."""
 
 
 @dataclass(frozen=True)
@@ -182,6 +237,7 @@ __all__ = [
     "GRAVITY",
     "fin_index",
     "WaterParams",
+    "PoolParams",
     "HullParams",
     "FinParams",
     "AllocationParams",
