@@ -589,6 +589,49 @@ def allocate(
     pitch get what is left (in general not met). A linear map per fault pair, precomputed.
     """
     tau_a = _as_float_array(tau, "tau", 6)
+    plan = plan_allocation(faulty, method=method, priorities=priorities, params=params, fin=fin, water=water)
+    prev = None
+    if previous_zero_direction is not None:
+        prev = _as_float_array(previous_zero_direction, "previous_zero_direction", 4)
+    if tau_a.shape == (6,) and (prev is None or prev.shape == (4,)):
+        return allocate_one(plan, tau_a, prev)
+    return _allocate_batch(plan, tau_a, prev)
+
+
+# --------------------------------------------------------------------------------------------
+# Plan: everything allocate() derives from its arguments other than the demand
+
+
+@dataclass(frozen=True)
+class AllocationPlan:
+    """What :func:`allocate` derives from ``faulty``, ``method``, ``priorities`` and the
+    parameters, validated once (see :func:`plan_allocation`). A caller that allocates one demand
+    per control tick with fixed settings (the controller plugin) builds it once and calls
+    :func:`allocate_one`, which then does no validation and no cache look-ups."""
+
+    used: str  # the method applied (AllocationResult.method)
+    fault_idx: tuple[int, ...]  # sorted indices of the faulty fins
+    levels: tuple[tuple[int, ...], ...]  # priorities of "constrained" / "two_fault", else ()
+    params: AllocationParams
+    k_thrust: float  # N, thrust constant K of Eq. 32
+    a_max: float  # rad
+    f_max: float  # N, max_thrust()
+    row_scale: np.ndarray  # (6,) [c psi_f, s psi_f, 1, M_Phi, M_theta, M_psi] (Eq. 6)
+    x_map_t: np.ndarray | None  # (6, 8) u -> [H; V] of the linear methods as x = u @ x_map_t
+    faulty: tuple[str, ...]  # names of the faulty fins (AllocationResult.faulty)
+
+
+def plan_allocation(
+    faulty=None,
+    *,
+    method: str = "heaviside",
+    priorities=None,
+    params: AllocationParams = AllocationParams(),
+    fin: FinParams = FinParams(),
+    water: WaterParams = WaterParams(),
+) -> AllocationPlan:
+    """The validated :class:`AllocationPlan` of :func:`allocate`'s arguments other than the
+    demand and the previous zero-directions (same meaning, same ConfigErrors, same order)."""
     fault_idx = _parse_faulty(faulty)
     k_thrust, a_max, f_max = _fin_model(fin, water)
     _check_allocation_params(params)
@@ -603,12 +646,105 @@ def allocate(
     levels = _parse_priorities(priorities, used) if used in DEFAULT_PRIORITIES else ()
     if priorities is not None and used not in DEFAULT_PRIORITIES:
         _parse_priorities(priorities, "constrained")  # still validated
+    # The same matrices (same objects, same memory layout) as the batch path multiplies by, so
+    # that a single demand and a batch round identically.
+    if used == "pseudoinverse":
+        x_map_t = _pinv(params).T
+    elif used == "column_elimination":
+        x_map_t = _reduced_inverse(fault_idx[0], params).T
+    elif used == "two_fault":
+        x_map_t = _two_fault_map(fault_idx, levels, params).T
+    else:  # heaviside, constrained: the piecewise-linear map of _x_heaviside
+        x_map_t = None
+    row_scale = _row_scale(params)
+    return AllocationPlan(used, fault_idx, levels, params, k_thrust, a_max, f_max, row_scale, x_map_t,
+                          tuple(FIN_NAMES[i] for i in fault_idx))
 
+
+def _wrap_pi_float(a: float) -> float:
+    """:func:`_wrap_pi` of one float, the same value (Python's % is NumPy's floor mod)."""
+    return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+_B_SIGNS_T = _readonly(_B_SIGNS.T)  # the (8, 6) view that _wrench multiplies by
+
+
+def allocate_one(plan: AllocationPlan, tau: np.ndarray, previous_zero_direction: np.ndarray | None = None
+                 ) -> AllocationResult:
+    """:func:`allocate` of one demand with a prepared plan, unchecked: ``tau`` a finite (6,)
+    float array, ``previous_zero_direction`` a finite (4,) float array or None.
+
+    The same computation as the batch path of :func:`allocate` (same result, bit for bit; a
+    saturated "constrained" demand is handed to it), written for one demand: the matrix products
+    and the functions whose NumPy and libm roundings differ (hypot, arctan2, arcsin) stay NumPy
+    calls on arrays of the same shapes; the scalar logic (saturation, zero forces, wrapping) is
+    done on Python floats, because NumPy's per-call cost dominates on arrays of 4 to 8 numbers."""
+    # Unit scaling (see _allocate_batch): tau = m0 * tau_u with |tau_u| <= 1.
+    m0 = max(map(abs, tau.tolist()))
+    m0_safe = m0 if m0 > 0.0 else 1.0
+    u = (tau / m0_safe) / plan.row_scale
+    used = plan.used
+    if plan.x_map_t is None:  # heaviside (and constrained below saturation): Eqs. 24-31
+        x_u = np.maximum(u, 0.0).dot(_HEAVI_POS) + np.minimum(u, 0.0).dot(_HEAVI_NEG)
+    elif used == "column_elimination":  # Eqs. 36-37, Table 2
+        x_u = np.zeros(8)
+        x_u[_fault_columns(plan.fault_idx[0])] = u.dot(plan.x_map_t)
+    else:  # pseudoinverse (Eq. 7), two_fault
+        x_u = u.dot(plan.x_map_t)
+    fault_idx = plan.fault_idx
+    for i in fault_idx:
+        x_u[i] = x_u[i + 4] = 0.0
+    x_h, x_v = x_u[:4], x_u[4:]
+    f_u = np.hypot(x_h, x_v).tolist()
+    f_u_max = max(f_u)
+    f_max = plan.f_max
+    # Common-scale saturation: gain = min(m0, f_max / max f_u), computed without m0 * f_u.
+    saturated = f_u_max > f_max / m0_safe
+    if saturated:
+        if used == "constrained":
+            return _allocate_batch(plan, tau, previous_zero_direction)
+        gain = f_max / (f_u_max if f_u_max > 0.0 else 1.0)
+        scale = max(gain / m0_safe, 5e-324)
+    else:
+        gain, scale = m0, 1.0
+    angle = np.arctan2(x_v, x_h).tolist()
+    tol = plan.params.zero_force_tol * f_u_max
+    force, direction = [], []
+    for i, (f_i, a_i) in enumerate(zip(f_u, angle)):
+        f = min(f_i * gain, f_max)
+        if f_i <= tol or f <= 0.0 or i in fault_idx:  # zero force: keep the previous direction
+            force.append(0.0)
+            direction.append(0.0 if previous_zero_direction is None
+                             else _wrap_pi_float(float(previous_zero_direction[i])))
+        else:
+            force.append(f)
+            # atan2 is in [-pi, pi]: only -pi needs wrapping to (-pi, pi]
+            direction.append(a_i if a_i > -math.pi else _wrap_pi_float(a_i))
+    force_a = np.array(force)
+    half = np.arcsin(np.sqrt(force_a / (2.0 * plan.k_thrust)))  # Eq. 32 as 2 asin(sqrt(f / 2K))
+    a_max = plan.a_max
+    hv = np.array([f * math.cos(p) for f, p in zip(force, direction)]  # H = f cos(phi), V = f sin(phi)
+                  + [f * math.sin(p) for f, p in zip(force, direction)])
+    return AllocationResult(
+        force=force_a,
+        zero_direction=np.array(direction),
+        amplitude=np.array([min(2.0 * a, a_max) for a in half.tolist()]),
+        saturated=np.asarray(saturated, dtype=bool),
+        scale=np.asarray(scale, dtype=float),
+        faulty=plan.faulty,
+        method=used,
+        achieved=hv.dot(_B_SIGNS_T) * plan.row_scale,  # Eq. 5
+    )
+
+
+def _allocate_batch(plan: AllocationPlan, tau_a: np.ndarray, prev: np.ndarray | None) -> AllocationResult:
+    """:func:`allocate` of a demand (6,) or a batch (..., 6), vectorised (validated inputs)."""
+    used, fault_idx, levels, params = plan.used, plan.fault_idx, plan.levels, plan.params
+    k_thrust, a_max, f_max = plan.k_thrust, plan.a_max, plan.f_max
     batch = tau_a.shape[:-1]
-    if previous_zero_direction is None:
+    if prev is None:
         prev = np.zeros(4)
     else:
-        prev = _as_float_array(previous_zero_direction, "previous_zero_direction", 4)
         try:
             batch = np.broadcast_shapes(batch, prev.shape[:-1])
         except ValueError:
@@ -688,6 +824,9 @@ __all__ = [
     "DEFAULT_PRIORITIES",
     "AllocationResult",
     "allocate",
+    "AllocationPlan",
+    "plan_allocation",
+    "allocate_one",
     "allocation_matrix",
     "normalised_wrench",
     "heaviside_terms",

@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from .errors import ConfigError
-from .kinematics import wrap_angle
+from .kinematics import wrap_angle_float
 from .params import FIN_NAMES, FinParams, fin_index
 
 
@@ -94,20 +94,27 @@ class FaultDetector:
     def update(self, t: float, residual, amplitude) -> tuple[str, ...]:
         """Feed one tick: ``residual`` (4,) rad (measured - target, wrapped here), ``amplitude``
         (4,) rad commanded. Returns the fins newly declared faulty (FR, RR, RL, FL order)."""
-        r = wrap_angle(np.asarray(residual, dtype=float).reshape(4))
-        a = np.asarray(amplitude, dtype=float).reshape(4)
-        k = self._k % self.n_window
-        self._r2[k] = r * r
-        self._a2[k] = a * a
+        # Per tick: the window sums stay NumPy reductions (the same as .mean(axis=0), which is
+        # np.add.reduce / n); the per-fin arithmetic on 4 numbers is done on Python floats
+        # (same values; NumPy's per-call cost dominates on such small arrays).
+        r = [wrap_angle_float(v) for v in np.asarray(residual, dtype=float).reshape(4).tolist()]
+        a = np.asarray(amplitude, dtype=float).reshape(4).tolist()
+        n_w = self.n_window
+        k = self._k % n_w
+        self._r2[k] = [v * v for v in r]
+        self._a2[k] = [v * v for v in a]
         self._k += 1
-        self._count = np.minimum(self._count + 1, self.n_window)
-        full = self._count >= self.n_window
-        self.rms = np.sqrt(self._r2.mean(axis=0))
-        self.limit = self.threshold + self.relative_threshold * np.sqrt(self._a2.mean(axis=0) / 2.0)
-        above = full & (self.rms > self.limit)
-        self._above = np.where(above, self._above + 1, 0)
+        count = [min(c + 1, n_w) for c in self._count.tolist()]
+        self._count = np.array(count)
+        rms = [math.sqrt(v) for v in (np.add.reduce(self._r2, axis=0) / n_w).tolist()]
+        th, rel = self.threshold, self.relative_threshold
+        limit = [th + rel * math.sqrt(v / 2.0) for v in (np.add.reduce(self._a2, axis=0) / n_w).tolist()]
+        self.rms, self.limit = np.array(rms), np.array(limit)
+        above = [c >= n_w and r_i > l_i for c, r_i, l_i in zip(count, rms, limit)]
+        n_above = [n + 1 if ab else 0 for n, ab in zip(self._above.tolist(), above)]
+        self._above = np.array(n_above)
         new = []
-        for i in np.flatnonzero(self._above >= self.n_persist):
+        for i in [i for i, n in enumerate(n_above) if n >= self.n_persist]:
             name = FIN_NAMES[i]
             if name in self.detected or len(self.detected) >= self.max_faults:
                 continue

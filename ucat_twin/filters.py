@@ -35,6 +35,11 @@ def _wrap_pi(a: np.ndarray) -> np.ndarray:
     return np.where((a > -np.pi) & (a <= np.pi), a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
 
 
+def _wrap_pi_float(a: float) -> float:
+    """:func:`_wrap_pi` of one float, the same value (Python's % is NumPy's floor mod)."""
+    return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
 def _check_filter_params(params: FilterParams) -> None:
     if not isinstance(params, FilterParams):
         raise ConfigError(f"params must be a FilterParams, got {type(params).__name__}")
@@ -98,7 +103,14 @@ class CommandFilter:
         """One forward-Euler step of Eqs. 33-34; returns copies of (amplitude, zero_direction)."""
         a_cmd = self._vector(amplitude_cmd, "amplitude_cmd")
         p_cmd = self._vector(zero_direction_cmd, "zero_direction_cmd")
-        self.target_amplitude = a_cmd
+        return self.step_unchecked(a_cmd, p_cmd)
+
+    def step_unchecked(self, a_cmd: np.ndarray, p_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` without input validation, for a caller whose commands are known to be
+        finite float arrays of the filter's shape (the controller plugin, once per tick)."""
+        if len(self.shape) == 1:
+            return self._step_floats(a_cmd, p_cmd)
+        self.target_amplitude = np.array(a_cmd, dtype=float)
         # Short way: move the unwrapped target by the wrapped difference.
         self.target_zero_direction = self.target_zero_direction + _wrap_pi(p_cmd - self.target_zero_direction)
         dt = self.params.dt
@@ -110,6 +122,31 @@ class CommandFilter:
         acc = -2.0 * g * self.zero_direction_rate - g * g * (self.zero_direction - self.target_zero_direction)  # Eq. 34
         self.zero_direction = self.zero_direction + dt * self.zero_direction_rate
         self.zero_direction_rate = self.zero_direction_rate + dt * acc
+        return self.amplitude.copy(), self.zero_direction.copy()
+
+    def _step_floats(self, a_cmd: np.ndarray, p_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The step above for one set of n fins, on Python floats: the same operations in the
+        same order (same results, bit for bit) without NumPy's per-call cost on 4-vectors."""
+        dt = self.params.dt
+        a_c = a_cmd.tolist()
+        # Short way: move the unwrapped target by the wrapped difference.
+        target = [tz + _wrap_pi_float(p - tz) for p, tz in zip(p_cmd.tolist(), self.target_zero_direction.tolist())]
+        g = self.params.gamma_a
+        amp, amp_rate = [], []
+        for x, v, u in zip(self.amplitude.tolist(), self.amplitude_rate.tolist(), a_c):
+            acc = -2.0 * g * v - g * g * (x - u)  # Eq. 33
+            amp.append(x + dt * v)
+            amp_rate.append(v + dt * acc)
+        g = self.params.gamma_phi
+        phi, phi_rate = [], []
+        for x, v, u in zip(self.zero_direction.tolist(), self.zero_direction_rate.tolist(), target):
+            acc = -2.0 * g * v - g * g * (x - u)  # Eq. 34
+            phi.append(x + dt * v)
+            phi_rate.append(v + dt * acc)
+        self.target_amplitude = np.array(a_c)
+        self.target_zero_direction = np.array(target)
+        self.amplitude, self.amplitude_rate = np.array(amp), np.array(amp_rate)
+        self.zero_direction, self.zero_direction_rate = np.array(phi), np.array(phi_rate)
         return self.amplitude.copy(), self.zero_direction.copy()
 
 

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError
-from .kinematics import wrap_angle
+from .kinematics import wrap_angle_float
 from .params import GuidanceParams
 
 HEADINGS: tuple[str, ...] = ("los", "paper", "tangent")
@@ -167,6 +167,7 @@ class Guidance:
         self._ahead_state = powers[n][0]  # row of A^N giving the position
         # weight of x_p[k] in the position after N steps: (A^(N-1-k) b)[0]
         self._ahead_input = np.array([(powers[n - 1 - k] @ b)[0] for k in range(n)])
+        self._ahead_times = self.dt * np.arange(n)  # s, the look-ahead steps' offsets from tau
 
     def setpoint_xy(self, tau) -> tuple[np.ndarray, np.ndarray]:
         """Eqs. 46-47 at time(s) ``tau`` since the ellipse's start: x_p, y_p (m)."""
@@ -177,17 +178,26 @@ class Guidance:
         y_p = y0 + p.l_y * np.sin(p.omega_y * tau)  # Eq. 47
         return x_p, y_p
 
+    def _setpoint_xy_float(self, tau: float) -> tuple[float, float]:
+        """:meth:`setpoint_xy` at one time tau (s), on floats (same values: math.cos/sin round
+        like np.cos/sin on a scalar)."""
+        p = self.params
+        x0, y0 = (0.0, 0.0) if self._origin is None else (float(self._origin[0]), float(self._origin[1]))
+        return x0 + p.l_x * (1.0 - math.cos(p.omega_x * tau)), y0 + p.l_y * math.sin(p.omega_y * tau)  # Eqs. 46-47
+
     def lookahead_xy(self, tau: float) -> tuple[float, float]:
         """x_d(t + zeta), y_d(t + zeta): the filter's x and y channels run ahead exactly."""
         n = self.lookahead_steps
-        pos, vel = self.filter.position, self.filter.velocity
-        x_ahead = self._ahead_state[0] * pos[0] + self._ahead_state[1] * vel[0]
-        y_ahead = self._ahead_state[0] * pos[1] + self._ahead_state[1] * vel[1]
+        a0, a1 = self._ahead_state.tolist()
+        x, y = self.filter.position[:2].tolist()
+        u, v = self.filter.velocity[:2].tolist()
+        x_ahead = a0 * x + a1 * u
+        y_ahead = a0 * y + a1 * v
         if n:
-            x_p, y_p = self.setpoint_xy(tau + self.dt * np.arange(n))
-            x_ahead += float(self._ahead_input @ x_p)
-            y_ahead += float(self._ahead_input @ y_p)
-        return float(x_ahead), float(y_ahead)
+            x_p, y_p = self.setpoint_xy(tau + self._ahead_times)
+            x_ahead += float(self._ahead_input.dot(x_p))
+            y_ahead += float(self._ahead_input.dot(y_p))
+        return x_ahead, y_ahead
 
     # -- public API -----------------------------------------------------------------------
     def reset(self, eta0, t0: float | None = None) -> None:
@@ -240,7 +250,7 @@ class Guidance:
         if math.hypot(dx, dy) <= self.min_aim_distance:
             return self._psi_p
         raw = math.atan2(dy, dx)  # Eq. 49 (reading chosen by self.heading)
-        return self._psi_p + float(wrap_angle(raw - self._psi_p))
+        return self._psi_p + wrap_angle_float(raw - self._psi_p)
 
     def step(self, t: float, eta) -> Reference:
         """The reference at simulated time ``t`` (s) given the measured pose ``eta`` (6,) NED.
@@ -257,7 +267,7 @@ class Guidance:
             raise ConfigError(f"eta must have 6 elements [x, y, z, phi, theta, psi], got shape {eta.shape}")
         self._advance_to(t)
         tau = t - self._t0
-        x_p, y_p = (float(v) for v in self.setpoint_xy(tau))
+        x_p, y_p = self._setpoint_xy_float(tau)
         self._psi_p = self._heading(tau, eta, x_p, y_p)
         eta_p = np.array([x_p, y_p, self.params.z_p, 0.0, 0.0, self._psi_p])  # Eqs. 46-49
         self._eta_p = eta_p

@@ -6,6 +6,8 @@ are Fossen's zyx values here, and J^-1 = blockdiag(R^T, T^-1), since T is not or
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -48,13 +50,35 @@ def jacobian(eta: np.ndarray) -> np.ndarray:
 
 def jacobian_inverse(eta: np.ndarray) -> np.ndarray:
     """J(eta)^-1 = blockdiag(R^T, T^-1) (Eq. 3, corrected)."""
-    _, _, _, phi, theta, psi = np.asarray(eta, dtype=float)
-    j = np.zeros((6, 6))
-    j[:3, :3] = rotation(phi, theta, psi).T
-    j[3:, 3:] = t_inverse(phi, theta)
-    return j
+    _, _, _, phi, theta, psi = np.asarray(eta, dtype=float).tolist()
+    return jacobian_inverse_cs(math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
+                               math.cos(psi), math.sin(psi))
+
+
+def jacobian_inverse_cs(cf: float, sf: float, ct: float, st: float, cp: float, sp: float) -> np.ndarray:
+    """J(eta)^-1 = blockdiag(R^T, T^-1) (Eq. 3, corrected) from the cosines and sines of phi,
+    theta, psi (the control laws compute them once per tick). Same entries, bit for bit, as
+    ``rotation(...).T`` and ``t_inverse(...)`` (math.cos/sin round like np.cos/sin on a scalar):
+    R^T's rows are R's columns (Eq. 2, corrected)."""
+    # One np.array of 36 floats: much cheaper than zeros + two block assignments.
+    return np.array(
+        [
+            cp * ct, sp * ct, -st, 0.0, 0.0, 0.0,
+            -sp * cf + cp * st * sf, cp * cf + sf * st * sp, ct * sf, 0.0, 0.0, 0.0,
+            sp * sf + cp * cf * st, -cp * sf + st * sp * cf, ct * cf, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 1.0, 0.0, -st,
+            0.0, 0.0, 0.0, 0.0, cf, ct * sf,
+            0.0, 0.0, 0.0, 0.0, -sf, ct * cf,
+        ]
+    ).reshape(6, 6)
 
 
 def wrap_angle(a):
     """Angle(s) wrapped to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def wrap_angle_float(a: float) -> float:
+    """:func:`wrap_angle` of one Python float, the same value bit for bit (Python's float % has
+    NumPy's floor-mod rule, both built on fmod), without NumPy's per-call cost on a scalar."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -72,12 +72,14 @@ class NominalModel:
         self.M_rb = np.diag([m, m, m, *inertia])  # Fossen Eq. 3.44 at the CG
         self.M_a = np.diag(added)  # Fossen Eq. 6.50, diagonal
         self.M = self.M_rb + self.M_a  # Eq. 1's M
+        self.M.setflags(write=False)  # constant: M_inv and m_diagonal() are derived from it
         self.M_inv = np.linalg.inv(self.M)
         self.quadratic_damping = dq
         self.linear_damping = dl
         self.weight = m * float(gravity)  # W, N
         self.buoyancy = self.weight + float(hull.net_buoyancy)  # B, N
         self.r_b = np.array([0.0, 0.0, -float(hull.bg)])  # m, CB above CG (z down)
+        self._m_diag: tuple = (None, None)  # (M, its diagonal as floats or None), for n_list
 
     def coriolis(self, nu) -> np.ndarray:
         """C(nu) = C_RB(nu) + C_A(nu), (6, 6), Fossen 2011 Eq. 6.43 (skew-symmetric)."""
@@ -116,6 +118,54 @@ class NominalModel:
         """n(eta, nu) = C(nu) nu + D(nu) nu + g(eta), (6,) (Eq. 1)."""
         nu = np.asarray(nu, dtype=float)
         return self.coriolis(nu) @ nu + self.damping(nu) @ nu + self.restoring(eta)
+
+    def m_diagonal(self) -> list[float] | None:
+        """M's diagonal as 6 floats when M is diagonal (else None): M x = m * x element-wise,
+        exactly, since the off-diagonal zeros add nothing to the matrix product."""
+        if self._m_diag[0] is not self.M:  # first call, or M replaced
+            d = np.diagonal(self.M)
+            self._m_diag = (self.M, d.tolist() if np.array_equal(self.M, np.diag(d)) else None)
+        return self._m_diag[1]
+
+    def n_list(self, nu: np.ndarray, cf: float, sf: float, ct: float, st: float) -> list[float]:
+        """n(eta, nu) of Eq. 1 as 6 floats, for a control law's per-tick use: ``nu`` a (6,) float
+        array, cf..st = cos/sin of phi and theta. The same numbers as :meth:`n` (the reference
+        form above) at a fraction of the cost: C nu keeps the matrix product of :meth:`n`; the
+        products with the diagonal D(nu) (and M11, M22 when M is diagonal) are written as
+        element-wise products, which is exact, since the off-diagonal zeros add nothing (at most
+        the sign of a zero result could differ, for a velocity component that is exactly 0)."""
+        m_diag = self.m_diagonal()
+        nu_l = nu.tolist()
+        if m_diag is not None:  # diagonal M (always, from HullParams): M11 nu1 = m * nu exactly
+            a1, a2, a3, b1, b2, b3 = [mi * v for mi, v in zip(m_diag, nu_l)]
+        else:
+            a1, a2, a3 = self.M[:3, :3].dot(nu[:3]).tolist()
+            b1, b2, b3 = self.M[3:, 3:].dot(nu[3:]).tolist()
+        # C(nu) = [[0, -S(M11 nu1)], [-S(M11 nu1), -S(M22 nu2)]] (Fossen 2011, Eq. 6.43), entries
+        # written as -skew() gives them (-0.0 on the diagonals of the blocks), row-major.
+        c = np.array(
+            [
+                0.0, 0.0, 0.0, -0.0, a3, -a2,
+                0.0, 0.0, 0.0, -a3, -0.0, a1,
+                0.0, 0.0, 0.0, a2, -a1, -0.0,
+                -0.0, a3, -a2, -0.0, b3, -b2,
+                -a3, -0.0, a1, -b3, -0.0, b1,
+                a2, -a1, -0.0, b2, -b1, -0.0,
+            ]
+        ).reshape(6, 6)
+        w, b = self.weight, self.buoyancy
+        zb = float(self.r_b[2])
+        g = [  # restoring(eta), Fossen 2011 Eq. 4.6, same expressions
+            (w - b) * st,
+            -(w - b) * ct * sf,
+            -(w - b) * ct * cf,
+            (-zb * b) * ct * sf,
+            (-zb * b) * st,
+            0.0,
+        ]
+        # n = C nu + D nu + g, with D nu = (D_l + d_q |nu|) nu
+        return [(c_i + (dl + dq * abs(v)) * v) + g_i for c_i, dl, dq, v, g_i in
+                zip(c.dot(nu).tolist(), self.linear_damping.tolist(), self.quadratic_damping.tolist(), nu_l, g)]
 
     def acceleration(self, eta, nu, tau) -> np.ndarray:
         """nu' = M^-1 (tau - n(eta, nu)), (6,) (Eq. 1): for test simulations of the loop."""

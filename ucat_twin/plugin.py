@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .allocation import AllocationResult, allocate
+from .allocation import AllocationPlan, AllocationResult, allocate, allocate_one, plan_allocation
 from .control import make_controller
 from .control.base import ControlLaw
 from .errors import ConfigError
@@ -42,7 +42,7 @@ from .fault_detector import FaultDetector
 from .filters import CommandFilter
 from .guidance import Guidance, Reference
 from .interfaces import FinCommand, Measurement
-from .kinematics import wrap_angle
+from .kinematics import wrap_angle_float
 from .params import FIN_NAMES, AllocationParams, FilterParams, FinParams, WaterParams, fin_index
 
 FAULT_MODES: tuple[str, ...] = ("known", "detector")
@@ -158,6 +158,8 @@ class ControllerPlugin:
         self._prev_zero_direction = np.zeros(4)
         self._last_cmd = FinCommand(np.zeros(4), np.zeros(4))
         self._ready = False
+        self._plan_key: tuple | None = None
+        self._plan: AllocationPlan | None = None
 
     # -- life cycle ------------------------------------------------------------------------
     def reset(self, meas: Measurement) -> None:
@@ -185,20 +187,28 @@ class ControllerPlugin:
         if not self._ready:
             raise ConfigError("ControllerPlugin.step called before reset(meas)")
         t = float(t)
-        residual = wrap_angle(np.asarray(meas.fin_angle, dtype=float).reshape(4) - self.fin_target(t))
+        # residual = wrap(measured angle - fin_target(t)), on floats (same values, cheaper)
+        s_wt = math.sin(self.fin.omega * t)
+        c = self._last_cmd
+        residual = np.array([
+            wrap_angle_float(f - (a * s_wt + z))
+            for f, a, z in zip(np.asarray(meas.fin_angle, dtype=float).reshape(4).tolist(),
+                               c.amplitude.tolist(), c.zero_direction.tolist())
+        ])
         self._apply_due(t, residual)
 
         ref = self.guidance.step(t, meas.eta)
         tau = np.asarray(self.controller.compute(t, meas, ref), dtype=float).reshape(6)
-        faulty = list(self.allocation_faulty) or None
-        alloc = allocate(tau, faulty, method=self.allocation_method,
-                         previous_zero_direction=self._prev_zero_direction,
-                         params=self.alloc_params, fin=self.fin, water=self.water)
-        self._prev_zero_direction = np.asarray(alloc.zero_direction, dtype=float).reshape(4)
-        a_cmd = np.asarray(alloc.amplitude, dtype=float).reshape(4)
+        if not all(map(math.isfinite, tau.tolist())):
+            allocate(tau)  # raises the allocation's ConfigError naming the bad value
+        # The allocation settings are validated once per fault configuration (the plan); the
+        # demand is a finite (6,) array and the previous directions the last allocation's.
+        alloc = allocate_one(self._allocation_plan(), tau, self._prev_zero_direction)
+        self._prev_zero_direction = alloc.zero_direction
+        a_cmd = alloc.amplitude
         phi_cmd = self._prev_zero_direction
-        a_f, phi_f = self.filters.step(a_cmd, phi_cmd)
-        cmd = FinCommand(np.array(a_f, dtype=float), np.array(phi_f, dtype=float))
+        a_f, phi_f = self.filters.step_unchecked(a_cmd, phi_cmd)  # fresh arrays, finite
+        cmd = FinCommand(a_f, phi_f)
         self._last_cmd = cmd
         self.info = PluginInfo(
             t=t, ref=ref, tau=tau, allocation=alloc, amplitude_cmd=a_cmd.copy(), zero_direction_cmd=phi_cmd.copy(),
@@ -219,8 +229,20 @@ class ControllerPlugin:
         self.allocation_faulty = tuple(n for n in FIN_NAMES if n in self.allocation_faulty or n == fin)
         self.detected[fin] = float(t)
 
+    def _allocation_plan(self) -> AllocationPlan:
+        """The allocation plan of the current faults and settings (rebuilt when they change)."""
+        k = self._plan_key
+        if (k is None or k[0] != self.allocation_faulty or k[1] != self.allocation_method
+                or k[2] is not self.alloc_params or k[3] is not self.fin or k[4] is not self.water):
+            self._plan = plan_allocation(list(self.allocation_faulty) or None, method=self.allocation_method,
+                                         params=self.alloc_params, fin=self.fin, water=self.water)
+            self._plan_key = (self.allocation_faulty, self.allocation_method, self.alloc_params, self.fin, self.water)
+        return self._plan
+
     def _apply_due(self, t: float, residual: np.ndarray) -> None:
         eps = 1e-9
+        if not self._pending and self.fault_mode != "detector":
+            return
         for fin, t_switch in sorted(self._pending.items(), key=lambda kv: (kv[1], fin_index(kv[0]))):
             if t_switch <= t + eps:
                 del self._pending[fin]

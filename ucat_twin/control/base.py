@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..interfaces import Measurement
-from ..kinematics import wrap_angle
+from ..kinematics import wrap_angle, wrap_angle_float
 from ..params import DOF_NAMES, NU_NAMES
 
 DEFAULT_DOFS: tuple[str, ...] = ("x", "z", "psi")
@@ -77,8 +77,11 @@ def pose_error(eta_d, eta) -> np.ndarray:
     """Eq. 40, eta_tilde = eta_d - eta (6,), earth frame; the three angle errors wrapped to
     [-pi, pi), so an unwrapped reference and a wrapped measurement never differ by 2 pi."""
     e = np.asarray(eta_d, dtype=float) - np.asarray(eta, dtype=float)
-    e[3:] = wrap_angle(e[3:])
-    return e
+    if e.shape != (6,):
+        e[3:] = wrap_angle(e[3:])
+        return e
+    x, y, z, phi, theta, psi = e.tolist()  # one pose: wrap the angles as floats (same values)
+    return np.array([x, y, z, wrap_angle_float(phi), wrap_angle_float(theta), wrap_angle_float(psi)])
 
 
 class ControlLaw(ABC):

@@ -17,9 +17,11 @@ are 0.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from ..kinematics import jacobian_inverse
+from ..kinematics import jacobian_inverse_cs
 from ..params import PIDGains
 from . import register
 from .base import DEFAULT_DOFS, ControlLaw, gain_vector, pose_error
@@ -45,13 +47,26 @@ class PID(ControlLaw):
         self.last_error = np.zeros(6)
 
     def compute(self, t: float, meas, ref) -> np.ndarray:
-        j_inv = jacobian_inverse(meas.eta)
-        e = j_inv @ pose_error(ref.eta_d, meas.eta)  # Eq. 40 in the body frame
-        v_tilde = j_inv @ np.asarray(ref.eta_d_dot, dtype=float) - np.asarray(meas.nu, dtype=float)  # Eq. 41
-        self.integral = self.integral + np.where(self.mask, e, 0.0) * self.dt
-        tau = self.kp * e + self.kd * v_tilde + self.ki * self.integral  # Eq. 42
-        self.last_error = e
-        return self._masked(tau)
+        # J^-1 products stay NumPy products; the element-wise arithmetic on 6-vectors is done on
+        # Python floats (cheaper than NumPy calls on tiny arrays, same rounding).
+        eta = np.asarray(meas.eta, dtype=float)
+        _, _, _, phi, theta, psi = eta.tolist()
+        j_inv = jacobian_inverse_cs(math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
+                                    math.cos(psi), math.sin(psi))
+        e_arr = j_inv.dot(pose_error(ref.eta_d, eta))  # Eq. 40 in the body frame
+        e = e_arr.tolist()
+        v_tilde = [a - b for a, b in zip(j_inv.dot(np.asarray(ref.eta_d_dot, dtype=float)).tolist(),
+                                         np.asarray(meas.nu, dtype=float).tolist())]  # Eq. 41
+        mask = self.mask.tolist()
+        dt = self.dt
+        integral = [i + (ei if m else 0.0) * dt for i, ei, m in zip(self.integral.tolist(), e, mask)]
+        self.integral = np.array(integral)
+        self.last_error = e_arr
+        return np.array([
+            ((kp * ei + kd * vi) + ki * ii) if m else 0.0  # Eq. 42, masked
+            for kp, kd, ki, ei, vi, ii, m in zip(self.kp.tolist(), self.kd.tolist(), self.ki.tolist(),
+                                                  e, v_tilde, integral, mask)
+        ])
 
 
 __all__ = ["PID"]
