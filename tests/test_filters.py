@@ -160,3 +160,28 @@ def test_bad_input_raises_config_error(make, words):
         make()
     for w in words:
         assert w in str(e.value)
+
+
+def test_reversals_by_exactly_pi_swing_through_zero_and_never_wind_up():
+    # A fin whose horizontal force is 0 and whose vertical force changes sign is asked
+    # +pi/2, -pi/2, +pi/2, ... (Heaviside allocation). Each reversal is a tie between the two
+    # ways round; the filter must swing through 0 and back, never accumulate turns.
+    import math
+
+    from ucat_twin.filters import CommandFilter
+
+    f = CommandFilter(n=1)
+    seen = []
+    for k in range(40):
+        cmd = math.pi / 2 if (k // 10) % 2 == 0 else -math.pi / 2
+        for _ in range(50):
+            f.step([0.5], [cmd])
+            seen.append(float(f.zero_direction[0]))
+        assert abs(float(f.target_zero_direction[0]) - cmd) < 1e-12
+    seen = np.array(seen)
+    assert seen.max() <= math.pi / 2 + 1e-9 and seen.min() >= -math.pi / 2 - 1e-9
+    # and a genuine short way across +-pi is still taken across pi (not through 0)
+    g = CommandFilter(n=1)
+    g.reset(zero_direction=[3.0])
+    g.step([0.5], [-3.0])
+    assert float(g.target_zero_direction[0]) == pytest.approx(2 * math.pi - 3.0)

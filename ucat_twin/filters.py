@@ -15,9 +15,19 @@ and x - lo stay >= 0). So filtered amplitudes never leave [0, A_max]. gamma dt >
 
 Wrap-around: the zero-direction command may be wrapped to (-pi, pi] (as the allocation returns
 it). The filter keeps an unwrapped target, moved from the previous target by the wrapped
-difference (the short way, |step| <= pi; exactly pi goes +pi), and filters that: its output is
-continuous (unwrapped), so a hinge never spins a whole turn because an angle wrapped.
+difference (the short way, |step| <= pi), and filters that: its output is continuous (unwrapped),
+so a hinge never spins a whole turn because an angle wrapped.
+
+A reversal by (almost) exactly pi has no short way: it happens whenever a fin's horizontal force
+is 0 and its vertical force changes sign (+pi/2 -> -pi/2, common with the Heaviside allocation,
+whose fins are never asked beyond +-pi/2). A fixed rule ("exactly pi goes +pi") would then turn
+the fin a further half turn each time and wind it up by whole turns over a run (measured: 7 turns
+in a nominal SMC lap). Ties (|step| >= pi - TIE_TOLERANCE) therefore go the way that ends nearer
+the fin's zero-direction 0 of its current turn (2 pi round(target / 2 pi)), i.e. through the
+fin's forward direction rather than through its backward one: the fin swings back and forth
+instead of winding.
 """
+
 
 from __future__ import annotations
 
@@ -27,6 +37,9 @@ import numpy as np
 
 from .errors import ConfigError
 from .params import FilterParams
+
+TIE_TOLERANCE = 1e-6
+"""rad: a wrapped step within this of +-pi is a tie between the two ways round (see above)."""
 
 
 def _wrap_pi(a: np.ndarray) -> np.ndarray:
@@ -38,6 +51,29 @@ def _wrap_pi(a: np.ndarray) -> np.ndarray:
 def _wrap_pi_float(a: float) -> float:
     """:func:`_wrap_pi` of one float, the same value (Python's % is NumPy's floor mod)."""
     return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+def _short_way_float(target: float, cmd: float) -> float:
+    """The unwrapped new target: ``target`` moved the short way to the command angle ``cmd``;
+    ties (a reversal by pi) go towards the zero-direction of the current turn."""
+    d = _wrap_pi_float(cmd - target)
+    if abs(d) >= math.pi - TIE_TOLERANCE:
+        home = 2.0 * math.pi * round(target / (2.0 * math.pi))
+        other = d - math.copysign(2.0 * math.pi, d)
+        if abs(target + other - home) < abs(target + d - home):
+            d = other
+    return target + d
+
+
+def _short_way(target: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+    """:func:`_short_way_float` on arrays (the batch path)."""
+    d = _wrap_pi(cmd - target)
+    tie = np.abs(d) >= np.pi - TIE_TOLERANCE
+    if np.any(tie):
+        home = 2.0 * np.pi * np.round(target / (2.0 * np.pi))
+        other = d - np.copysign(2.0 * np.pi, d)
+        d = np.where(tie & (np.abs(target + other - home) < np.abs(target + d - home)), other, d)
+    return target + d
 
 
 def _check_filter_params(params: FilterParams) -> None:
@@ -111,8 +147,8 @@ class CommandFilter:
         if len(self.shape) == 1:
             return self._step_floats(a_cmd, p_cmd)
         self.target_amplitude = np.array(a_cmd, dtype=float)
-        # Short way: move the unwrapped target by the wrapped difference.
-        self.target_zero_direction = self.target_zero_direction + _wrap_pi(p_cmd - self.target_zero_direction)
+        # Short way: move the unwrapped target by the wrapped difference (ties: see module doc).
+        self.target_zero_direction = _short_way(self.target_zero_direction, p_cmd)
         dt = self.params.dt
         g = self.params.gamma_a
         acc = -2.0 * g * self.amplitude_rate - g * g * (self.amplitude - a_cmd)  # Eq. 33
@@ -129,8 +165,8 @@ class CommandFilter:
         same order (same results, bit for bit) without NumPy's per-call cost on 4-vectors."""
         dt = self.params.dt
         a_c = a_cmd.tolist()
-        # Short way: move the unwrapped target by the wrapped difference.
-        target = [tz + _wrap_pi_float(p - tz) for p, tz in zip(p_cmd.tolist(), self.target_zero_direction.tolist())]
+        # Short way: move the unwrapped target by the wrapped difference (ties: see module doc).
+        target = [_short_way_float(tz, p) for p, tz in zip(p_cmd.tolist(), self.target_zero_direction.tolist())]
         g = self.params.gamma_a
         amp, amp_rate = [], []
         for x, v, u in zip(self.amplitude.tolist(), self.amplitude_rate.tolist(), a_c):
