@@ -151,13 +151,13 @@ def test_round_trips_random():
 
 
 def test_fast_path_matches_reference_functions():
-    """freejoint_state_to_ned (the twin's per-tick path) = pose_to_ned + freejoint_to_nu."""
+    """body_state_to_ned (the twin's per-tick path) = pose_to_ned, and nu = S (body velocities)."""
     rng = np.random.default_rng(3)
     for _ in range(100):
         eta = np.concatenate([rng.uniform(-2, 2, 3), rng.uniform(-3, 3, 1), rng.uniform(-1.4, 1.4, 1), rng.uniform(-3, 3, 1)])
         pos, quat = frames.pose_to_mj(eta)
-        qvel = rng.normal(size=6)
-        e, n, r = frames.freejoint_state_to_ned(np.concatenate([pos, quat]), qvel)
+        v_body, w_body = rng.normal(size=3), rng.normal(size=3)
+        e, n, r = frames.body_state_to_ned(pos, quat, v_body, w_body)
         np.testing.assert_allclose(e, frames.pose_to_ned(pos, quat), atol=1e-12)
-        np.testing.assert_allclose(n, frames.freejoint_to_nu(qvel, quat), atol=1e-12)
+        np.testing.assert_allclose(n, np.concatenate([frames.vec_to_ned(v_body), frames.vec_to_ned(w_body)]), atol=1e-15)
         np.testing.assert_allclose(np.reshape(r, (3, 3)), frames.quat_to_rotmat(quat), atol=1e-12)

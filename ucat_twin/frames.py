@@ -128,39 +128,22 @@ def world_ned_to_mj(v_ned: np.ndarray) -> np.ndarray:
     return vec_to_mj(v_ned)
 
 
-def freejoint_state_to_ned(qpos7_mj, qvel6_mj) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
-    """Free-joint qpos (position, quaternion wxyz) and qvel (world linear, body angular) in
-    MuJoCo's frames -> (eta, nu, R_mj): the same numbers as :func:`pose_to_ned` and
-    :func:`freejoint_to_nu`, computed with scalar arithmetic because the twin does it every
-    control tick; R_mj is the body -> world rotation in MuJoCo's frames, as 9 floats, row-major.
-
-    With R_ned = S R_mj S, R_ned[i, j] = s_i s_j R_mj[i, j] (s = 1, -1, -1), so the zyx Euler
-    angles read straight off R_mj: phi = atan2(R_mj[2,1], R_mj[2,2]), theta = asin(R_mj[2,0]),
-    psi = atan2(-R_mj[1,0], R_mj[0,0]).
-    """
-    x, y, z, qw, qx, qy, qz = np.asarray(qpos7_mj, dtype=float).tolist()
+def _rotmat9(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
+    """Body -> world rotation of a quaternion [w, x, y, z] (normalised here) as 9 floats,
+    row-major, with scalar arithmetic (the twin needs it every control tick)."""
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
-    r00 = 1 - 2 * (qy * qy + qz * qz)
-    r01 = 2 * (qx * qy - qw * qz)
-    r02 = 2 * (qx * qz + qw * qy)
-    r10 = 2 * (qx * qy + qw * qz)
-    r11 = 1 - 2 * (qx * qx + qz * qz)
-    r12 = 2 * (qy * qz - qw * qx)
-    r20 = 2 * (qx * qz - qw * qy)
-    r21 = 2 * (qy * qz + qw * qx)
-    r22 = 1 - 2 * (qx * qx + qy * qy)
-    phi = math.atan2(r21, r22)
-    theta = math.asin(max(-1.0, min(1.0, r20)))
-    psi = math.atan2(-r10, r00)
-    vx, vy, vz, wx, wy, wz = np.asarray(qvel6_mj, dtype=float).tolist()
-    # body-frame linear velocity (MuJoCo body) = R^T v_world, then S to Fossen
-    bu = r00 * vx + r10 * vy + r20 * vz
-    bv = r01 * vx + r11 * vy + r21 * vz
-    bw = r02 * vx + r12 * vy + r22 * vz
-    eta = np.array([x, -y, -z, phi, theta, psi])
-    nu = np.array([bu, -bv, -bw, wx, -wy, -wz])
-    return eta, nu, (r00, r01, r02, r10, r11, r12, r20, r21, r22)
+    return (
+        1 - 2 * (qy * qy + qz * qz),
+        2 * (qx * qy - qw * qz),
+        2 * (qx * qz + qw * qy),
+        2 * (qx * qy + qw * qz),
+        1 - 2 * (qx * qx + qz * qz),
+        2 * (qy * qz - qw * qx),
+        2 * (qx * qz - qw * qy),
+        2 * (qy * qz + qw * qx),
+        1 - 2 * (qx * qx + qy * qy),
+    )
 
 
 def body_state_to_ned(pos_mj, quat_mj, v_body_mj, w_body_mj) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
@@ -170,17 +153,7 @@ def body_state_to_ned(pos_mj, quat_mj, v_body_mj, w_body_mj) -> tuple[np.ndarray
     Arguments: NumPy arrays or sequences of floats (3, 4, 3, 3 values)."""
     x, y, z = (float(v) for v in pos_mj) if isinstance(pos_mj, np.ndarray) else pos_mj
     qw, qx, qy, qz = quat_mj.tolist() if isinstance(quat_mj, np.ndarray) else quat_mj
-    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
-    r00 = 1 - 2 * (qy * qy + qz * qz)
-    r01 = 2 * (qx * qy - qw * qz)
-    r02 = 2 * (qx * qz + qw * qy)
-    r10 = 2 * (qx * qy + qw * qz)
-    r11 = 1 - 2 * (qx * qx + qz * qz)
-    r12 = 2 * (qy * qz - qw * qx)
-    r20 = 2 * (qx * qz - qw * qy)
-    r21 = 2 * (qy * qz + qw * qx)
-    r22 = 1 - 2 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat9(qw, qx, qy, qz)
     bu, bv, bw = v_body_mj.tolist() if isinstance(v_body_mj, np.ndarray) else v_body_mj
     wx, wy, wz = w_body_mj.tolist() if isinstance(w_body_mj, np.ndarray) else w_body_mj
     eta = np.array([x, -y, -z, math.atan2(r21, r22), math.asin(max(-1.0, min(1.0, r20))), math.atan2(-r10, r00)])
