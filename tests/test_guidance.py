@@ -15,9 +15,9 @@ from ucat_twin.params import GuidanceParams
 DT = 0.01
 
 
-def run_lap(heading: str, eta0=np.zeros(6), n: int = 10472, offset=None):
+def run_lap(heading: str, eta0=np.zeros(6), n: int = 10472, offset=None, params=None):
     """Guidance over n ticks with a robot that sits exactly on eta_d (plus ``offset`` (6,))."""
-    g = Guidance(heading=heading)
+    g = Guidance(heading=heading) if params is None else Guidance(params, heading=heading)
     g.reset(eta0)
     eta = np.array(eta0, dtype=float)
     refs = []
@@ -155,7 +155,13 @@ def test_los_corrects_a_cross_track_error():
     _, refs_t = run_lap("tangent", n=n, offset=offset)
     psi_los, psi_tan = refs[-1].eta_p[5], refs_t[-1].eta_p[5]
     assert abs(wrap_angle(psi_tan)) < 0.05
-    assert wrap_angle(psi_los) > 1.0  # ~ atan2(0.1, 0.009): it aims back at the path
+    # with the look-ahead distance Delta = 0.56 m: atan2(0.1, Delta + ~0.01) = 0.175 rad
+    delta = GuidanceParams().lookahead_distance
+    assert delta == 0.56
+    assert wrap_angle(psi_los) == pytest.approx(math.atan2(0.1, delta + 0.009), abs=0.02)
+    # without it (the aim point is the look-ahead point alone): ~ atan2(0.1, 0.009)
+    _, refs_0 = run_lap("los", n=n, offset=offset, params=GuidanceParams(lookahead_distance=0.0))
+    assert wrap_angle(refs_0[-1].eta_p[5]) > 1.0
 
 
 def test_printed_eq_49_points_backwards():

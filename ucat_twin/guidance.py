@@ -21,9 +21,14 @@ Heading set-point psi_p (Eq. 49), three readings, chosen by ``heading``:
 ``"los"`` (default)
     Line of sight after Fossen, Breivik and Skjetne (2003), the paper's own citation: psi_p aims
     from the robot's *measured* position (x, y) at the look-ahead point (x_d(t+zeta), y_d(t+zeta))
-    of the filtered reference, psi_p = atan2(y_d(t+zeta) - y, x_d(t+zeta) - x). This is the only
-    reading in which the heading corrects a cross-track error, and the text says y is controlled
-    "indirectly" through this line of sight.
+    of the filtered reference moved a further look-ahead distance Delta
+    (GuidanceParams.lookahead_distance, 0.56 m) along the path's tangent t_hat(t+zeta):
+    psi_p = atan2(y_a - y, x_a - x), (x_a, y_a) = (x_d, y_d)(t+zeta) + Delta t_hat. This is the
+    only reading in which the heading corrects a cross-track error (the text says y is controlled
+    "indirectly" through this line of sight). Without Delta (zeta alone is 1.4 cm of path at the
+    ellipse's speed) the aim point sits on top of the robot: measured in the twin, the nominal SMC
+    robot then circles it, its heading set-point turning 11 times in one lap (psi RMS 0.24 rad);
+    with Delta = 0.56 m the heading follows the path (psi RMS 0.03 rad).
 ``"paper"``
     Eq. 49 exactly as printed: psi_p = atan2(y_d(t+zeta) - y_p(t), x_d(t+zeta) - x_p(t)). Beware:
     the filter lags the set-point by 2/gamma = 0.4 s > zeta = 0.2 s, so x_d(t+zeta) lies *behind*
@@ -242,6 +247,17 @@ class Guidance:
         x_a, y_a = self.lookahead_xy(tau)
         if self.heading == "los":
             x_from, y_from = float(eta[0]), float(eta[1])
+            delta = self.params.lookahead_distance
+            if delta > 0.0:
+                # LOS look-ahead distance: move the aim point Delta further along the path's
+                # tangent at t + zeta (derivative of Eqs. 46-47), so the robot never circles it.
+                p, ta = self.params, tau + self.params.zeta
+                tx = p.l_x * p.omega_x * math.sin(p.omega_x * ta)
+                ty = p.l_y * p.omega_y * math.cos(p.omega_y * ta)
+                norm = math.hypot(tx, ty)
+                if norm > 0.0:
+                    x_a += delta * tx / norm
+                    y_a += delta * ty / norm
         elif self.heading == "paper":
             x_from, y_from = x_p, y_p
         else:  # tangent

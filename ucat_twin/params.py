@@ -196,6 +196,12 @@ class GuidanceParams:
     """1/s, reference filter gain (Paper, Table 3, Eq. 45)."""
     z_p: float = 0.3
     """m, depth set-point (Paper, Eq. 48)."""
+    lookahead_distance: float = 0.56
+    """m, line-of-sight look-ahead distance Delta added along the path's tangent to the look-ahead
+    point of Eq. 49 (Twin, beyond the paper: zeta = 0.2 s is only 1.4 cm of path at the ellipse's
+    speed, and aiming at a point that close makes the robot circle it; Delta = one hull length,
+    within the usual 1-2 lengths of line-of-sight guidance, Fossen, Breivik, Skjetne 2003).
+    Used by heading = "los"; 0 gives the aim at the look-ahead point itself)."""
 
 
 @dataclass(frozen=True)

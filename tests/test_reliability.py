@@ -1,0 +1,118 @@
+"""Issue 6: output that is never half-written under SIGINT/SIGTERM, renders that repeat frame for
+frame, and scenario files that are data only."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ucat_twin.scenario import SCENARIO_DIR, load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "MUJOCO_GL": "egl"}
+
+
+def _egl_ok() -> bool:
+    code = ("import os; os.environ['MUJOCO_GL']='egl'\nimport mujoco\n"
+            "m=mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody></mujoco>')\n"
+            "r=mujoco.Renderer(m,16,16); r.update_scene(mujoco.MjData(m)); r.render(); print('ok')")
+    try:
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=ENV)
+    except subprocess.TimeoutExpired:
+        return False
+    return p.returncode == 0 and "ok" in p.stdout
+
+
+needs_egl = pytest.mark.skipif(not _egl_ok(), reason="offscreen EGL rendering unavailable")
+
+
+def _wait_for(predicate, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@needs_egl
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_render_keeps_the_earlier_good_file_and_leaves_no_temporary(tmp_path, sig):
+    target = tmp_path / "nominal_smc.mp4"
+    target.write_bytes(b"an earlier, complete video")
+    p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "render", "nominal_smc", "--duration", "60",
+                          "--width", "160", "--height", "90", "--out", str(target)],
+                         cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # wait until the child is writing its temporary MP4, then interrupt the parent halfway
+        started = _wait_for(lambda: any(tmp_path.glob(".nominal_smc.*.tmp.mp4")), 120)
+        assert started, "the render never started writing"
+        time.sleep(0.5)
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode != 0
+    assert "Traceback" not in err
+    assert target.read_bytes() == b"an earlier, complete video"
+    assert not list(tmp_path.glob(".*.tmp*")), list(tmp_path.iterdir())
+    # no orphaned render process is left to finish later and overwrite the file
+    time.sleep(1.0)
+    assert target.read_bytes() == b"an earlier, complete video"
+
+
+def test_interrupted_run_writes_nothing_half(tmp_path):
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--out", str(out)],
+                         cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # imports + a part of the lap
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err
+    leftovers = [q for q in out.rglob("*") if q.is_file()] if out.exists() else []
+    assert leftovers == [], leftovers
+
+
+@needs_egl
+def test_two_renders_of_one_scenario_give_identical_frames(tmp_path):
+    import imageio.v3 as iio
+
+    frames = []
+    for k in range(2):
+        video = tmp_path / f"r{k}.mp4"
+        p = subprocess.run([sys.executable, "-m", "ucat_twin", "render", "fr_smc", "--duration", "1",
+                            "--width", "160", "--height", "90", "--out", str(video)],
+                           cwd=REPO, env=ENV, capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+        frames.append(np.stack(list(iio.imiter(video))))
+    assert frames[0].shape == frames[1].shape and frames[0].shape[0] == 30
+    assert np.array_equal(frames[0], frames[1])
+
+
+def test_scenario_model_path_resolves_relative_to_the_scenario_file(tmp_path):
+    from ucat_twin.errors import ScenarioError
+
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "robot.xml").write_text((REPO / "models" / "ucat.xml").read_text())
+    sc_file = sub / "custom.toml"
+    sc_file.write_text('name = "custom"\nduration = 1.0\n[model]\npath = "robot.xml"\n')
+    sc = load_scenario(sc_file)
+    assert Path(sc.model.path) == (sub / "robot.xml").resolve() or Path(sc.model.path) == sub / "robot.xml"
+    (sub / "missing.toml").write_text('name = "missing"\n[model]\npath = "nope.xml"\n')
+    with pytest.raises(ScenarioError, match="model.path"):
+        load_scenario(sub / "missing.toml")
+    # run from another working directory: the path still resolves against the scenario file
+    p = subprocess.run([sys.executable, "-m", "ucat_twin", "run", str(sc_file), "--out", str(tmp_path / "o")],
+                       cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "o" / "custom" / "metrics.json").is_file()
