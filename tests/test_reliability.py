@@ -73,7 +73,9 @@ def test_interrupted_run_writes_nothing_half(tmp_path):
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--out", str(out)],
                          cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # imports + a part of the lap
+    # the CLI creates the output folder once the scenario is loaded, just before the lap starts
+    assert _wait_for(out.exists, 120), "the run never started"
+    time.sleep(1.0)  # a part of the lap
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
