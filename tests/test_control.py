@@ -18,7 +18,7 @@ from ucat_twin.guidance import Guidance, Reference
 from ucat_twin.interfaces import Measurement
 from ucat_twin.kinematics import jacobian, jacobian_inverse
 from ucat_twin.nominal_model import NominalModel
-from ucat_twin.params import HullParams, PIDGains
+from ucat_twin.params import GuidanceParams, HullParams, PIDGains
 
 # A known state: heading east (psi = pi/2) so that J^-1 visibly rotates the errors.
 ETA = np.array([1.0, 2.0, 0.25, 0.0, 0.0, math.pi / 2])
@@ -144,12 +144,22 @@ def test_smc_loop_converges_on_a_mismatched_fossen_model():
     plant = NominalModel(replace(hull, added_mass=tuple(1.2 * np.array(hull.added_mass)),
                                  quadratic_damping=tuple(1.5 * np.array(hull.quadratic_damping)),
                                  net_buoyancy=1.0))
-    errors, eta = simulate(make_controller("smc"), plant, Guidance(heading="los"), n=4000)
+    # These numbers are for LOS aimed at the look-ahead point itself (lookahead_distance 0): in this
+    # 4-DOF plant the heading loop is fast and the sway damping the reference's, so the sharpest
+    # aim corrects the cross-track error best.
+    sharp = Guidance(replace(GuidanceParams(), lookahead_distance=0.0), heading="los")
+    errors, eta = simulate(make_controller("smc"), plant, sharp, n=4000)
     tail = errors[1000:]
     rms_position = math.sqrt(np.mean(np.sum(tail[:, :3] ** 2, axis=1)))
     assert rms_position < 0.06
     assert np.max(np.abs(tail[:, 2])) < 0.02  # depth held despite the doubled buoyancy
     assert np.max(np.abs(tail[:, 5])) < 0.3
+    # The default look-ahead distance (0.56 m, one hull length) corrects more slowly: measured
+    # 0.107 m here; bound 0.15 m (40% margin). In the twin it is the default because the sharp aim
+    # makes the robot circle its aim point (guidance.py).
+    errors, _ = simulate(make_controller("smc"), plant, Guidance(heading="los"), n=4000)
+    tail = errors[1000:]
+    assert math.sqrt(np.mean(np.sum(tail[:, :3] ** 2, axis=1))) < 0.15
 
 
 def test_pid_yaw_needs_damping_finding():
