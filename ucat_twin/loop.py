@@ -16,6 +16,7 @@ frames.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -63,14 +64,7 @@ def build_twin(scenario, *, scene: bool = True):
     hull = replace(HullParams(), net_buoyancy=s.water.net_buoyancy)
     fin = replace(FinParams(), a_max=s.controller.a_max)
     sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
-    sensors = SensorParams(
-        position_rate=s.sensors.position_rate,
-        position_noise=s.sensors.position_noise,
-        depth_noise=s.sensors.depth_noise,
-        attitude_noise=s.sensors.attitude_noise,
-        rate_noise=s.sensors.rate_noise,
-        fin_angle_noise=s.sensors.fin_angle_noise,
-    )
+    sensors = SensorParams(**dataclasses.asdict(s.sensors))  # the same fields, by construction
     eta0 = None if s.initial.eta is None else np.asarray(s.initial.eta, dtype=float)
     return Twin(
         hull=hull,

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ScenarioError
+from .sensors import SensorParams
 from .params import (
     DOF_NAMES,
     FIN_NAMES,
@@ -55,6 +56,7 @@ SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 _SIM = SimParams()
 _FIN = FinParams()
 _HULL = HullParams()
+_SENSORS = SensorParams()
 _WATER = WaterParams()
 _GUID = GuidanceParams()
 _FILT = FilterParams()
@@ -183,18 +185,18 @@ class WaterSection:
 class SensorSection:
     """[sensors]: sampling and Gaussian noise (standard deviations) of the measurements."""
 
-    position_rate: float | None = None
+    position_rate: float | None = _SENSORS.position_rate
     """Hz, rate of the camera's position fixes, in (0, control rate]; None (key absent) = a fix
     at every control tick. Between fixes the last fix is held (Measurement.position_fresh)."""
-    position_noise: float = 0.0
+    position_noise: float = _SENSORS.position_noise
     """m, noise on x and y of each position fix."""
-    depth_noise: float = 0.0
+    depth_noise: float = _SENSORS.depth_noise
     """m, noise on the depth z (pressure sensor, every tick)."""
-    attitude_noise: float = 0.0
+    attitude_noise: float = _SENSORS.attitude_noise
     """rad, noise on phi, theta, psi."""
-    rate_noise: float = 0.0
+    rate_noise: float = _SENSORS.rate_noise
     """rad/s, noise on the body rates p, q, r."""
-    fin_angle_noise: float = 0.0
+    fin_angle_noise: float = _SENSORS.fin_angle_noise
     """rad, noise on the measured fin hinge angles."""
 
 

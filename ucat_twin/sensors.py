@@ -32,7 +32,7 @@ class SensorParams:
     position_rate: float | None = None
     """Hz, camera position fixes; None = a fix every control tick (ideal). Paper's camera: 10 Hz."""
     position_noise: float = 0.0
-    """m, std of Gaussian noise on the x, y (and z) of a position fix."""
+    """m, std of Gaussian noise on the x, y of a position fix (depth comes from its own sensor)."""
     depth_noise: float = 0.0
     """m, std of Gaussian noise on z (depth sensor, every tick)."""
     attitude_noise: float = 0.0
