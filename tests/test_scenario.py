@@ -487,3 +487,19 @@ def test_loader_is_data_only():
 def test_strings_that_look_like_code_stay_strings(tmp_path):
     s = _load_text(tmp_path, 'name = "t"\ndescription = "__import__(\'os\').system(\'false\')"\n')
     assert s.description == "__import__('os').system('false')"
+
+
+def test_lookahead_distance_reaches_the_guidance(tmp_path):
+    from ucat_twin.loop import build_plugin
+    from ucat_twin.params import GuidanceParams
+
+    f = tmp_path / "la.toml"
+    f.write_text('name = "la"\nduration = 1.0\n[controller]\nlookahead_distance = 0.0\n')
+    sc = load_scenario(f)
+    assert sc.controller.lookahead_distance == 0.0
+    assert build_plugin(sc).guidance.params.lookahead_distance == 0.0
+    default = load_scenario(SCENARIO_DIR / "nominal_smc.toml")
+    assert default.controller.lookahead_distance == GuidanceParams().lookahead_distance
+    f.write_text('name = "la"\n[controller]\nlookahead_distance = 7.0\n')
+    with pytest.raises(ScenarioError, match=r"controller\.lookahead_distance.*7"):
+        load_scenario(f)

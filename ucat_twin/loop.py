@@ -25,7 +25,7 @@ import numpy as np
 from .errors import PhysicsError
 from .interfaces import FinCommand
 from .metrics import compute_metrics
-from .params import FIN_NAMES, FinParams, HullParams, SimParams, fin_index
+from .params import FIN_NAMES, FinParams, GuidanceParams, HullParams, SimParams, fin_index
 from .runlog import RunLog
 
 FAULT_CODE = {None: 0, "dead": 1, "stuck": 2, "partial": 3}
@@ -93,7 +93,8 @@ def build_plugin(scenario):
     return ControllerPlugin(
         c.type,
         controller_options=options,
-        guidance=Guidance(dt=s.sim.control_period, heading=c.heading),
+        guidance=Guidance(replace(GuidanceParams(), lookahead_distance=c.lookahead_distance),
+                          dt=s.sim.control_period, heading=c.heading),
         allocation_method=c.allocation,
         fin=fin,
         control_period=s.sim.control_period,

@@ -133,6 +133,9 @@ class ControllerSection:
     """los (aim from the robot's position at the look-ahead point) | paper (Eq. 49 as printed)."""
     a_max: float = _FIN.a_max
     """rad, largest fin oscillation amplitude, in (0, pi]."""
+    lookahead_distance: float = _GUID.lookahead_distance
+    """m, line-of-sight look-ahead distance along the path (heading = los), in [0, 5]; 0 aims at
+    the look-ahead point of Eq. 49 itself."""
     dofs: tuple[str, ...] = ("x", "z", "psi")
     """controlled degrees of freedom, names from x, y, z, phi, theta, psi (kept in that order)."""
 
@@ -287,6 +290,7 @@ class Scenario:
             "allocation": c.allocation,
             "heading": c.heading,
             "a_max": c.a_max,
+            "lookahead_distance": c.lookahead_distance,
             "dofs": list(c.dofs),
         }
         if c.tau is not None:
@@ -321,7 +325,7 @@ class Scenario:
 _TOP_KEYS = ("name", "description", "base", "duration", "seed")
 _TABLES: dict[str, tuple[str, ...]] = {
     "sim": ("timestep", "control_period"),
-    "controller": ("type", "tau", "allocation", "heading", "a_max", "dofs"),
+    "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs"),
     "fault_handling": ("mode", "detection_delay"),
     "water": ("current", "net_buoyancy"),
     "sensors": (
@@ -701,6 +705,7 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
     if ck.has("controller.heading"):
         heading = ck.choice("controller.heading", ck.get("controller.heading"), HEADINGS, "heading mode")
     a_max = ck.num_field("controller.a_max", _FIN.a_max, 0.0, math.pi, lo_open=True)
+    lookahead = ck.num_field("controller.lookahead_distance", _GUID.lookahead_distance, 0.0, 5.0)
     dofs: tuple[str, ...] = ControllerSection.dofs
     if ck.has("controller.dofs"):
         raw = ck.get("controller.dofs")
@@ -716,7 +721,7 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
             seen.append(d)
         dofs = tuple(d for d in DOF_NAMES if d in seen)
     controller = ControllerSection(type=ctype, tau=tau, allocation=allocation, heading=heading,
-                                   a_max=a_max, dofs=dofs)
+                                   a_max=a_max, lookahead_distance=lookahead, dofs=dofs)
 
     # [[faults]] --------------------------------------------------------------------------------
     faults = []
