@@ -46,6 +46,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import ConfigError
+from .kinematics import wrap_pi as _wrap_pi, wrap_pi_float as _wrap_pi_float
 from .params import FIN_NAMES, AllocationParams, FinParams, WaterParams, thrust_constant
 
 WRENCH_NAMES: tuple[str, ...] = ("surge", "sway", "heave", "roll", "pitch", "yaw")
@@ -200,11 +201,6 @@ def _parse_priorities(priorities, method: str) -> tuple[tuple[int, ...], ...]:
         levels.append(rest)
     return tuple(levels)
 
-
-def _wrap_pi(a: np.ndarray) -> np.ndarray:
-    """Angle(s) wrapped to (-pi, pi]; angles already inside are returned bit for bit."""
-    a = np.asarray(a, dtype=float)
-    return np.where((a > -np.pi) & (a <= np.pi), a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -660,10 +656,6 @@ def plan_allocation(
     return AllocationPlan(used, fault_idx, levels, params, k_thrust, a_max, f_max, row_scale, x_map_t,
                           tuple(FIN_NAMES[i] for i in fault_idx))
 
-
-def _wrap_pi_float(a: float) -> float:
-    """:func:`_wrap_pi` of one float, the same value (Python's % is NumPy's floor mod)."""
-    return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 _B_SIGNS_T = _readonly(_B_SIGNS.T)  # the (8, 6) view that _wrench multiplies by

@@ -36,21 +36,13 @@ import math
 import numpy as np
 
 from .errors import ConfigError
+from .kinematics import wrap_pi as _wrap_pi, wrap_pi_float as _wrap_pi_float
 from .params import FilterParams
 
 TIE_TOLERANCE = 1e-6
 """rad: a wrapped step within this of +-pi is a tie between the two ways round (see above)."""
 
 
-def _wrap_pi(a: np.ndarray) -> np.ndarray:
-    """Angle(s) wrapped to (-pi, pi]; angles already inside are returned bit for bit."""
-    a = np.asarray(a, dtype=float)
-    return np.where((a > -np.pi) & (a <= np.pi), a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
-
-
-def _wrap_pi_float(a: float) -> float:
-    """:func:`_wrap_pi` of one float, the same value (Python's % is NumPy's floor mod)."""
-    return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 def _short_way_float(target: float, cmd: float) -> float:

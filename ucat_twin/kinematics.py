@@ -82,3 +82,15 @@ def wrap_angle_float(a: float) -> float:
     """:func:`wrap_angle` of one Python float, the same value bit for bit (Python's float % has
     NumPy's floor-mod rule, both built on fmod), without NumPy's per-call cost on a scalar."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def wrap_pi(a) -> np.ndarray:
+    """Angle(s) wrapped to (-pi, pi] (the allocation's and filters' convention, atan2's range);
+    angles already inside are returned bit for bit."""
+    a = np.asarray(a, dtype=float)
+    return np.where((a > -np.pi) & (a <= np.pi), a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
+
+
+def wrap_pi_float(a: float) -> float:
+    """:func:`wrap_pi` of one float, the same value (Python's % is NumPy's floor mod)."""
+    return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
