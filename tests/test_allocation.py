@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ucat_twin.allocation import (
+from ucat_twin.control.allocation import (
     DEFAULT_PRIORITIES,
     WRENCH_NAMES,
     allocate,
@@ -25,8 +25,8 @@ from ucat_twin.allocation import (
     thrust_from_amplitude,
     wrench_from_fins,
 )
-from ucat_twin.errors import ConfigError
-from ucat_twin.params import FIN_NAMES, AllocationParams, FinParams, WaterParams
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.params import FIN_NAMES, AllocationParams, FinParams, WaterParams
 
 F_MAX = max_thrust()
 FAULTS = [None, "FR", "RR", "RL", "FL"]

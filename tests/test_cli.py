@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from ucat_twin.cli import EXIT_BAD_INPUT, build_parser, main
+from ucat_twin.app.cli import EXIT_BAD_INPUT, build_parser, main
 
 REPO = Path(__file__).resolve().parents[1]
 COMMANDS = ["list", "run", "render", "view", "report", "bench"]

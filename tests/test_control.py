@@ -8,17 +8,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ucat_twin.control import REGISTRY, make_controller
-from ucat_twin.control.base import parse_dofs, pose_error
-from ucat_twin.control.open_loop import OpenLoop
-from ucat_twin.control.pid import PID
-from ucat_twin.control.smc import SMC, jacobian_inverse_dot
-from ucat_twin.errors import ConfigError
-from ucat_twin.guidance import Guidance, Reference
-from ucat_twin.interfaces import Measurement
-from ucat_twin.kinematics import jacobian, jacobian_inverse
-from ucat_twin.nominal_model import NominalModel
-from ucat_twin.params import GuidanceParams, HullParams, PIDGains
+from ucat_twin.control.laws import REGISTRY, make_controller
+from ucat_twin.control.laws.base import parse_dofs, pose_error
+from ucat_twin.control.laws.open_loop import OpenLoop
+from ucat_twin.control.laws.pid import PID
+from ucat_twin.control.laws.smc import SMC, jacobian_inverse_dot
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.control.guidance import Guidance, Reference
+from ucat_twin.core.types import Measurement
+from ucat_twin.core.kinematics import jacobian, jacobian_inverse
+from ucat_twin.control.nominal_model import NominalModel
+from ucat_twin.core.params import GuidanceParams, HullParams, PIDGains
 
 # A known state: heading east (psi = pi/2) so that J^-1 visibly rotates the errors.
 ETA = np.array([1.0, 2.0, 0.25, 0.0, 0.0, math.pi / 2])

@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ucat_twin.allocation import allocate
-from ucat_twin.errors import ConfigError
-from ucat_twin.filters import CommandFilter
-from ucat_twin.params import FilterParams
+from ucat_twin.control.allocation import allocate
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.control.filters import CommandFilter
+from ucat_twin.core.params import FilterParams
 
 DT = 0.01
 
@@ -168,7 +168,7 @@ def test_reversals_by_exactly_pi_swing_through_zero_and_never_wind_up():
     # ways round; the filter must swing through 0 and back, never accumulate turns.
     import math
 
-    from ucat_twin.filters import CommandFilter
+    from ucat_twin.control.filters import CommandFilter
 
     f = CommandFilter(n=1)
     seen = []

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from ucat_twin import frames
-from ucat_twin.kinematics import rotation
+from ucat_twin.core import frames
+from ucat_twin.core.kinematics import rotation
 
 FREE_BODY = """
 <mujoco>
@@ -98,7 +98,7 @@ def test_velocity_per_dof(free_body, k):
 
 def test_euler_rates_match_mujoco_integration(free_body):
     """eta_dot = J(eta) nu (Eq. 1) agrees with MuJoCo's integration of the free joint."""
-    from ucat_twin.kinematics import jacobian
+    from ucat_twin.core.kinematics import jacobian
 
     m, d = free_body
     eta = np.array([0.0, 0.0, 0.5, 0.2, -0.1, 0.4])

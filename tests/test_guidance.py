@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from ucat_twin.errors import ConfigError
-from ucat_twin.guidance import Guidance, Reference, ReferenceFilter
-from ucat_twin.kinematics import wrap_angle
-from ucat_twin.params import GuidanceParams
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.control.guidance import Guidance, Reference, ReferenceFilter
+from ucat_twin.core.kinematics import wrap_angle
+from ucat_twin.core.params import GuidanceParams
 
 DT = 0.01
 

@@ -1,5 +1,5 @@
 """Effective damping of the twin with the fins flapping, and the Routh test of Eq. 42's PID loops
-(ucat_twin.identify; shared/paper_notes.md, "The paper's PID gains and the robot's inertia")."""
+(ucat_twin.app.identify; shared/paper_notes.md, "The paper's PID gains and the robot's inertia")."""
 
 from __future__ import annotations
 
@@ -8,15 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from ucat_twin.errors import ConfigError
-from ucat_twin.identify import (
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.app.identify import (
     DampingFit,
     effective_damping,
     effective_inertia,
     routh_margins,
     towed_damping,
 )
-from ucat_twin.params import FinParams, HullParams, WaterParams, replace
+from ucat_twin.core.params import FinParams, HullParams, WaterParams, replace
 
 HULL = HullParams()
 FIN = FinParams()

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ucat_twin.loop import Simulation
-from ucat_twin.params import FIN_NAMES, PoolParams, WaterParams
-from ucat_twin.scenario import SCENARIO_DIR, load_scenario
+from ucat_twin.sim.loop import Simulation
+from ucat_twin.core.params import FIN_NAMES, PoolParams, WaterParams
+from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = [f"{s}_{c}" for s in ("nominal", "rr", "rl", "fl", "fr") for c in ("pid", "smc")]

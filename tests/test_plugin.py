@@ -7,16 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from ucat_twin.allocation import AllocationResult, thrust_from_amplitude, wrench_from_fins
-from ucat_twin.control.open_loop import OpenLoop
-from ucat_twin.errors import ConfigError
-from ucat_twin.fault_detector import FaultDetector
-from ucat_twin.guidance import Guidance
-from ucat_twin.interfaces import FinCommand, Measurement
-from ucat_twin.kinematics import jacobian
-from ucat_twin.nominal_model import NominalModel
-from ucat_twin.params import FIN_NAMES, FilterParams, FinParams
-from ucat_twin.plugin import ControllerPlugin, PluginInfo
+from ucat_twin.control.allocation import AllocationResult, thrust_from_amplitude, wrench_from_fins
+from ucat_twin.control.laws.open_loop import OpenLoop
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.control.fault_detector import FaultDetector
+from ucat_twin.control.guidance import Guidance
+from ucat_twin.core.types import FinCommand, Measurement
+from ucat_twin.core.kinematics import jacobian
+from ucat_twin.control.nominal_model import NominalModel
+from ucat_twin.core.params import FIN_NAMES, FilterParams, FinParams
+from ucat_twin.control.controller import ControllerPlugin, PluginInfo
 
 DT = 0.01
 ETA0 = np.array([0.5, 0.5, 0.3, 0.0, 0.0, 0.0])

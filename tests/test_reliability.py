@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ucat_twin.scenario import SCENARIO_DIR, load_scenario
+from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
@@ -101,7 +101,7 @@ def test_two_renders_of_one_scenario_give_identical_frames(tmp_path):
 
 
 def test_scenario_model_path_resolves_relative_to_the_scenario_file(tmp_path):
-    from ucat_twin.errors import ScenarioError
+    from ucat_twin.core.errors import ScenarioError
 
     sub = tmp_path / "sub"
     sub.mkdir()

@@ -1,4 +1,4 @@
-"""Offscreen MP4 renders (ucat_twin.render): options, frame timing, the 2-second render in a child
+"""Offscreen MP4 renders (ucat_twin.viz.render): options, frame timing, the 2-second render in a child
 process (decodes, frame count, size, not blank), rendering leaves the physics unchanged, and an
 interrupted render leaves no file under the final name.
 
@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ucat_twin import render
-from ucat_twin.errors import ConfigError
-from ucat_twin.loop import Simulation
-from ucat_twin.runlog import RunLog
-from ucat_twin.scenario import SCENARIO_DIR, load_scenario
+from ucat_twin.viz import render
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.sim.loop import Simulation
+from ucat_twin.sim.runlog import RunLog
+from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
 PY = sys.executable
 REPO = Path(__file__).resolve().parents[1]
@@ -274,7 +274,7 @@ def test_in_process_render_matches_headless_run_and_draws_the_faulty_fin_red(tmp
 
 @needs_egl
 def test_a_diverging_run_gives_ok_false_with_its_log_and_the_other_renders_go_on(tmp_path):
-    from ucat_twin.scenario import scenario_from_dict
+    from ucat_twin.sim.scenario import scenario_from_dict
 
     d = _scenario("nominal_smc", 1.0).to_dict()
     d["name"], d["water"]["net_buoyancy"] = "diverges", 1e6  # N: MuJoCo's qacc blows up at once
@@ -321,8 +321,8 @@ def test_sigterm_during_render_leaves_no_mp4_and_no_temporary_file(tmp_path):
     video = tmp_path / "nominal_smc.mp4"
     code = (
         "import sys\n"
-        "from ucat_twin import render\n"
-        "from ucat_twin.scenario import SCENARIO_DIR, load_scenario\n"
+        "from ucat_twin.viz import render\n"
+        "from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario\n"
         "sc = load_scenario(SCENARIO_DIR / 'nominal_smc.toml').with_overrides(duration=60.0)\n"
         f"render.render_many([sc], [{str(video)!r}], render.RenderOptions(width=160, height=90),"
         " processes=1, progress=False)\n"

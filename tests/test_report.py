@@ -1,8 +1,8 @@
-"""Tests of ucat_twin.report: figures, RMS table and findings from synthetic run folders.
+"""Tests of ucat_twin.report.report: figures, RMS table and findings from synthetic run folders.
 
 The run folders are built here: a RunLog whose rows follow the paper's ellipse (Eqs. 46-49,
 Table 3) with known, constant tracking errors, and metrics.json from the real
-ucat_twin.metrics.compute_metrics, written through ucat_twin.cli.write_run's format.
+ucat_twin.sim.metrics.compute_metrics, written through ucat_twin.app.cli.write_run's format.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from ucat_twin import report
-from ucat_twin.errors import ConfigError
-from ucat_twin.io import write_json
-from ucat_twin.metrics import compute_metrics
-from ucat_twin.params import FIN_NAMES
-from ucat_twin.runlog import RunLog
+from ucat_twin.report import report
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.io import write_json
+from ucat_twin.sim.metrics import compute_metrics
+from ucat_twin.core.params import FIN_NAMES
+from ucat_twin.sim.runlog import RunLog
 
 DT = 0.1  # s, coarser than the 10 ms control period: keeps the tests fast
 LAP = 2 * math.pi / 0.06
@@ -72,7 +72,7 @@ def make_log(err=(0.05, 0.02, 0.01, 0.03), faults=(), duration=LAP, stop_at=None
 
 
 def make_run(root: Path, name, controller, err=(0.05, 0.02, 0.01, 0.03), faults=(), stop_at=None) -> Path:
-    from ucat_twin.errors import PhysicsError
+    from ucat_twin.core.errors import PhysicsError
 
     sc = _scenario(name, controller, faults)
     log = make_log(err, faults, stop_at=stop_at)
@@ -317,7 +317,7 @@ def test_folder_without_run_files_raises_config_error(tmp_path, paper_runs):
 def test_real_scenario_files_are_classified(tmp_path):
     """The scenario files of scenarios/ (real loader): the paper's ten land in their slot with the
     right faulty fin, every other file is an 'other' run with its own figure name."""
-    from ucat_twin.scenario import SCENARIO_DIR, load_scenario
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
     log = make_log(duration=1.0)
     seen = set()

@@ -7,9 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ucat_twin.io import atomic_path, write_json
-from ucat_twin.metrics import compute_metrics, rms
-from ucat_twin.runlog import COLUMNS, RunLog
+from ucat_twin.core.io import atomic_path, write_json
+from ucat_twin.sim.metrics import compute_metrics, rms
+from ucat_twin.sim.runlog import COLUMNS, RunLog
 
 
 def _scenario():

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from ucat_twin import scenario as sc
-from ucat_twin.errors import ConfigError, ScenarioError
-from ucat_twin.params import FinParams, HullParams, SimParams
-from ucat_twin.scenario import (
+from ucat_twin.sim import scenario as sc
+from ucat_twin.core.errors import ConfigError, ScenarioError
+from ucat_twin.core.params import FinParams, HullParams, SimParams
+from ucat_twin.sim.scenario import (
     SCENARIO_DIR,
     FaultSpec,
     Scenario,
@@ -490,8 +490,8 @@ def test_strings_that_look_like_code_stay_strings(tmp_path):
 
 
 def test_lookahead_distance_reaches_the_guidance(tmp_path):
-    from ucat_twin.loop import build_plugin
-    from ucat_twin.params import GuidanceParams
+    from ucat_twin.sim.loop import build_plugin
+    from ucat_twin.core.params import GuidanceParams
 
     f = tmp_path / "la.toml"
     f.write_text('name = "la"\nduration = 1.0\n[controller]\nlookahead_distance = 0.0\n')

@@ -12,8 +12,8 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ucat_twin.errors import ScenarioError
-from ucat_twin.scenario import SCENARIO_DIR, _TABLES, _FAULT_KEYS, _TOP_KEYS, Scenario, load_scenario, scenario_from_dict
+from ucat_twin.core.errors import ScenarioError
+from ucat_twin.sim.scenario import SCENARIO_DIR, _TABLES, _FAULT_KEYS, _TOP_KEYS, Scenario, load_scenario, scenario_from_dict
 
 FUZZ = settings(max_examples=200, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from ucat_twin.errors import ConfigError
-from ucat_twin.frames import pose_to_mj
-from ucat_twin.params import GuidanceParams, PoolParams, WaterParams
-from ucat_twin.scene import (
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.frames import pose_to_mj
+from ucat_twin.core.params import GuidanceParams, PoolParams, WaterParams
+from ucat_twin.plant.scene import (
     CHASE_OFFSET_MJ,
     POOL_START_NED,
     add_pool,
@@ -385,7 +385,7 @@ _RENDER_SCRIPT = textwrap.dedent(
     import mujoco, numpy as np
     sys.path.insert(0, {tests!r})
     from test_scene import robot_spec, _place
-    from ucat_twin.scene import add_pool, configure_scene, POOL_START_NED
+    from ucat_twin.plant.scene import add_pool, configure_scene, POOL_START_NED
     spec = robot_spec(); add_pool(spec); m = spec.compile(); d = mujoco.MjData(m)
     try:
         r = mujoco.Renderer(m, 360, 640)

@@ -9,11 +9,11 @@ import re
 import numpy as np
 import pytest
 
-from ucat_twin.errors import ConfigError, PhysicsError
-from ucat_twin.interfaces import FinCommand
-from ucat_twin.params import FIN_NAMES, SimParams, thrust_constant
-from ucat_twin.sensors import SensorModel, SensorParams
-from ucat_twin.twin import Twin
+from ucat_twin.core.errors import ConfigError, PhysicsError
+from ucat_twin.core.types import FinCommand
+from ucat_twin.core.params import FIN_NAMES, SimParams, thrust_constant
+from ucat_twin.plant.sensors import SensorModel, SensorParams
+from ucat_twin.plant.twin import Twin
 
 F08 = thrust_constant() * (1.0 - math.cos(0.8))
 FLAP = FinCommand([0.8] * 4, [0.0] * 4)  # balanced: the thrusts cancel, the robot stays put
@@ -300,7 +300,7 @@ def test_public_ids_and_names():
 
 
 def test_scene_pool_is_added_and_default_start_is_the_pools():
-    from ucat_twin.scene import POOL_START_NED
+    from ucat_twin.plant.scene import POOL_START_NED
 
     tw = Twin()  # scene=True: the pool
     assert tw.model.ngeom > Twin(scene=False).model.ngeom

@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from ucat_twin import model as mdl
-from ucat_twin.frames import vec_to_ned
-from ucat_twin.interfaces import FinCommand
-from ucat_twin.params import FIN_NAMES, AllocationParams, FinParams, HullParams, SimParams, thrust_constant
-from ucat_twin.twin import Twin, measure_fin_tracking
+from ucat_twin.plant import mjcf as mdl
+from ucat_twin.core.frames import vec_to_ned
+from ucat_twin.core.types import FinCommand
+from ucat_twin.core.params import FIN_NAMES, AllocationParams, FinParams, HullParams, SimParams, thrust_constant
+from ucat_twin.plant.twin import Twin, measure_fin_tracking
 
 PSI_F = math.radians(30.0)
 # Eq. 5 written out (the paper's rows, M arms = 1): columns d/df_i for zero-direction phi

@@ -11,12 +11,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from ucat_twin import model as mdl
-from ucat_twin.frames import pose_to_mj
-from ucat_twin.interfaces import FinCommand
-from ucat_twin.kinematics import rotation
-from ucat_twin.params import GRAVITY, FinParams, HullParams
-from ucat_twin.twin import Twin
+from ucat_twin.plant import mjcf as mdl
+from ucat_twin.core.frames import pose_to_mj
+from ucat_twin.core.types import FinCommand
+from ucat_twin.core.kinematics import rotation
+from ucat_twin.core.params import GRAVITY, FinParams, HullParams
+from ucat_twin.plant.twin import Twin
 
 HULL = HullParams()
 REF_DAMPING = dict(zip("XYZKMN", HULL.quadratic_damping))
@@ -190,7 +190,7 @@ def fossen_rigid_plus_added(tau: np.ndarray, eta0: np.ndarray, t_end: float, cur
     integrated by SciPy."""
     from scipy.integrate import solve_ivp
 
-    from ucat_twin.kinematics import jacobian
+    from ucat_twin.core.kinematics import jacobian
 
     m, inertia = HULL.mass, np.array(HULL.inertia)
     a1, a2 = np.array(HULL.added_mass[:3]), np.array(HULL.added_mass[3:])
@@ -217,13 +217,13 @@ def test_matches_fossens_equations_in_a_manoeuvre(current, control_period):
     In a current the frame term changes faster (the current turns with the body): held for 10 ms
     ticks it leaves 10% on the roll rate of this violent manoeuvre (rates up to 1.6 rad/s), so the
     current case checks the model at 2 ms ticks (the error shrinks with the tick: it is the hold)."""
-    from ucat_twin.params import WaterParams
+    from ucat_twin.core.params import WaterParams
 
     tau = np.array([6.0, 0.0, 1.0, 0.05, 0.1, 0.4])
     eta0 = np.array([0.0, 0.0, 0.5, 0.2, -0.1, 0.3])
     ref = fossen_rigid_plus_added(tau, eta0, 3.0, np.array(current))
     water = replace(WaterParams(), density=1e-6, viscosity=0.0)
-    from ucat_twin.params import SimParams
+    from ucat_twin.core.params import SimParams
 
     tw = Twin(scene=False, water=water, hull=replace(HULL, net_buoyancy=0.0, bg=0.0), eta0=eta0, current=current,
               sim=SimParams(timestep=0.002, control_period=control_period))

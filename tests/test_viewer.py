@@ -1,4 +1,4 @@
-"""The interactive passive viewer (ucat_twin.viewer) under a virtual X display.
+"""The interactive passive viewer (ucat_twin.viz.viewer) under a virtual X display.
 
 `ucat-twin view` runs in a subprocess (MUJOCO_GL=glfw) on an Xvfb display started here (unless
 DISPLAY is already set); xdotool sends a real key press "1" to the viewer window; the viewer's
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from ucat_twin import viewer
+from ucat_twin.viz import viewer
 
 PY = sys.executable
 REPO = Path(__file__).resolve().parents[1]
@@ -34,8 +34,8 @@ def test_key_help_lists_every_key_and_the_actions_match():
 
 
 def test_view_without_display_is_a_clear_error(monkeypatch):
-    from ucat_twin.errors import UcatError
-    from ucat_twin.scenario import SCENARIO_DIR, load_scenario
+    from ucat_twin.core.errors import UcatError
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
     if not sys.platform.startswith("linux"):
         pytest.skip("the DISPLAY check is for X11/Wayland systems")

@@ -1,0 +1,268 @@
+"""``ucat-twin bench``: the twin measured against its physics floor (issue 6).
+
+Prints, each measured in one run, on one core (the process is pinned to one CPU where the OS
+allows), with the machine it ran on:
+
+1. the physics floor: bare ``mj_step`` throughput of the twin's own model at its timestep
+   (one Python call per step, and ``nstep`` steps per call as the twin uses it);
+2. the full loop (physics, thrust model, controller plugin, logging) in simulated seconds per
+   wall second, and as a fraction of the floor;
+3. the controller plugin's time per control tick as a fraction of the physics time per tick;
+4. render throughput through EGL at 640 x 360 and 960 x 540 (frames per second, render only and
+   render + H.264 encode), and optionally the whole ten-scenario main job's wall time;
+5. peak memory (resident set size).
+
+Figures are ratios measured within one run; absolute times drift from run to run on a shared
+machine. Nothing here is asserted by a test.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import platform
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _pin_one_core() -> str:
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[-1]})
+        return f"pinned to CPU {cpus[-1]} of {len(cpus)}"
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return "not pinned (no sched_setaffinity)"
+
+
+def machine_description() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import mujoco
+
+    return (f"{cpu}; {os.cpu_count()} cores; Python {platform.python_version()}; "
+            f"MuJoCo {mujoco.__version__}; numpy {np.__version__}")
+
+
+def _scenario(name: str = "nominal_smc", duration: float | None = None):
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+
+    sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    return sc.with_overrides(duration=duration) if duration is not None else sc
+
+
+def measure_floor(seconds: float = 2.0) -> dict:
+    """Bare mj_step throughput of the twin's model with the fins flapping (state taken from a
+    twin that has run one second under a nominal command)."""
+    import mujoco
+
+    from ucat_twin.core.types import FinCommand
+    from ucat_twin.plant.twin import Twin
+
+    twin = Twin()
+    twin.command(FinCommand(np.full(4, 0.8), np.zeros(4)))
+    for _ in range(100):
+        twin.advance()
+    m = twin.model
+    d = copy.copy(twin.data)
+    n = twin.n_substeps
+    # one Python call per physics step
+    steps = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds / 2:
+        for _ in range(500):
+            mujoco.mj_step(m, d)
+        steps += 500
+    per_call = (time.perf_counter() - t0) / steps
+    # n steps per call (as the twin advances one control period)
+    d = copy.copy(twin.data)
+    calls = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds / 2:
+        for _ in range(100):
+            mujoco.mj_step(m, d, nstep=n)
+        calls += 100
+    per_step_n = (time.perf_counter() - t0) / (calls * n)
+    dt = m.opt.timestep
+    return {
+        "timestep_s": dt,
+        "substeps_per_tick": n,
+        "steps_per_s": 1.0 / per_call,
+        "steps_per_s_nstep": 1.0 / per_step_n,
+        "sim_s_per_wall_s": dt / per_call,
+        "sim_s_per_wall_s_nstep": dt / per_step_n,
+    }
+
+
+class _Timed:
+    """Wraps a bound method and accumulates its wall time."""
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.total = 0.0
+        self.calls = 0
+
+    def __call__(self, *a, **k):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*a, **k)
+        finally:
+            self.total += time.perf_counter() - t0
+            self.calls += 1
+
+
+def measure_loop(duration: float = 20.0, name: str = "nominal_smc") -> dict:
+    """The full loop of a scenario, with its parts timed inside the same run."""
+    import mujoco
+
+    from ucat_twin.sim.loop import Simulation
+
+    sim = Simulation(_scenario(name, duration))
+    step = _Timed(sim.plugin.step)
+    advance = _Timed(sim.twin.advance)
+    mj = _Timed(mujoco.mj_step)
+    sim.plugin.step = step
+    sim.twin.advance = advance
+    import ucat_twin.plant.twin as twin_module
+
+    saved = getattr(twin_module, "mujoco").mj_step
+    twin_module.mujoco.mj_step = mj  # the twin calls mujoco.mj_step through its module
+    try:
+        t0 = time.perf_counter()
+        result = sim.run()
+        wall = time.perf_counter() - t0
+    finally:
+        twin_module.mujoco.mj_step = saved
+    ticks = sim.tick_count
+    sim_time = ticks * sim.control_period
+    return {
+        "scenario": name,
+        "simulated_s": sim_time,
+        "wall_s": wall,
+        "sim_s_per_wall_s": sim_time / wall,
+        "tick_us": 1e6 * wall / ticks,
+        "plugin_us_per_tick": 1e6 * step.total / ticks,
+        "advance_us_per_tick": 1e6 * advance.total / ticks,
+        "mj_step_us_per_tick": 1e6 * mj.total / ticks,
+        "rest_us_per_tick": 1e6 * (wall - step.total - advance.total) / ticks,
+        "complete": result.complete,
+    }
+
+
+def measure_render(width: int, height: int, frames: int = 120) -> dict:
+    """Frames per second of the renderer (EGL) on a nominal run: render only, and render +
+    H.264 encode, the simulation advanced one frame period between frames (not timed)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.viz.render import FrameRenderer, RenderOptions, open_writer
+
+    sim = Simulation(_scenario("nominal_smc", duration=frames / 30.0 + 1.0))
+    opts = RenderOptions(width=width, height=height, fps=30)
+    fr = FrameRenderer(sim, opts)
+    ticks_per_frame = max(1, int(round(1.0 / (30 * sim.control_period))))
+    render_t = encode_t = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = open_writer(Path(tmp) / "bench.mp4", fr.options)
+        try:
+            for _ in range(frames):
+                for _ in range(ticks_per_frame):
+                    sim.tick()
+                    fr.observe(sim)
+                t0 = time.perf_counter()
+                frame = fr.render(sim)
+                t1 = time.perf_counter()
+                writer.append_data(frame)
+                encode_t += time.perf_counter() - t1
+                render_t += t1 - t0
+        finally:
+            writer.close()
+            fr.close()
+    return {
+        "size": f"{width}x{height}",
+        "gl_renderer": fr.gl_renderer,
+        "render_fps": frames / render_t,
+        "render_encode_fps": frames / (render_t + encode_t),
+    }
+
+
+def measure_main_job() -> dict:
+    """Wall time of the main job: the ten paper scenarios rendered at the default size on all
+    cores (into a temporary folder), then the report."""
+    from ucat_twin.app.cli import PAPER_SCENARIOS
+    from ucat_twin.viz.render import RenderOptions, render_many
+    from ucat_twin.report.report import make_report
+
+    scenarios = [_scenario(n) for n in PAPER_SCENARIOS]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        t0 = time.perf_counter()
+        results = render_many(scenarios, [out / f"{s.name}.mp4" for s in scenarios], RenderOptions(),
+                              runs_dir=out / "runs")
+        t1 = time.perf_counter()
+        make_report([out / "runs" / s.name for s in scenarios], out)
+        t2 = time.perf_counter()
+    return {"render_s": t1 - t0, "report_s": t2 - t1, "total_s": t2 - t0,
+            "ok": all(r.get("ok") for r in results)}
+
+
+def peak_memory_mib() -> dict:
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    return {"self_mib": own, "children_mib": children}
+
+
+def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
+    def say(text=""):
+        print(text, file=out, flush=True)
+
+    pin = _pin_one_core()
+    say(f"machine: {machine_description()}")
+    say(f"process: {pin}")
+    floor = measure_floor(1.0 if quick else 3.0)
+    say(f"1. physics floor   : {floor['steps_per_s']:,.0f} mj_step/s at dt = {floor['timestep_s'] * 1e3:g} ms "
+        f"= {floor['sim_s_per_wall_s']:.0f} simulated s per wall s (one call per step); "
+        f"{floor['steps_per_s_nstep']:,.0f} steps/s = {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s "
+        f"with nstep={floor['substeps_per_tick']} per call")
+    loop = measure_loop(10.0 if quick else 30.0)
+    frac = loop["sim_s_per_wall_s"] / floor["sim_s_per_wall_s"]
+    frac_n = loop["sim_s_per_wall_s"] / floor["sim_s_per_wall_s_nstep"]
+    say(f"2. full loop       : {loop['sim_s_per_wall_s']:.1f} simulated s per wall s ({loop['scenario']}, "
+        f"{loop['simulated_s']:.0f} s simulated) = {frac:.2f} of the floor (one call per step), "
+        f"{frac_n:.2f} of the nstep floor [target >= 100 sim s/wall s and >= 0.7]")
+    say(f"   per tick        : {loop['tick_us']:.0f} us = plugin {loop['plugin_us_per_tick']:.0f} + twin.advance "
+        f"{loop['advance_us_per_tick']:.0f} (of which mj_step {loop['mj_step_us_per_tick']:.0f}) + loop/log/measure "
+        f"{loop['rest_us_per_tick']:.0f}")
+    ctl_frac = loop["plugin_us_per_tick"] / loop["mj_step_us_per_tick"]
+    say(f"3. controller      : {loop['plugin_us_per_tick']:.0f} us per control tick = {ctl_frac:.2f} x the physics "
+        f"time per tick ({loop['mj_step_us_per_tick']:.0f} us of mj_step), "
+        f"{loop['plugin_us_per_tick'] / loop['advance_us_per_tick']:.2f} x twin.advance")
+    for w, h in ((640, 360), (960, 540)):
+        try:
+            r = measure_render(w, h, frames=60 if quick else 150)
+            say(f"4. render {r['size']:>8}: {r['render_fps']:.0f} frames/s rendering, {r['render_encode_fps']:.0f} "
+                f"frames/s with H.264 encoding (GL: {r['gl_renderer']}) [target >= 60 at 640x360]")
+        except Exception as err:  # a machine without EGL still gets the other figures
+            say(f"4. render {w}x{h}: unavailable ({type(err).__name__}: {err})")
+    if main_job and not quick:
+        try:
+            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+        except (AttributeError, OSError):
+            pass
+        mj = measure_main_job()
+        say(f"   main job        : {mj['total_s']:.0f} s wall (render {mj['render_s']:.0f} s on all cores, report "
+            f"{mj['report_s']:.0f} s){'' if mj['ok'] else ' [a run failed]'}")
+    mem = peak_memory_mib()
+    say(f"5. peak memory     : {mem['self_mib']:.0f} MiB resident (this process), "
+        f"{mem['children_mib']:.0f} MiB (largest child)")
+    return 0

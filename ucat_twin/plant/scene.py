@@ -1,0 +1,447 @@
+"""The pool scene of the paper's experiments (Sec. 4.1, Fig. 5), added to a model through MjSpec.
+
+What the paper describes: a laboratory pool 1.30 m deep whose floor carries a 3 m x 4 m grid of
+ArUco markers, 72 of 0.25 m and 216 of 0.1 m, seen by the robot's camera for position fixes.
+What the twin builds (everything belongs to the world body, so it adds no mass and no fluid
+force to the robot):
+
+* ``pool_floor``: a plane at the pool floor (MuJoCo z = -depth) carrying ONE procedurally
+  generated texture (:func:`marker_floor_texture`) that covers exactly the pool_x x pool_y grid,
+  plus a plain floor around it out to the walls (visual only);
+* four thin ``pool_wall_*`` boxes ``PoolParams.wall_margin`` outside the grid, from the floor up
+  to the rim; they collide, so the robot cannot leave the pool;
+* ``water_surface``: a translucent visual-only slab at z = 0 (contype = conaffinity = 0, group 1);
+* a deck around the pool at rim height, visual only, so that the top view has a frame;
+* the underwater look: a blue-green gradient skybox, blue-green fog (``<visual><map fogstart
+  fogend>``, ``<rgba fog haze>``), one directional light without shadows, a tinted headlight;
+* cameras ``top`` (fixed, orthographic, looking straight down; image right = north = earth +x,
+  image down = east = earth +y, i.e. the NED map seen from above) and ``chase`` (a camera in the
+  ``hull`` body in mode ``track``: it keeps a constant world-frame offset from the hull's frame
+  origin and a constant world orientation, so it follows the robot smoothly, without the roll,
+  pitch and yaw wobble of the flapping fins);
+* ``<visual><global offwidth=1920 offheight=1080>``, i.e. an offscreen framebuffer of 1920 x 1080.
+
+Fog is a render flag that MuJoCo leaves off by default; :func:`configure_scene` switches it on
+(and shadows and reflections off, for speed on software renderers) for an ``MjvScene``.
+
+Frames: MuJoCo's world is z-up (see :mod:`ucat_twin.core.frames`): x north, y west, z up; the water
+surface is z = 0 and the floor z = -depth. The grid is centred on the origin; earth NED x equals
+MuJoCo x (the pool's 4 m side), NED y = -MuJoCo y (the 3 m side).
+
+The recommended initial pose :data:`POOL_START_NED` puts the robot at NED (-1.2, 0, 0.3) heading
+east, so that the ellipse of Eqs. 46-47 (x_i + L_x (1 - cos w t), y_i + L_y sin w t, with
+L_x = 1.2 m, L_y = 0.75 m) is centred on the pool's centre and starts along its own tangent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.params import GuidanceParams, PoolParams, WaterParams
+
+__all__ = [
+    "POOL_START_NED",
+    "TOP_CAMERA",
+    "CHASE_CAMERA",
+    "OFFSCREEN_SIZE",
+    "OFFSCREEN_SAMPLES",
+    "CHASE_OFFSET_MJ",
+    "Marker",
+    "marker_codes",
+    "code_bits",
+    "marker_layout",
+    "marker_floor_texture",
+    "add_pool",
+    "configure_scene",
+]
+
+POOL_START_NED = np.array([-GuidanceParams().l_x, 0.0, GuidanceParams().z_p, 0.0, 0.0, math.pi / 2])
+"""Recommended initial pose eta = [x, y, z, phi, theta, psi] (NED; m, rad): x_i = -L_x so that the
+ellipse of Eqs. 46-47 (x from x_i to x_i + 2 L_x, y within +-L_y of y_i) is centred on the grid;
+depth z_p = 0.3 m (Eq. 48); heading pi/2 (east), the path's tangent at t = 0 (dx/dt = 0,
+dy/dt = L_y w_y > 0), so that Eq. 49's line of sight starts where the robot already points."""
+
+TOP_CAMERA = "top"
+CHASE_CAMERA = "chase"
+
+OFFSCREEN_SIZE = (1920, 1080)
+"""px, (width, height) of the offscreen framebuffer written into ``<visual><global>``."""
+
+OFFSCREEN_SAMPLES = 0
+"""Multisamples of the offscreen framebuffer (``<visual><quality offsamples>``); see add_pool."""
+
+CHASE_OFFSET_MJ = np.array([-0.95, 0.60, 0.24])
+"""m, constant offset of the chase camera from the hull's frame origin in MuJoCo's world frame
+(x north, y west, z up): behind-left-above the robot at its start heading, still under water at
+the default 0.3 m depth."""
+
+_INK = 16
+"""Grey level of a marker's black cells (uint8)."""
+_PAPER = 240
+"""Grey level of the white marker background (uint8)."""
+
+# Underwater look (visual only, Twin choices; distances in metres).
+_FOG_START_M = 0.6
+_FOG_END_M = 8.0
+_WATER_RGB = (0.16, 0.46, 0.54)
+_TOP_FOVY_MARGIN = 0.12  # m added around the outer wall faces in the top camera's view
+
+
+@dataclass(frozen=True)
+class Marker:
+    """One floor marker: its code and where it lies on the grid."""
+
+    index: int
+    """0..n-1, row-major over tiles (x fastest), the large marker of a tile before its small ones."""
+    code: int
+    """marker_bits**2-bit code; bit k is inner cell (k // bits, k % bits), 1 = black."""
+    size: float
+    """m, side length, black border included."""
+    center: tuple[float, float]
+    """m, (x, y) of the marker's centre in the earth frame (NED), the grid centred on the origin."""
+
+
+def _check_pool(water: WaterParams, pool: PoolParams) -> None:
+    for name, value in (
+        ("WaterParams.depth", water.depth),
+        ("WaterParams.pool_x", water.pool_x),
+        ("WaterParams.pool_y", water.pool_y),
+        ("PoolParams.big_marker", pool.big_marker),
+        ("PoolParams.small_marker", pool.small_marker),
+        ("PoolParams.wall_margin", pool.wall_margin),
+        ("PoolParams.wall_thickness", pool.wall_thickness),
+        ("PoolParams.rim_height", pool.rim_height),
+    ):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ConfigError(f"{name} = {value!r} m is not allowed; it must be a finite number > 0")
+    nx, ny = pool.tiles
+    if not (isinstance(nx, int) and isinstance(ny, int) and nx >= 1 and ny >= 1):
+        raise ConfigError(f"PoolParams.tiles = {pool.tiles!r} is not allowed; it must be two integers >= 1")
+    if not (isinstance(pool.marker_bits, int) and 2 <= pool.marker_bits <= 6):
+        raise ConfigError(f"PoolParams.marker_bits = {pool.marker_bits!r} is not allowed; it must be an integer in 2..6")
+    if pool.small_marker >= pool.big_marker:
+        raise ConfigError(
+            f"PoolParams.small_marker = {pool.small_marker} m is not allowed; it must be smaller than "
+            f"PoolParams.big_marker = {pool.big_marker} m"
+        )
+    # A tile holds the large marker and, beside it, a column of three small markers, each with a
+    # quiet zone of at least one cell of a small marker (the ArUco rule of a white margin).
+    cell = pool.small_marker / (pool.marker_bits + 2)
+    px, py = water.pool_x / nx, water.pool_y / ny
+    need_x = pool.big_marker + pool.small_marker + 2 * cell
+    need_y = max(pool.big_marker, 3 * pool.small_marker + 2 * cell) + cell
+    if px < need_x or py < need_y:
+        raise ConfigError(
+            f"PoolParams.tiles = {pool.tiles!r} on a {water.pool_x} m x {water.pool_y} m grid gives tiles of "
+            f"{px:.3f} m x {py:.3f} m; allowed: at least {need_x:.3f} m x {need_y:.3f} m (one "
+            f"{pool.big_marker} m marker beside three {pool.small_marker} m markers with margins)"
+        )
+
+
+def _rotations(bits: np.ndarray) -> list[np.ndarray]:
+    return [np.rot90(bits, k) for k in range(4)]
+
+
+def marker_codes(n: int, bits: int = 4, seed: int = 2023, min_distance: int = 3) -> list[int]:
+    """``n`` distinct ArUco-like codes of ``bits x bits`` cells, drawn with a seeded generator.
+
+    Like an ArUco dictionary (Garrido-Jurado et al. 2014, the paper's markers), every pair of codes,
+    under every one of the four rotations, and every code against its own rotations differ in at
+    least ``min_distance`` cells, so a marker's identity and orientation can be read back.
+    Deterministic: the same arguments give the same list. Raises ConfigError when the codes run out.
+    """
+    if not (isinstance(n, int) and n >= 0):
+        raise ConfigError(f"n = {n!r} is not allowed; it must be an integer >= 0")
+    nbits = bits * bits
+    weights = 1 << np.arange(nbits)
+    rng = np.random.default_rng(seed)
+    accepted: list[int] = []
+    taken: list[np.ndarray] = []  # every rotation of every accepted code, as bit vectors
+    budget = 50 * max(n, 1) + 5_000
+    for _ in range(budget):
+        if len(accepted) == n:
+            return accepted
+        grid = rng.integers(0, 2, size=(bits, bits), dtype=np.int64)
+        rots = [r.ravel() for r in _rotations(grid)]
+        if min(int(np.sum(rots[0] != r)) for r in rots[1:]) < min_distance:
+            continue
+        if taken and int(np.min(np.sum(np.asarray(taken) != rots[0], axis=1))) < min_distance:
+            continue
+        accepted.append(int(rots[0] @ weights))
+        taken.extend(rots)
+    raise ConfigError(
+        f"n = {n} codes of {bits}x{bits} bits at min_distance = {min_distance} could not be drawn "
+        f"(got {len(accepted)}); allowed: fewer codes, more bits or a smaller distance"
+    )
+
+
+def code_bits(code: int, bits: int = 4) -> np.ndarray:
+    """(bits, bits) array of 0/1 of a code from :func:`marker_codes`; 1 = black cell."""
+    return ((code >> np.arange(bits * bits)) & 1).reshape(bits, bits)
+
+
+def marker_layout(water: WaterParams = WaterParams(), pool: PoolParams = PoolParams()) -> list[Marker]:
+    """The floor markers: ``tiles[0] x tiles[1]`` tiles over the pool_x x pool_y grid, each with one
+    large marker and a column of three small markers (72 + 216 with the defaults, Sec. 4.1).
+
+    In a tile (pitch p_x = pool_x / tiles[0] along x, p_y = pool_y / tiles[1] along y) the large
+    marker and the small column are spread along x with equal gaps g = (p_x - big - small) / 2
+    (g/2 at the tile's edges, g between them), both centred in y; the small markers are spaced
+    p_y / 3 apart, so every column of small markers is evenly spaced over the whole grid.
+    """
+    _check_pool(water, pool)
+    nx, ny = pool.tiles
+    px, py = water.pool_x / nx, water.pool_y / ny
+    gap = (px - pool.big_marker - pool.small_marker) / 2.0
+    codes = marker_codes(4 * nx * ny, pool.marker_bits, pool.marker_seed)
+    markers: list[Marker] = []
+    for j in range(ny):
+        for i in range(nx):
+            x0 = -water.pool_x / 2 + i * px
+            yc = -water.pool_y / 2 + (j + 0.5) * py
+            xb = x0 + gap / 2 + pool.big_marker / 2
+            xs = x0 + gap / 2 + pool.big_marker + gap + pool.small_marker / 2
+            places = [(pool.big_marker, xb, yc)] + [(pool.small_marker, xs, yc + k * py / 3) for k in (-1, 0, 1)]
+            for size, x, y in places:
+                k = len(markers)
+                markers.append(Marker(index=k, code=codes[k], size=size, center=(x, y)))
+    return markers
+
+
+def _check_px_per_m(px_per_m: int, pool: PoolParams) -> None:
+    cells = pool.marker_bits + 2
+    ok = isinstance(px_per_m, (int, np.integer)) and 1 <= px_per_m <= 1024
+    if ok:
+        for size in (pool.small_marker, pool.big_marker):
+            cell_px = px_per_m * size / cells
+            ok = ok and abs(cell_px - round(cell_px)) < 1e-6 and round(cell_px) >= 2
+    if not ok:
+        raise ConfigError(
+            f"px_per_m = {px_per_m!r} is not allowed; it must be an integer <= 1024 that makes every marker "
+            f"cell ({pool.small_marker} m / {cells} and {pool.big_marker} m / {cells}) a whole number of at "
+            f"least 2 pixels (with the defaults: a multiple of 120)"
+        )
+
+
+def marker_floor_texture(
+    px_per_m: int = 480, *, water: WaterParams = WaterParams(), pool: PoolParams = PoolParams()
+) -> np.ndarray:
+    """The floor grid as one RGB image, shape (round(pool_y px_per_m), round(pool_x px_per_m), 3),
+    uint8; deterministic.
+
+    Pixel (row r, column c) covers earth x = -pool_x/2 + (c + 0.5) / px_per_m and
+    y = -pool_y/2 + (r + 0.5) / px_per_m (NED): the image is the grid seen from above with north to
+    the right and east down, as the ``top`` camera shows it. Markers are near-black (16) on
+    near-white (240) and grey-level (the three channels equal). With the default 480 px/m the image
+    is 1920 x 1440 and the cells are 8 px (0.1 m markers, 48 px) and 20 px (0.25 m markers, 120 px).
+    """
+    _check_px_per_m(px_per_m, pool)
+    markers = marker_layout(water, pool)
+    width, height = round(water.pool_x * px_per_m), round(water.pool_y * px_per_m)
+    img = np.full((height, width), _PAPER, dtype=np.uint8)
+    bits = pool.marker_bits
+    cells = bits + 2
+    for m in markers:
+        cell_px = round(px_per_m * m.size / cells)
+        side = cells * cell_px
+        c0 = round((m.center[0] + water.pool_x / 2) * px_per_m - side / 2)
+        r0 = round((m.center[1] + water.pool_y / 2) * px_per_m - side / 2)
+        pattern = np.ones((cells, cells), dtype=bool)
+        pattern[1:-1, 1:-1] = code_bits(m.code, bits).astype(bool)
+        block = np.where(np.kron(pattern, np.ones((cell_px, cell_px), dtype=bool)), _INK, _PAPER)
+        img[r0 : r0 + side, c0 : c0 + side] = block
+    return np.repeat(img[:, :, None], 3, axis=2)
+
+
+def _mj_quat_from_axes(x_axis: np.ndarray, y_axis: np.ndarray) -> np.ndarray:
+    """Quaternion (w, x, y, z) of the frame whose x and y axes are given (z = x cross y)."""
+    x = np.asarray(x_axis, float) / np.linalg.norm(x_axis)
+    y = np.asarray(y_axis, float)
+    y = y - x * (x @ y)
+    y /= np.linalg.norm(y)
+    mat = np.column_stack([x, y, np.cross(x, y)])
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, mat.ravel())
+    return q
+
+
+def _look_at_quat(direction: np.ndarray) -> np.ndarray:
+    """Camera quaternion looking along ``direction`` (a MuJoCo camera looks along its -z), with the
+    image's x axis horizontal and its up on the world's up side."""
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    x_axis = np.cross(d, [0.0, 0.0, 1.0])  # right of the view direction, horizontal
+    y_axis = np.cross(-d, x_axis)  # z_cam x x_cam with z_cam = -d
+    return _mj_quat_from_axes(x_axis, y_axis)
+
+
+def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: PoolParams = PoolParams()) -> None:
+    """Add the pool to a spec whose worldbody already holds the robot body named "hull".
+
+    Adds (all names prefixed ``pool_`` where they could clash): the marker floor at z = -water.depth,
+    the plain floor around it, four walls, the water surface, the deck, a light, the ``top`` and
+    ``chase`` cameras, the underwater visual settings and the offscreen framebuffer size. Adds no
+    body, joint, mass or fluid-interacting geom (all geoms belong to the world body), so the robot's
+    dynamics are unchanged except for contacts with the floor and the walls. The model's statistic
+    extent and centre are set to the pool's so that fog distances are in metres as documented.
+    Raises ConfigError for impossible parameters or a spec without a "hull" body, or when the pool
+    was already added.
+    """
+    _check_pool(water, pool)
+    hull = spec.body("hull")
+    if hull is None:
+        raise ConfigError('spec has no body named "hull"; add_pool needs the robot body "hull" in the worldbody')
+    if spec.geom("pool_floor") is not None:
+        raise ConfigError('spec already has a geom named "pool_floor"; add_pool was called twice on this spec')
+
+    hx, hy, depth = water.pool_x / 2, water.pool_y / 2, water.depth
+    ix, iy = hx + pool.wall_margin, hy + pool.wall_margin  # inner faces of the walls
+    t, rim = pool.wall_thickness, pool.rim_height
+    world = spec.worldbody
+    visual_only = dict(contype=0, conaffinity=0, group=1)
+
+    # --- textures and materials -------------------------------------------------------------
+    img = marker_floor_texture(water=water, pool=pool)
+    tex = spec.add_texture(
+        name="pool_markers", type=mujoco.mjtTexture.mjTEXTURE_2D, width=img.shape[1], height=img.shape[0], nchannel=3
+    )
+    # Image row 0 is the grid's west edge (NED y = -pool_y/2, MuJoCo y = +pool_y/2) and column 0
+    # its south edge (x = -pool_x/2). MuJoCo puts the buffer's first row on a plane's +y edge and
+    # its first column on the -x edge, so the rows go in unflipped (checked by rendering the top
+    # camera against the image: correlation 0.98 as uploaded, 0.75 with the rows flipped).
+    tex.data = np.ascontiguousarray(img).tobytes()
+    mat = spec.add_material(name="pool_markers", texrepeat=[1.0, 1.0], texuniform=False, specular=0.1, shininess=0.1)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "pool_markers"
+
+    spec.add_texture(
+        name="pool_water_sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.35, 0.62, 0.68],
+        rgb2=[0.03, 0.16, 0.22],
+        width=64,
+        height=64,
+    )
+
+    # --- floor, walls, deck, water surface -------------------------------------------------
+    world.add_geom(
+        name="pool_floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        pos=[0.0, 0.0, -depth],
+        size=[hx, hy, 0.5],
+        material="pool_markers",
+        rgba=[1, 1, 1, 1],
+    )
+    world.add_geom(
+        name="pool_floor_surround",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[0.0, 0.0, -depth - 0.002 - 0.01],
+        size=[ix, iy, 0.01],
+        rgba=[0.55, 0.72, 0.78, 1.0],
+        **visual_only,
+    )
+    wall_rgba = [0.62, 0.80, 0.86, 1.0]
+    zc, hz = (rim - depth) / 2, (rim + depth) / 2
+    for name, pos, size in (
+        ("pool_wall_north", [ix + t / 2, 0.0, zc], [t / 2, iy + t, hz]),
+        ("pool_wall_south", [-ix - t / 2, 0.0, zc], [t / 2, iy + t, hz]),
+        ("pool_wall_west", [0.0, iy + t / 2, zc], [ix, t / 2, hz]),  # MuJoCo +y is west
+        ("pool_wall_east", [0.0, -iy - t / 2, zc], [ix, t / 2, hz]),
+    ):
+        world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size, rgba=wall_rgba)
+    deck = 1.2  # m, width of the deck around the pool: fills the top view out to 16:9
+    ox, oy = ix + t, iy + t
+    deck_rgba = [0.78, 0.78, 0.74, 1.0]
+    for name, pos, size in (
+        ("pool_deck_north", [ox + deck / 2, 0.0, rim - 0.01], [deck / 2, oy + deck, 0.01]),
+        ("pool_deck_south", [-ox - deck / 2, 0.0, rim - 0.01], [deck / 2, oy + deck, 0.01]),
+        ("pool_deck_west", [0.0, oy + deck / 2, rim - 0.01], [ox, deck / 2, 0.01]),
+        ("pool_deck_east", [0.0, -oy - deck / 2, rim - 0.01], [ox, deck / 2, 0.01]),
+    ):
+        world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size, rgba=deck_rgba, **visual_only)
+    world.add_geom(
+        name="water_surface",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[0.0, 0.0, -0.0005],
+        size=[ix, iy, 0.0005],
+        rgba=[*_WATER_RGB, 0.18],
+        **visual_only,
+    )
+
+    # --- light ----------------------------------------------------------------------------
+    world.add_light(
+        name="pool_sun",
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        pos=[0.0, 0.0, 3.0],
+        dir=[0.25, -0.15, -1.0],
+        castshadow=False,
+        diffuse=[0.55, 0.75, 0.80],
+        specular=[0.1, 0.1, 0.1],
+        ambient=[0.10, 0.16, 0.18],
+    )
+
+    # --- cameras --------------------------------------------------------------------------
+    # top: orthographic, above the pool centre, looking down (-z); camera x (image right) = world +x
+    # (north), camera y (image up) = world +y (west), so image down is east: the NED map from above.
+    # Orthographic fovy is the visible height in metres: the pool's outer walls plus a margin.
+    world.add_camera(
+        name=TOP_CAMERA,
+        pos=[0.0, 0.0, rim + 0.5],
+        quat=[1.0, 0.0, 0.0, 0.0],
+        proj=mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC,
+        fovy=2 * (oy + _TOP_FOVY_MARGIN),
+    )
+    # chase: in the hull, mode track (constant world offset and orientation, see module doc);
+    # "track" rather than "trackcom" so that the offset is exactly CHASE_OFFSET_MJ from the hull
+    # origin whatever the fins weigh (trackcom would add the subtree's centre-of-mass shift).
+    # Its pose is given in the hull's frame at qpos0, so the wanted world offset is rotated back
+    # by the hull's own spec orientation.
+    r_hull = np.empty(9)
+    mujoco.mju_quat2Mat(r_hull, np.asarray(hull.quat, float))
+    r_hull = r_hull.reshape(3, 3)
+    quat_world = _look_at_quat(-CHASE_OFFSET_MJ)
+    quat_local = np.empty(4)
+    q_hull_conj = np.empty(4)
+    mujoco.mju_negQuat(q_hull_conj, np.asarray(hull.quat, float))
+    mujoco.mju_mulQuat(quat_local, q_hull_conj, quat_world)
+    hull.add_camera(
+        name=CHASE_CAMERA,
+        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK,
+        pos=r_hull.T @ CHASE_OFFSET_MJ,
+        quat=quat_local,
+        fovy=55.0,
+    )
+
+    # --- visual settings ------------------------------------------------------------------
+    extent = math.sqrt((ox + deck) ** 2 + (oy + deck) ** 2 + ((depth + rim) / 2) ** 2)
+    spec.stat.extent = extent
+    spec.stat.center = [0.0, 0.0, (rim - depth) / 2]
+    vis = spec.visual
+    vis.global_.offwidth, vis.global_.offheight = OFFSCREEN_SIZE
+    # No multisampling: on Mesa's llvmpipe 4x MSAA cost 2-4x the frame time at 640 x 360 (measured
+    # 20-35 fps against 85-125 fps). A renderer that wants smooth edges sets
+    # model.vis.quality.offsamples before creating its context.
+    vis.quality.offsamples = OFFSCREEN_SAMPLES
+    vis.map.fogstart = _FOG_START_M / extent
+    vis.map.fogend = _FOG_END_M / extent
+    vis.map.znear = 0.02 / extent  # 2 cm near plane: the chase camera is close to the robot
+    vis.map.zfar = 40.0 / extent
+    vis.rgba.fog = [*_WATER_RGB, 1.0]
+    vis.rgba.haze = [*_WATER_RGB, 1.0]
+    vis.headlight.ambient = [0.12, 0.18, 0.20]
+    vis.headlight.diffuse = [0.35, 0.45, 0.48]
+    vis.headlight.specular = [0.05, 0.05, 0.05]
+
+
+def configure_scene(scene: mujoco.MjvScene, fog: bool = True) -> None:
+    """Render flags for the pool: fog on (the underwater tint; MuJoCo's default is off), shadows
+    and reflections off (no light casts shadows and no material reflects, so these passes would
+    only cost time on a software renderer). Call after creating an ``MjvScene`` or a
+    ``mujoco.Renderer`` (``configure_scene(renderer.scene)``)."""
+    scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = int(bool(fog))
+    scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0

@@ -1,0 +1,905 @@
+"""Scenario files: load a TOML file (with ``base`` inheritance), validate it, return a frozen
+:class:`Scenario`.
+
+A scenario is data only. It is parsed with :mod:`tomllib`; nothing in it is evaluated,
+unpickled or imported, and the only files it can make the loader read are other scenario files
+named by ``base`` and the existence check of ``[model] path``. Every relative path in a file
+(``base``, ``[model] path``) resolves relative to the directory of the file that names it.
+
+Units and frames follow the package convention (:mod:`ucat_twin.core.params`): SI, earth frame NED,
+body frame x forward, y starboard, z down, fin order FR, RR, RL, FL. Numeric defaults come from
+:mod:`ucat_twin.core.params`; the format is documented field by field in the README ("Scenario
+format") and in the docstrings of the section dataclasses below.
+
+Every problem raises :class:`~ucat_twin.core.errors.ScenarioError` with a one-line message::
+
+    <file>: <field>: <problem> (got <value>; allowed <allowed>)
+
+The exception also carries ``file``, ``field`` and ``value`` attributes.
+
+Inheritance: ``base = "other.toml"`` loads the other file first, then this file's values
+override it. Tables merge key by key; a ``[[faults]]`` list (or ``faults = []``) in the child
+replaces the base's list. ``name`` and ``description`` are never inherited: a scenario's name
+defaults to its file's stem, its description to "". A value's errors name the file that set it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import numbers
+import os
+import re
+import reprlib
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from ucat_twin.core.errors import ScenarioError
+from ucat_twin.plant.sensors import SensorParams
+from ucat_twin.core.params import (
+    DOF_NAMES,
+    FIN_NAMES,
+    FilterParams,
+    FinParams,
+    GuidanceParams,
+    HullParams,
+    SimParams,
+    WaterParams,
+)
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+"""The folder of the shipped scenario files (repository root / scenarios)."""
+
+_SIM = SimParams()
+_FIN = FinParams()
+_HULL = HullParams()
+_SENSORS = SensorParams()
+_WATER = WaterParams()
+_GUID = GuidanceParams()
+_FILT = FilterParams()
+
+ONE_LAP = 2.0 * math.pi / _GUID.omega_x
+"""s, one lap of the reference ellipse, 2 pi / omega_x (Paper, Table 3, Eq. 46): 104.72 s."""
+
+MAX_TIMESTEP = _SIM.timestep
+"""s, the largest physics timestep a scenario may ask for (Twin: the issue requires <= 2 ms)."""
+MIN_TIMESTEP = 1e-5
+"""s, the smallest physics timestep (Twin: a guard against runs that would never end)."""
+MAX_CONTROL_PERIOD = 1.0 / max(_FILT.gamma_a, _FILT.gamma_phi, _GUID.gamma)
+"""s, the longest control period, 1 / max(gamma_A, gamma_phi, gamma) = 0.1 s: the Euler steps of
+Eqs. 33-34 and 45 run at the control period and are stable only for gamma dt < 1 (Twin)."""
+MAX_DURATION = 3600.0
+"""s, the longest run (Twin: one hour at 100 Hz is 360 000 log rows; a guard against typos)."""
+MAX_RENDER_SIZE = 3840
+"""px, the largest render width or height (4K UHD)."""
+FPS_RANGE = (1, 120)
+"""frames per second allowed for renders."""
+MAX_FAILED_FINS = 2
+"""fins that may be dead or stuck at once: with three lost, one fin cannot hold any pose."""
+MAX_BASE_DEPTH = 16
+"""longest ``base`` chain followed before the loader gives up."""
+MAX_FILE_BYTES = 1 << 20
+"""bytes, the largest scenario file read (a scenario is a few hundred bytes)."""
+SEED_MAX = 2**63 - 1
+"""largest seed (TOML integers are 64-bit signed; numpy seeds must be >= 0)."""
+
+CONTROLLER_TYPES = ("pid", "smc", "open_loop")
+ALLOCATIONS = ("heaviside", "pseudoinverse", "constrained")
+HEADINGS = ("los", "paper")
+FAULT_KINDS = ("dead", "stuck", "partial")
+FAILED_KINDS = ("dead", "stuck")
+FAULT_MODES = ("known", "detector")
+CAMERAS = ("chase", "top")
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
+
+
+# --------------------------------------------------------------------------- the dataclasses
+
+
+@dataclass(frozen=True)
+class SimSection:
+    """[sim]: stepping. ``control_period`` must be a whole multiple of ``timestep``."""
+
+    timestep: float = _SIM.timestep
+    """s, physics timestep, in [1e-5, 0.002]."""
+    control_period: float = _SIM.control_period
+    """s, period of the controller plugin (Paper: 0.01 s), a whole multiple of timestep, <= 0.1."""
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick (control_period / timestep, exact by validation)."""
+        return int(round(self.control_period / self.timestep))
+
+    @property
+    def control_rate(self) -> float:
+        """Hz, 1 / control_period."""
+        return 1.0 / self.control_period
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    """[controller]: which controller drives the robot and how its demand reaches the fins."""
+
+    type: str = "smc"
+    """pid (Eq. 42) | smc (Eq. 44) | open_loop (constant wrench ``tau``)."""
+    tau: tuple[float, float, float, float, float, float] | None = None
+    """N and N m, body-frame wrench [X, Y, Z, K, M, N] of open_loop; required there, else absent."""
+    allocation: str = "heaviside"
+    """heaviside | pseudoinverse | constrained: the allocation strategy of the allocation module."""
+    heading: str = "los"
+    """los (aim from the robot's position at the look-ahead point) | paper (Eq. 49 as printed)."""
+    a_max: float = _FIN.a_max
+    """rad, largest fin oscillation amplitude, in (0, pi]."""
+    lookahead_distance: float = _GUID.lookahead_distance
+    """m, line-of-sight look-ahead distance along the path (heading = los), in [0, 5]; 0 aims at
+    the look-ahead point of Eq. 49 itself."""
+    dofs: tuple[str, ...] = ("x", "z", "psi")
+    """controlled degrees of freedom, names from x, y, z, phi, theta, psi (kept in that order)."""
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One [[faults]] entry: fin ``fin`` fails at simulated time ``time``."""
+
+    fin: str
+    """FR | RR | RL | FL."""
+    kind: str
+    """dead (produces no thrust) | stuck (hinge frozen where it is) | partial (thrust scaled)."""
+    time: float = 0.0
+    """s, when the fault occurs, in [0, duration)."""
+    effectiveness: float | None = None
+    """-, partial only (required there): remaining fraction of the fin's thrust, in (0, 1)."""
+
+    @property
+    def fin_index(self) -> int:
+        """0..3, the fin's index in FR, RR, RL, FL (the paper's fin number minus one)."""
+        return FIN_NAMES.index(self.fin)
+
+    @property
+    def failed(self) -> bool:
+        """True for a fin that is lost (dead or stuck), False for a partial fault."""
+        return self.kind in FAILED_KINDS
+
+
+@dataclass(frozen=True)
+class FaultHandlingSection:
+    """[fault_handling]: how the controller learns of a fault."""
+
+    mode: str = "known"
+    """known (told the fault, as the paper assumes) | detector (isolates it from fin residuals)."""
+    detection_delay: float = 0.0
+    """s, mode known: delay between the fault and the allocation switch, >= 0."""
+
+
+@dataclass(frozen=True)
+class WaterSection:
+    """[water]: the environment."""
+
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """m/s, uniform water velocity, earth frame NED [north, east, down]."""
+    net_buoyancy: float = _HULL.net_buoyancy
+    """N, buoyancy minus weight, positive floats up."""
+
+
+@dataclass(frozen=True)
+class SensorSection:
+    """[sensors]: sampling and Gaussian noise (standard deviations) of the measurements."""
+
+    position_rate: float | None = _SENSORS.position_rate
+    """Hz, rate of the camera's position fixes, in (0, control rate]; None (key absent) = a fix
+    at every control tick. Between fixes the last fix is held (Measurement.position_fresh)."""
+    position_noise: float = _SENSORS.position_noise
+    """m, noise on x and y of each position fix."""
+    depth_noise: float = _SENSORS.depth_noise
+    """m, noise on the depth z (pressure sensor, every tick)."""
+    attitude_noise: float = _SENSORS.attitude_noise
+    """rad, noise on phi, theta, psi."""
+    rate_noise: float = _SENSORS.rate_noise
+    """rad/s, noise on the body rates p, q, r."""
+    fin_angle_noise: float = _SENSORS.fin_angle_noise
+    """rad, noise on the measured fin hinge angles."""
+
+
+@dataclass(frozen=True)
+class InitialSection:
+    """[initial]: the robot's initial pose."""
+
+    eta: tuple[float, float, float, float, float, float] | None = None
+    """m and rad, [x, y, z, phi, theta, psi] earth frame NED, 0 <= z <= pool depth; None (key
+    absent) = the pool's recommended start chosen by the twin."""
+
+
+@dataclass(frozen=True)
+class ModelSection:
+    """[model]: an alternative MJCF model of the robot."""
+
+    path: Path | None = None
+    """absolute path of the model file; in a file it is written relative to that file and must
+    exist. None (key absent) = the package's own model."""
+
+
+@dataclass(frozen=True)
+class RenderSection:
+    """[render]: video settings of ``ucat-twin render``."""
+
+    width: int = 960
+    """px, positive even integer <= 3840."""
+    height: int = 540
+    """px, positive even integer <= 3840."""
+    fps: int = 30
+    """frames per second, integer in [1, 120]."""
+    camera: str = "chase"
+    """chase (follows the robot) | top (looks down on the pool)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One validated scenario. Build it with :func:`load_scenario` or :func:`scenario_from_dict`."""
+
+    name: str
+    description: str = ""
+    source: Path | None = None
+    """the file it was loaded from (resolved), None for a dict."""
+    duration: float = ONE_LAP
+    """s, simulated duration, in (0, 3600]."""
+    seed: int = 0
+    """seed of every random draw of the run (sensor noise), in [0, 2**63 - 1]."""
+    sim: SimSection = field(default_factory=SimSection)
+    controller: ControllerSection = field(default_factory=ControllerSection)
+    faults: tuple[FaultSpec, ...] = ()
+    fault_handling: FaultHandlingSection = field(default_factory=FaultHandlingSection)
+    water: WaterSection = field(default_factory=WaterSection)
+    sensors: SensorSection = field(default_factory=SensorSection)
+    initial: InitialSection = field(default_factory=InitialSection)
+    model: ModelSection = field(default_factory=ModelSection)
+    render: RenderSection = field(default_factory=RenderSection)
+    inherits: tuple[Path, ...] = ()
+    """the ``base`` files it inherited from, nearest first (resolved paths)."""
+
+    @property
+    def n_ticks(self) -> int:
+        """Control ticks in the run: round(duration / control_period)."""
+        return int(round(self.duration / self.sim.control_period))
+
+    def with_overrides(self, duration: float | None = None, seed: int | None = None) -> "Scenario":
+        """A copy with a new duration and/or seed (CLI ``--duration``/``--seed``), validated like
+        a file (a fault time must still lie before the new end)."""
+        data = self.to_dict()
+        changed = []
+        if duration is not None:
+            data["duration"] = duration
+            changed.append("--duration")
+        if seed is not None:
+            data["seed"] = seed
+            changed.append("--seed")
+        if not changed:
+            return self
+        label = f"{self.source if self.source is not None else '<dict>'} (with {' '.join(changed)})"
+        out = scenario_from_dict(data, source=label)
+        return dataclasses.replace(out, source=self.source, inherits=self.inherits)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON- and TOML-compatible dict that :func:`scenario_from_dict` turns back into an
+        equal scenario (``source`` and ``inherits`` aside). Absent optional values are omitted."""
+        c = self.controller
+        ctl: dict[str, Any] = {
+            "type": c.type,
+            "allocation": c.allocation,
+            "heading": c.heading,
+            "a_max": c.a_max,
+            "lookahead_distance": c.lookahead_distance,
+            "dofs": list(c.dofs),
+        }
+        if c.tau is not None:
+            ctl["tau"] = list(c.tau)
+        faults = []
+        for f in self.faults:
+            d: dict[str, Any] = {"fin": f.fin, "kind": f.kind, "time": f.time}
+            if f.effectiveness is not None:
+                d["effectiveness"] = f.effectiveness
+            faults.append(d)
+        sensors = {k: v for k, v in dataclasses.asdict(self.sensors).items() if v is not None}
+        out: dict[str, Any] = {
+            "name": self.name,
+            "description": self.description,
+            "duration": self.duration,
+            "seed": self.seed,
+            "sim": dataclasses.asdict(self.sim),
+            "controller": ctl,
+            "faults": faults,
+            "fault_handling": dataclasses.asdict(self.fault_handling),
+            "water": {"current": list(self.water.current), "net_buoyancy": self.water.net_buoyancy},
+            "sensors": sensors,
+            "initial": {} if self.initial.eta is None else {"eta": list(self.initial.eta)},
+            "model": {} if self.model.path is None else {"path": str(self.model.path)},
+            "render": dataclasses.asdict(self.render),
+        }
+        return out
+
+
+# --------------------------------------------------------------------------- the schema
+
+_TOP_KEYS = ("name", "description", "base", "duration", "seed")
+_TABLES: dict[str, tuple[str, ...]] = {
+    "sim": ("timestep", "control_period"),
+    "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs"),
+    "fault_handling": ("mode", "detection_delay"),
+    "water": ("current", "net_buoyancy"),
+    "sensors": (
+        "position_rate",
+        "position_noise",
+        "depth_noise",
+        "attitude_noise",
+        "rate_noise",
+        "fin_angle_noise",
+    ),
+    "initial": ("eta",),
+    "model": ("path",),
+    "render": ("width", "height", "fps", "camera"),
+}
+_FAULT_KEYS = ("fin", "kind", "time", "effectiveness")
+_ALL_TOP = _TOP_KEYS + tuple(_TABLES) + ("faults",)
+
+
+# --------------------------------------------------------------------------- messages
+
+_repr = reprlib.Repr()
+_repr.maxstring = 60
+_repr.maxother = 60
+_repr.maxlist = 7
+_repr.maxtuple = 7
+_repr.maxdict = 4
+_repr.maxlevel = 3
+
+
+class _Missing:
+    """Stands for a key that is absent, in messages: "(got nothing; ...)"."""
+
+    def __repr__(self) -> str:
+        return "nothing"
+
+
+MISSING = _Missing()
+
+
+def _show(value: Any) -> str:
+    """A short, one-line, never-failing rendering of a user value."""
+    if value is MISSING:
+        return "nothing"
+    try:
+        text = _repr.repr(value)
+    except Exception:  # e.g. an int too long to print, a broken __repr__
+        text = f"<unprintable {type(value).__name__}>"
+    return _one_line(text)
+
+
+def _one_line(text: str) -> str:
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
+
+
+def _error(file: str, fld: str, problem: str, got: Any = None, allowed: str | None = None, *,
+           show_got: bool = True) -> ScenarioError:
+    msg = f"{file}: {fld}: {problem}"
+    parts = []
+    if show_got:
+        parts.append(f"got {_show(got)}")
+    if allowed:
+        parts.append(f"allowed {allowed}")
+    if parts:
+        msg += f" ({'; '.join(parts)})"
+    err = ScenarioError(_one_line(msg))
+    err.file, err.field, err.value = file, fld, got
+    return err
+
+
+def _suggest(word: Any, choices: tuple[str, ...]) -> str:
+    """' did you mean 'x'?' or '' (case-insensitive match of the closest allowed word)."""
+    if not isinstance(word, str):
+        return ""
+    lower = {c.lower(): c for c in choices}
+    hit = difflib.get_close_matches(word.lower(), list(lower), n=1, cutoff=0.6)
+    return f"; did you mean {lower[hit[0]]!r}?" if hit else ""
+
+
+def _oneof(choices: tuple[str, ...]) -> str:
+    return " | ".join(choices)
+
+
+# --------------------------------------------------------------------------- reading files
+
+
+@dataclass(frozen=True)
+class _ModelPath:
+    """A [model] path as written (``raw``) and resolved against its file's folder."""
+
+    raw: str
+    resolved: Path
+
+
+def _parse_file(path: Path, shown: str) -> dict:
+    """Read and parse one TOML file; every failure is a ScenarioError naming the file."""
+    try:
+        if not path.exists():
+            raise _error(shown, "file", "scenario file not found", str(path), "an existing .toml file")
+        if not path.is_file():
+            raise _error(shown, "file", "not a regular file", str(path), "an existing .toml file")
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise _error(shown, "file", "file too large", f"{size} bytes", f"at most {MAX_FILE_BYTES} bytes")
+        raw = path.read_bytes()
+    except ValueError as exc:  # e.g. an embedded NUL in the path
+        raise _error(shown, "file", f"not a usable path ({exc})", str(path), "an existing .toml file") from None
+    except OSError as exc:
+        raise _error(shown, "file", f"cannot read ({exc.strerror or exc})", str(path),
+                     "a readable .toml file") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise _error(shown, f"line {line}", "file is not UTF-8 text",
+                     raw[exc.start: exc.start + 4], "UTF-8 encoded TOML") from None
+    return _parse_text(text, shown)
+
+
+def _parse_text(text: str, shown: str) -> dict:
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    try:
+        return tomllib.loads(text)
+    except (ValueError, OverflowError, RecursionError) as exc:
+        msg = str(exc) if not isinstance(exc, RecursionError) else "nesting too deep"
+        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
+        if m:
+            where = f"line {m.group(1)}"
+            msg = msg[: m.start()].strip() + f" (column {m.group(2)})"
+        else:
+            where = f"line {text.count(chr(10)) + 1}"
+            msg = msg.strip()
+        raise _error(shown, where, f"TOML syntax error: {msg}", show_got=False) from None
+
+
+# --------------------------------------------------------------------------- layers and merging
+
+
+def _check_keys(file: str, prefix: str, table: Mapping, allowed: tuple[str, ...]) -> None:
+    for key in table:
+        if key not in allowed:
+            plain = isinstance(key, str) and re.fullmatch(r"[A-Za-z0-9_\-]+", key)
+            fld = f"{prefix}{key}" if plain else f"{prefix}{_show(key)}"
+            raise _error(file, fld, "unknown key" + _suggest(key, allowed), key, ", ".join(allowed))
+
+
+def _layer(data: Any, file: str, base_dir: Path) -> dict:
+    """Check one file's structure (known keys, tables are tables) and resolve its paths."""
+    if not isinstance(data, Mapping):
+        raise _error(file, "<top>", "a scenario must be a table of keys", data, "a TOML document / dict")
+    _check_keys(file, "", data, _ALL_TOP)
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _TABLES:
+            if not isinstance(value, Mapping):
+                raise _error(file, key, "wrong type, expected a table", value, f"[{key}] with keys "
+                             + ", ".join(_TABLES[key]))
+            _check_keys(file, f"{key}.", value, _TABLES[key])
+            value = dict(value)
+            if key == "model" and isinstance(value.get("path"), str):
+                value["path"] = _ModelPath(value["path"], (base_dir / value["path"]))
+        elif key == "faults":
+            if not isinstance(value, (list, tuple)):
+                raise _error(file, "faults", "wrong type, expected a list of [[faults]] tables", value,
+                             "[[faults]] tables or faults = []")
+            entries = []
+            for i, entry in enumerate(value):
+                if not isinstance(entry, Mapping):
+                    raise _error(file, f"faults[{i}]", "wrong type, expected a table", entry,
+                                 "a [[faults]] table with keys " + ", ".join(_FAULT_KEYS))
+                _check_keys(file, f"faults[{i}].", entry, _FAULT_KEYS)
+                entries.append(dict(entry))
+            value = entries
+        out[key] = value
+    return out
+
+
+def _resolve(data: Any, file: str, base_dir: Path, chain: tuple[tuple[Path, str], ...]
+             ) -> tuple[dict, dict[str, str], tuple[Path, ...]]:
+    """Merge ``data`` over its ``base`` chain. Returns (merged values, provenance: dotted key ->
+    file that set it, the base files in order, nearest first)."""
+    layer = _layer(data, file, base_dir)
+    merged: dict[str, Any] = {}
+    prov: dict[str, str] = {}
+    bases: tuple[Path, ...] = ()
+    if "base" in layer:
+        base = layer.pop("base")
+        if not isinstance(base, str) or not base.strip():
+            raise _error(file, "base", "wrong type, expected a file name", base,
+                         "a path to another scenario file, relative to this file")
+        base_path = base_dir / base
+        base_shown = str(base_path)
+        names = " -> ".join([s for _, s in chain] + [base_shown])
+        try:
+            resolved = base_path.resolve()
+            exists = resolved.is_file()
+        except (OSError, ValueError, RuntimeError):
+            raise _error(file, "base", f"not a usable path (chain {names})", base,
+                         "a path to another scenario file, relative to this file") from None
+        if any(resolved == p for p, _ in chain):
+            raise _error(file, "base", f"inheritance loop: {names}", base, "a chain of bases without repeats")
+        if len(chain) >= MAX_BASE_DEPTH:
+            raise _error(file, "base", f"inheritance chain too long: {names}", base,
+                         f"at most {MAX_BASE_DEPTH} files")
+        if not exists:
+            raise _error(file, "base", f"base file not found (chain {names})", base,
+                         "an existing scenario file, relative to this file")
+        base_data = _parse_file(resolved, base_shown)
+        merged, prov, deeper = _resolve(base_data, base_shown, resolved.parent,
+                                        chain + ((resolved, base_shown),))
+        bases = (resolved,) + deeper
+    for key, value in layer.items():
+        if key in _TABLES:
+            table = dict(merged.get(key, {}))
+            for k, v in value.items():
+                table[k] = v
+                prov[f"{key}.{k}"] = file
+            merged[key] = table
+        else:
+            merged[key] = value
+            prov[key] = file
+    return merged, prov, bases
+
+
+# --------------------------------------------------------------------------- value checks
+
+
+class _Checker:
+    """Typed getters over merged values; errors name the file that set each field."""
+
+    def __init__(self, merged: dict, prov: dict[str, str], top: str):
+        self.merged = merged
+        self.prov = prov
+        self.top = top
+
+    def file(self, key: str) -> str:
+        return self.prov.get(key, self.top)
+
+    def fail(self, key: str, problem: str, got: Any, allowed: str, fld: str | None = None) -> ScenarioError:
+        return _error(self.file(key), fld or key, problem, got, allowed)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        if "." in key:
+            table, k = key.split(".", 1)
+            return self.merged.get(table, {}).get(k, default)
+        return self.merged.get(key, default)
+
+    def has(self, key: str) -> bool:
+        sentinel = object()
+        return self.get(key, sentinel) is not sentinel
+
+    # scalar checks -----------------------------------------------------------------------
+    def number(self, key: str, value: Any, allowed: str, fld: str | None = None) -> float:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise self.fail(key, f"wrong type, expected a number, not {type(value).__name__}", value,
+                            allowed, fld)
+        try:
+            x = float(value)
+        except (OverflowError, ValueError, TypeError):
+            x = math.inf
+        if not math.isfinite(x):
+            raise self.fail(key, "not a finite number", value, allowed, fld)
+        return x
+
+    def integer(self, key: str, value: Any, allowed: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise self.fail(key, f"wrong type, expected an integer, not {type(value).__name__}", value, allowed)
+        return int(value)
+
+    def string(self, key: str, value: Any, allowed: str, fld: str | None = None) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, f"wrong type, expected a string, not {type(value).__name__}", value,
+                            allowed, fld)
+        return str(value)
+
+    def choice(self, key: str, value: Any, choices: tuple[str, ...], what: str,
+               fld: str | None = None) -> str:
+        s = self.string(key, value, _oneof(choices), fld)
+        if s not in choices:
+            raise self.fail(key, f"unknown {what}" + _suggest(s, choices), s, _oneof(choices), fld)
+        return s
+
+    def vector(self, key: str, value: Any, n: int, allowed: str) -> tuple[float, ...]:
+        if not isinstance(value, (list, tuple)):
+            raise self.fail(key, f"wrong type, expected a list of {n} numbers, not {type(value).__name__}",
+                            value, allowed)
+        if len(value) != n:
+            raise self.fail(key, f"expected {n} numbers, got {len(value)}", value, allowed)
+        return tuple(self.number(key, v, allowed, fld=f"{key}[{i}]") for i, v in enumerate(value))
+
+    def num_field(self, key: str, default: float, lo: float | None, hi: float | None,
+                  lo_open: bool = False, hi_open: bool = False) -> float:
+        """A number in [lo, hi] (open ends as asked); the allowed text is derived from the bounds."""
+        if lo is not None and hi is not None:
+            allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        elif lo is not None:
+            allowed = f"a number {'>' if lo_open else '>='} {lo:g}"
+        elif hi is not None:
+            allowed = f"a number {'<' if hi_open else '<='} {hi:g}"
+        else:
+            allowed = "a finite number"
+        if not self.has(key):
+            return default
+        raw = self.get(key)
+        x = self.number(key, raw, allowed)
+        if lo is not None and (x < lo or (lo_open and x == lo)):
+            raise self.fail(key, "out of range", raw, allowed)
+        if hi is not None and (x > hi or (hi_open and x == hi)):
+            raise self.fail(key, "out of range", raw, allowed)
+        return x
+
+
+def _build(data: Any, file: str, base_dir: Path, source: Path | None,
+           chain: tuple[tuple[Path, str], ...]) -> Scenario:
+    merged, prov, bases = _resolve(data, file, base_dir, chain)
+    top_name, top_desc = data.get("name"), data.get("description")
+    ck = _Checker(merged, prov, file)
+
+    # name and description: from the top file only -------------------------------------------
+    name_allowed = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
+    if "name" in data:
+        name = ck.string("name", top_name, name_allowed)
+        if not _NAME_RE.match(name):
+            raise _error(file, "name", "not a valid scenario name", name, name_allowed)
+    elif source is not None:
+        name = source.stem
+        if not _NAME_RE.match(name):
+            raise _error(file, "name", "file name is not a valid scenario name; set name", name, name_allowed)
+    else:
+        raise _error(file, "name", "missing required key", MISSING, name_allowed)
+    description = ""
+    if "description" in data:
+        description = ck.string("description", top_desc, "one line of text")
+        if "\n" in description or "\r" in description or len(description) > 500:
+            raise _error(file, "description", "must be one line of at most 500 characters",
+                         description, "one line of text")
+
+    duration = ck.num_field("duration", ONE_LAP, 0.0, MAX_DURATION, lo_open=True)
+    seed = 0
+    if ck.has("seed"):
+        seed = ck.integer("seed", ck.get("seed"), f"an integer in [0, {SEED_MAX}]")
+        if not 0 <= seed <= SEED_MAX:
+            raise ck.fail("seed", "out of range", seed, f"an integer in [0, {SEED_MAX}]")
+
+    # [sim] -------------------------------------------------------------------------------------
+    timestep = ck.num_field("sim.timestep", _SIM.timestep, MIN_TIMESTEP, MAX_TIMESTEP)
+    control_period = ck.num_field("sim.control_period", _SIM.control_period, 0.0, MAX_CONTROL_PERIOD,
+                                  lo_open=True)
+    ratio = control_period / timestep
+    n_sub = round(ratio)
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(ratio, 1.0):
+        raise ck.fail("sim.control_period",
+                      f"not a whole multiple of sim.timestep = {timestep:g} s "
+                      f"(control_period / timestep = {ratio:.6g})",
+                      control_period, f"k * {timestep:g} s for a whole k >= 1, at most {MAX_CONTROL_PERIOD:g} s")
+    sim = SimSection(timestep=timestep, control_period=control_period)
+
+    # [controller] ------------------------------------------------------------------------------
+    ctype = "smc"
+    if ck.has("controller.type"):
+        ctype = ck.choice("controller.type", ck.get("controller.type"), CONTROLLER_TYPES, "controller type")
+    tau = None
+    if ck.has("controller.tau"):
+        if ctype != "open_loop":
+            raise ck.fail("controller.tau", f"only for controller.type = 'open_loop' (type is {ctype!r})",
+                          ck.get("controller.tau"), "tau only with type = 'open_loop'")
+        tau = ck.vector("controller.tau", ck.get("controller.tau"), 6,
+                        "6 finite numbers [X, Y, Z, K, M, N] in N and N m")
+    elif ctype == "open_loop":
+        raise _error(ck.file("controller.type"), "controller.tau", "required by controller.type = 'open_loop'",
+                     MISSING, "6 finite numbers [X, Y, Z, K, M, N] in N and N m")
+    allocation = "heaviside"
+    if ck.has("controller.allocation"):
+        allocation = ck.choice("controller.allocation", ck.get("controller.allocation"), ALLOCATIONS,
+                               "allocation")
+    heading = "los"
+    if ck.has("controller.heading"):
+        heading = ck.choice("controller.heading", ck.get("controller.heading"), HEADINGS, "heading mode")
+    a_max = ck.num_field("controller.a_max", _FIN.a_max, 0.0, math.pi, lo_open=True)
+    lookahead = ck.num_field("controller.lookahead_distance", _GUID.lookahead_distance, 0.0, 5.0)
+    dofs: tuple[str, ...] = ControllerSection.dofs
+    if ck.has("controller.dofs"):
+        raw = ck.get("controller.dofs")
+        allowed = "a non-empty list of distinct names from " + ", ".join(DOF_NAMES)
+        if not isinstance(raw, (list, tuple)) or not raw:
+            raise ck.fail("controller.dofs", "expected a non-empty list of names", raw, allowed)
+        seen = []
+        for i, d in enumerate(raw):
+            d = ck.choice("controller.dofs", d, DOF_NAMES, "degree of freedom", fld=f"controller.dofs[{i}]")
+            if d in seen:
+                raise ck.fail("controller.dofs", "duplicate degree of freedom", d, allowed,
+                              fld=f"controller.dofs[{i}]")
+            seen.append(d)
+        dofs = tuple(d for d in DOF_NAMES if d in seen)
+    controller = ControllerSection(type=ctype, tau=tau, allocation=allocation, heading=heading,
+                                   a_max=a_max, lookahead_distance=lookahead, dofs=dofs)
+
+    # [[faults]] --------------------------------------------------------------------------------
+    faults = []
+    failed = []
+    for i, entry in enumerate(merged.get("faults", [])):
+        pre = f"faults[{i}]"
+        for req in ("fin", "kind"):
+            if req not in entry:
+                raise ck.fail("faults", "missing required key", MISSING,
+                              " | ".join(FIN_NAMES) if req == "fin" else _oneof(FAULT_KINDS), fld=f"{pre}.{req}")
+        fin = ck.choice("faults", entry["fin"], FIN_NAMES, "fin name", fld=f"{pre}.fin")
+        kind = ck.choice("faults", entry["kind"], FAULT_KINDS, "fault kind", fld=f"{pre}.kind")
+        t_allowed = f"[0, {duration:g}) s, before the end of the run (duration {duration:g} s)"
+        t = 0.0
+        if "time" in entry:
+            t = ck.number("faults", entry["time"], t_allowed, fld=f"{pre}.time")
+            if not 0.0 <= t < duration:
+                raise ck.fail("faults", "fault time outside the run", entry["time"], t_allowed, fld=f"{pre}.time")
+        eff = None
+        e_allowed = "a number in (0, 1), only with kind = 'partial'"
+        if "effectiveness" in entry:
+            if kind != "partial":
+                raise ck.fail("faults", f"only for kind = 'partial' (kind is {kind!r})", entry["effectiveness"],
+                              e_allowed, fld=f"{pre}.effectiveness")
+            eff = ck.number("faults", entry["effectiveness"], e_allowed, fld=f"{pre}.effectiveness")
+            if not 0.0 < eff < 1.0:
+                raise ck.fail("faults", "out of range", entry["effectiveness"], e_allowed,
+                              fld=f"{pre}.effectiveness")
+        elif kind == "partial":
+            raise ck.fail("faults", "required by kind = 'partial'", MISSING, e_allowed, fld=f"{pre}.effectiveness")
+        if any(f.fin == fin for f in faults):
+            raise ck.fail("faults", "duplicate fault on the same fin", fin,
+                          "at most one fault per fin", fld=f"{pre}.fin")
+        spec = FaultSpec(fin=fin, kind=kind, time=t, effectiveness=eff)
+        if spec.failed:
+            failed.append(fin)
+            if len(failed) > MAX_FAILED_FINS:
+                raise ck.fail("faults", f"more than {MAX_FAILED_FINS} failed fins ({', '.join(failed)})", fin,
+                              f"at most {MAX_FAILED_FINS} fins dead or stuck", fld=f"{pre}.fin")
+        faults.append(spec)
+
+    # [fault_handling] --------------------------------------------------------------------------
+    mode = "known"
+    if ck.has("fault_handling.mode"):
+        mode = ck.choice("fault_handling.mode", ck.get("fault_handling.mode"), FAULT_MODES, "fault handling mode")
+    delay = ck.num_field("fault_handling.detection_delay", 0.0, 0.0, MAX_DURATION)
+    fault_handling = FaultHandlingSection(mode=mode, detection_delay=delay)
+
+    # [water] -----------------------------------------------------------------------------------
+    current = WaterSection.current
+    if ck.has("water.current"):
+        current = ck.vector("water.current", ck.get("water.current"), 3,
+                            "3 finite numbers [north, east, down] in m/s")
+    net_buoyancy = ck.num_field("water.net_buoyancy", _HULL.net_buoyancy, None, None)
+    water = WaterSection(current=current, net_buoyancy=net_buoyancy)
+
+    # [sensors] ---------------------------------------------------------------------------------
+    rate = None
+    if ck.has("sensors.position_rate"):
+        rate = ck.num_field("sensors.position_rate", 0.0, 0.0, sim.control_rate * (1 + 1e-12), lo_open=True)
+    noises = {k: ck.num_field(f"sensors.{k}", 0.0, 0.0, None)
+              for k in _TABLES["sensors"] if k != "position_rate"}
+    sensors = SensorSection(position_rate=rate, **noises)
+
+    # [initial] ---------------------------------------------------------------------------------
+    eta = None
+    if ck.has("initial.eta"):
+        eta_allowed = (f"6 finite numbers [x, y, z, phi, theta, psi] in m and rad, NED, "
+                       f"0 <= z <= {_WATER.depth:g} m")
+        eta = ck.vector("initial.eta", ck.get("initial.eta"), 6, eta_allowed)
+        if not 0.0 <= eta[2] <= _WATER.depth:
+            raise ck.fail("initial.eta", "depth z outside the water", ck.get("initial.eta")[2], eta_allowed,
+                          fld="initial.eta[2]")
+    initial = InitialSection(eta=eta)
+
+    # [model] -----------------------------------------------------------------------------------
+    mpath = None
+    if ck.has("model.path"):
+        raw = ck.get("model.path")
+        m_allowed = "an existing MJCF file, path relative to the scenario file that names it"
+        if not isinstance(raw, _ModelPath):
+            raise ck.fail("model.path", f"wrong type, expected a string, not {type(raw).__name__}", raw, m_allowed)
+        if not raw.raw.strip():
+            raise ck.fail("model.path", "empty path", raw.raw, m_allowed)
+        try:
+            ok = raw.resolved.is_file()
+        except (OSError, ValueError):
+            ok = False
+        if not ok:
+            raise ck.fail("model.path", f"model file not found at {raw.resolved}", raw.raw, m_allowed)
+        mpath = raw.resolved.resolve()
+    model = ModelSection(path=mpath)
+
+    # [render] ----------------------------------------------------------------------------------
+    size_allowed = f"an even integer in [2, {MAX_RENDER_SIZE}]"
+    dims = {}
+    for k, default in (("width", RenderSection.width), ("height", RenderSection.height)):
+        v = default
+        if ck.has(f"render.{k}"):
+            v = ck.integer(f"render.{k}", ck.get(f"render.{k}"), size_allowed)
+            if not (2 <= v <= MAX_RENDER_SIZE and v % 2 == 0):
+                raise ck.fail(f"render.{k}", "not a positive even size within the limit", v, size_allowed)
+        dims[k] = v
+    fps = RenderSection.fps
+    fps_allowed = f"an integer in [{FPS_RANGE[0]}, {FPS_RANGE[1]}]"
+    if ck.has("render.fps"):
+        fps = ck.integer("render.fps", ck.get("render.fps"), fps_allowed)
+        if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+            raise ck.fail("render.fps", "out of range", fps, fps_allowed)
+    camera = RenderSection.camera
+    if ck.has("render.camera"):
+        camera = ck.choice("render.camera", ck.get("render.camera"), CAMERAS, "camera")
+    render = RenderSection(width=dims["width"], height=dims["height"], fps=fps, camera=camera)
+
+    return Scenario(name=name, description=description, source=source, duration=duration, seed=seed,
+                    sim=sim, controller=controller, faults=tuple(faults), fault_handling=fault_handling,
+                    water=water, sensors=sensors, initial=initial, model=model, render=render,
+                    inherits=bases)
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Load, inherit (``base``) and validate a scenario file; raises ScenarioError only."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise _error("<argument>", "path", "wrong type, expected a file path", path, "a str or Path")
+    try:
+        p = Path(path)
+        shown = str(path) if isinstance(path, str) else str(p)
+        resolved = p.resolve()
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise _error(str(path), "file", f"not a usable path ({exc})", str(path), "an existing .toml file") from None
+    data = _parse_file(p, shown)
+    return _build(data, shown, resolved.parent, resolved, ((resolved, shown),))
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> Scenario:
+    """Validate a scenario given as a dict (the structure of the TOML file); ``source`` names it
+    in error messages; ``base`` and ``[model] path`` resolve relative to ``base_dir`` (default:
+    the current directory). Raises ScenarioError only."""
+    folder = Path.cwd() if base_dir is None else Path(base_dir)
+    return _build(data, str(source), folder, None, ((folder / "<dict>", str(source)),))
+
+
+def list_scenarios(folder: Path = SCENARIO_DIR) -> list[tuple[Path, str, str]]:
+    """(path, name, description) of every ``*.toml`` in ``folder`` (not recursive), sorted by file
+    name. Each file is loaded and validated; a broken one raises its ScenarioError."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise _error(str(folder), "folder", "scenario folder not found", str(folder), "an existing folder")
+    out = []
+    for path in sorted(folder.glob("*.toml")):
+        s = load_scenario(path)
+        out.append((path, s.name, s.description))
+    return out
+
+
+__all__ = [
+    "SCENARIO_DIR",
+    "ONE_LAP",
+    "Scenario",
+    "SimSection",
+    "ControllerSection",
+    "FaultSpec",
+    "FaultHandlingSection",
+    "WaterSection",
+    "SensorSection",
+    "InitialSection",
+    "ModelSection",
+    "RenderSection",
+    "load_scenario",
+    "scenario_from_dict",
+    "list_scenarios",
+    "CONTROLLER_TYPES",
+    "ALLOCATIONS",
+    "HEADINGS",
+    "FAULT_KINDS",
+    "FAULT_MODES",
+    "CAMERAS",
+]
