@@ -199,7 +199,7 @@ def measure_render(width: int, height: int, frames: int = 120) -> dict:
 def measure_main_job() -> dict:
     """Wall time of the main job: the ten paper scenarios rendered at the default size on all
     cores (into a temporary folder), then the report."""
-    from ucat_twin.app.cli import PAPER_SCENARIOS
+    from ucat_twin.sim.scenario import PAPER_SCENARIOS
     from ucat_twin.viz.render import RenderOptions, render_many
     from ucat_twin.report.report import make_report
 

@@ -11,10 +11,9 @@ import os
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+from ucat_twin.sim.runfolder import RUNS_SUBDIR, is_run_folder
 
-PAPER_SCENARIOS = tuple(f"{s}_{c}" for s in ("nominal", "rr", "rl", "fl", "fr") for c in ("pid", "smc"))
-"""The paper's five scenarios times two controllers (Sec. 4.1), in Fig. 10's order."""
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 RENDERS_DIR = REPO_ROOT / "renders"
@@ -225,19 +224,11 @@ def _summary_line(name: str, m: dict) -> str:
             f"position {f(m.get('rms_position'))} m, saturated {100 * (m.get('saturation_fraction') or 0):.0f}% [{status}]")
 
 
-def write_run(result, folder: Path) -> None:
-    """metrics.json and log.csv of one run, each written atomically."""
-    from ucat_twin.core.io import write_json
-
-    folder.mkdir(parents=True, exist_ok=True)
-    result.log.write_csv(folder / "log.csv")
-    write_json(folder / "metrics.json", result.metrics)
-
-
 def cmd_run(args) -> int:
     from tqdm import tqdm
 
     from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.runfolder import write_run
 
     scenarios = load_scenarios(args.scenarios, args.duration, args.seed)
     out = check_writable_dir(args.out)
@@ -275,11 +266,11 @@ def cmd_render(args) -> int:
             raise BadInput(f"--out {str(out)!r}: a .mp4 file needs exactly one scenario, got {len(scenarios)}")
         check_writable_dir(out.parent if str(out.parent) else Path("."))
         targets = [out]
-        runs_dir = out.parent / "runs"
+        runs_dir = out.parent / RUNS_SUBDIR
     else:
         check_writable_dir(out)
         targets = [out / f"{sc.name}.mp4" for sc in scenarios]
-        runs_dir = out / "runs"
+        runs_dir = out / RUNS_SUBDIR
     options = render.RenderOptions.from_args(args)
     results = render.render_many(scenarios, targets, options, runs_dir=runs_dir, processes=args.jobs)
     rc = EXIT_OK
@@ -310,7 +301,7 @@ def cmd_report(args) -> int:
     from ucat_twin.report import report
 
     for d in args.runs:
-        if not (d / "metrics.json").is_file() or not (d / "log.csv").is_file():
+        if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs metrics.json and log.csv)")
     out = check_writable_dir(args.out)
     for w in report.make_report(list(args.runs), out):
@@ -324,9 +315,33 @@ def cmd_bench(args) -> int:
     return bench.main(quick=args.quick, main_job=args.main_job)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that it unwinds exactly like Ctrl-C:
+    every atomic output in progress deletes its temporary file, complete earlier files stay."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def _install_signal_handlers() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return  # signal handlers can only be set in the main thread
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _raise_terminated)
+
+
 def main(argv: list[str] | None = None) -> int:
     from ucat_twin.core.errors import ConfigError, OutputError, PhysicsError, UcatError
 
+    _install_signal_handlers()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
@@ -343,9 +358,10 @@ def main(argv: list[str] | None = None) -> int:
     except UcatError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_FAILURE
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        signum = err.signum if isinstance(err, Terminated) else 2
+        print("interrupted" if signum == 2 else f"terminated by signal {signum}", file=sys.stderr)
+        return 128 + signum
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,9 +6,14 @@ fin order FR, RR, RL, FL.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ucat_twin.core.constants import FAULT_KINDS, SWITCHING_KINDS
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.params import FIN_NAMES
 
 
 @dataclass
@@ -55,3 +60,43 @@ class TrueState:
     eta: np.ndarray
     nu: np.ndarray
     fin_angle: np.ndarray = field(default_factory=lambda: np.zeros(4))
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One validated fin fault: what fails and how (not when).
+
+    fin:           one of FIN_NAMES (FR, RR, RL, FL; the paper's fins 1..4).
+    kind:          one of FAULT_KINDS: "dead", "stuck" or "partial".
+    effectiveness: for "partial" only, the share of thrust left, in (0, 1); None otherwise.
+
+    Built once (from a scenario's [[faults]] entry, a viewer key or user code) and handed,
+    unchanged, first to the controller and then to the plant, so both see the same fault.
+    Invalid values raise :class:`~ucat_twin.core.errors.ConfigError` naming the field.
+    """
+
+    fin: str
+    kind: str = "dead"
+    effectiveness: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.fin, str) or self.fin not in FIN_NAMES:
+            raise ConfigError(f"fault fin={self.fin!r} is unknown; allowed: {', '.join(FIN_NAMES)}")
+        if not isinstance(self.kind, str) or self.kind not in FAULT_KINDS:
+            raise ConfigError(f"fault kind={self.kind!r} for fin {self.fin} is invalid; "
+                              f"allowed: {', '.join(FAULT_KINDS)}")
+        e = self.effectiveness
+        if self.kind == "partial":
+            ok = isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e)
+            if not (ok and 0.0 < e < 1.0):
+                raise ConfigError(f"effectiveness={e!r} for a partial fault of fin {self.fin} is invalid; "
+                                  "allowed: a number in (0, 1)")
+            object.__setattr__(self, "effectiveness", float(e))
+        elif e is not None:
+            raise ConfigError(f"effectiveness={e!r} given for a {self.kind!r} fault of fin {self.fin}; "
+                              "allowed: only with kind 'partial'")
+
+    @property
+    def switches_allocation(self) -> bool:
+        """True if the controller drops this fin's column (dead or stuck)."""
+        return self.kind in SWITCHING_KINDS

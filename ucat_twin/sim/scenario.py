@@ -50,6 +50,8 @@ from ucat_twin.core.params import (
     WaterParams,
 )
 
+#: The paper's ten runs (Table 5): each fault case (none, fins 1..4) under each law.
+PAPER_SCENARIOS = tuple(f"{s}_{c}" for s in ("nominal", "rr", "rl", "fl", "fr") for c in ("pid", "smc"))
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 """The folder of the shipped scenario files (repository root / scenarios)."""
 
@@ -881,6 +883,7 @@ def list_scenarios(folder: Path = SCENARIO_DIR) -> list[tuple[Path, str, str]]:
 
 
 __all__ = [
+    "PAPER_SCENARIOS",
     "SCENARIO_DIR",
     "ONE_LAP",
     "Scenario",

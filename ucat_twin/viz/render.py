@@ -781,7 +781,7 @@ def _child(index: int, scenario, video: str, options: RenderOptions, runs_dir: s
         res = render_scenario(scenario, video, options, progress=progress)
         progress.flush()
         if runs_dir is not None:
-            from ucat_twin.app.cli import write_run
+            from ucat_twin.sim.runfolder import write_run
 
             write_run(res.run, Path(runs_dir) / scenario.name)
         out.update(metrics=res.run.metrics, frames=res.frames, render_seconds=res.render_seconds,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.control.laws import register
+from ucat_twin.control.laws.registry import register
 from ucat_twin.control.laws.base import ControlLaw
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from ucat_twin.core.kinematics import jacobian_inverse_cs
 from ucat_twin.core.params import PIDGains
-from ucat_twin.control.laws import register
+from ucat_twin.control.laws.registry import register
 from ucat_twin.control.laws.base import DEFAULT_DOFS, ControlLaw, gain_vector, pose_error
 
 

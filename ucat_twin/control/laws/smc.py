@@ -33,7 +33,7 @@ from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.kinematics import jacobian_inverse_cs
 from ucat_twin.control.nominal_model import NominalModel
 from ucat_twin.core.params import SMCGains
-from ucat_twin.control.laws import register
+from ucat_twin.control.laws.registry import register
 from ucat_twin.control.laws.base import DEFAULT_DOFS, ControlLaw, gain_vector, pose_error
 
 JINV_DOT_MODES = ("analytic", "numerical")

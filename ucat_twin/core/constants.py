@@ -1,0 +1,26 @@
+"""Names and limits that several layers share, each defined once here.
+
+Physical parameters live in :mod:`ucat_twin.core.params`; this module holds the vocabulary
+(fault kinds, cameras) and the documented ranges that both validation and the code that uses
+a value enforce, so that what the README allows and what runs can never differ.
+"""
+from __future__ import annotations
+
+#: Fault kinds: "dead" (servo off, fin hangs free), "stuck" (locked at its angle),
+#: "partial" (thrust x effectiveness in (0, 1)).
+FAULT_KINDS: tuple[str, ...] = ("dead", "stuck", "partial")
+#: Fault kinds after which the controller switches to the column-elimination allocation
+#: (Eqs. 35-39, Table 2); a partial fault keeps the nominal allocation.
+SWITCHING_KINDS: tuple[str, ...] = ("dead", "stuck")
+
+#: Cameras of the scene (plant/scene.py defines them in MJCF), used by render and viewer.
+CHASE_CAMERA = "chase"
+TOP_CAMERA = "top"
+CAMERAS: tuple[str, ...] = (CHASE_CAMERA, TOP_CAMERA)
+
+#: px, the rendered frame's width and height: even integers (H.264 with yuv420p) in this range.
+RENDER_SIZE_MIN = 16
+RENDER_SIZE_MAX = 3840
+
+__all__ = ["CAMERAS", "CHASE_CAMERA", "FAULT_KINDS", "RENDER_SIZE_MAX", "RENDER_SIZE_MIN",
+           "SWITCHING_KINDS", "TOP_CAMERA"]

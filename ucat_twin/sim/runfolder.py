@@ -1,0 +1,34 @@
+"""A run folder: the one place that names its files and writes them.
+
+A finished run is a folder ``DIR/NAME/`` holding ``metrics.json`` (the run's metrics, see
+:func:`ucat_twin.sim.metrics.compute_metrics`) and ``log.csv`` (the control-rate log, see
+:class:`ucat_twin.sim.runlog.RunLog`). ``ucat-twin run`` and ``ucat-twin render`` write them;
+``ucat-twin report`` reads them. Each file is written atomically (temporary name, then rename).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ucat_twin.core.io import write_json
+
+METRICS_FILE = "metrics.json"
+LOG_FILE = "log.csv"
+RUN_FILES = (METRICS_FILE, LOG_FILE)
+#: Sub-folder of a render output folder that holds the rendered runs' folders.
+RUNS_SUBDIR = "runs"
+
+
+def is_run_folder(folder: Path) -> bool:
+    """True if ``folder`` holds both files of a finished run."""
+    return all((Path(folder) / f).is_file() for f in RUN_FILES)
+
+
+def write_run(result, folder: Path) -> None:
+    """metrics.json and log.csv of one run (a :class:`~ucat_twin.sim.loop.RunResult`), each atomic."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    result.log.write_csv(folder / LOG_FILE)
+    write_json(folder / METRICS_FILE, result.metrics)
+
+
+__all__ = ["LOG_FILE", "METRICS_FILE", "RUNS_SUBDIR", "RUN_FILES", "is_run_folder", "write_run"]
