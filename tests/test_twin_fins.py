@@ -14,7 +14,8 @@ from ucat_twin.plant import mjcf as mdl
 from ucat_twin.core.frames import vec_to_ned
 from ucat_twin.core.types import FinCommand
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FinParams, HullParams, SimParams, thrust_constant
-from ucat_twin.plant.twin import Twin, measure_fin_tracking
+from ucat_twin.plant.rig import measure_fin_tracking
+from ucat_twin.plant.twin import Twin
 
 PSI_F = math.radians(30.0)
 # Eq. 5 written out (the paper's rows, M arms = 1): columns d/df_i for zero-direction phi

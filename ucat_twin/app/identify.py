@@ -139,10 +139,6 @@ class DampingFit:
     max_change: float = 0.0
     max_tilt: float = 0.0
 
-    def slope_at(self, speed: float) -> float:
-        """dF/dv of the fit at |v| = speed: the linear damping of small motions about that speed."""
-        return self.linear + 2.0 * self.quadratic * abs(speed)
-
 
 def effective_inertia(axis: str, hull: HullParams = HullParams()) -> float:
     """m of the axis's loop: rigid body + added mass (kg for surge/heave, kg m^2 for yaw)."""

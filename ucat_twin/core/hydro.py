@@ -181,13 +181,6 @@ def ellipsoid_rotational_drag(a: float, b: float, c: float, c_d: tuple[float, fl
     return strip(a, b, c_d[2]), strip(b, a, c_d[2]), strip(c, a, c_d[1])
 
 
-def hinge_drag_torque_coefficient(span: float, chord: float, r_c: float, c_n: float, rho: float = 997.0) -> float:
-    """N m/(rad/s)^2, blade-element quadratic hinge torque of a blade flapping in still water:
-    Q = 1/2 rho C_N s int_{r_c - c/2}^{r_c + c/2} r^3 dr  |phidot| phidot."""
-    r0, r1 = r_c - chord / 2.0, r_c + chord / 2.0
-    return 0.5 * rho * c_n * span * (r1**4 - r0**4) / 4.0
-
-
 __all__ = [
     "DNV_PLATE_RATIO",
     "DNV_PLATE_CA",
@@ -201,5 +194,4 @@ __all__ = [
     "ellipsoid_areas",
     "quadratic_drag",
     "ellipsoid_rotational_drag",
-    "hinge_drag_torque_coefficient",
 ]

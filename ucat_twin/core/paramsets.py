@@ -129,17 +129,17 @@ def blade_fluid_coef(fin: FinParams, c_n: float, rho: float = 997.0) -> tuple[fl
       (shared/fidelity_notes.md); with C_Kutta < C_blunt there would be an in-plane drag that a
       plate does not have;
     * C_slender = C_f A_rect / A_ell: skin friction on both faces, rho C_f A_rect v^2;
-    * C_angular: the rest of the blade-element hinge torque 1/2 rho C_N s int r^3 dr beyond the
-      centroid's translation (C_blunt rho A_ell r_c^3), over MuJoCo's rho I_D,yy;
+    * C_angular = 0: MuJoCo's angular drag -rho omega (C_ang I_D . omega) mixes the blade's hinge rate
+      into every body rotation (with the blade-element hinge torque's 2.8 it gives a yaw damping of
+      0.017 N m s/rad at A = 0.2 rad that a plate carrying only a normal force does not have, as
+      much as the normal force itself there). The normal force at the centroid alone gives 80 % of
+      the blade-element hinge torque 1/2 rho C_N s int r^3 dr, which only loads the stiff servo;
     * Magnus 0 (a plate is no rotor)."""
     a_ell = _blade_ellipse_area(fin)
     a_rect = fin.blade_chord * fin.blade_span
     cb = c_n * a_rect / (2.0 * a_ell)
     cs = BLADE_CF * a_rect / a_ell
-    q_be = hydro.hinge_drag_torque_coefficient(fin.blade_span, fin.blade_chord, fin.r_c, c_n, rho)
-    q_t = cb * rho * a_ell * fin.r_c**3
-    i_yy = 8.0 * math.pi / 15.0 * (fin.blade_span / 2.0) * max(fin.blade_chord / 2.0, fin.blade_thickness / 2.0) ** 4
-    c_ang = max(0.0, (q_be - q_t) / (rho * i_yy))
+    c_ang = 0.0
     return (cb, cs, c_ang, cb, 0.0)
 
 

@@ -59,6 +59,8 @@ SLIDE_JOINTS = ("surge", "sway", "heave")
 COB_BODY = "cob"
 HULL_FLUID_GEOM = "hull_fluid"
 COB_FLUID_GEOM = "cob_fluid"
+RIG_WELD = "rig"
+"""Weld of the hull to the anchor in a rig model (build_model(rig=True))."""
 
 
 def fin_body_name(name: str) -> str:
@@ -138,13 +140,6 @@ def fin_wrench_matrix(params: FinParams = FinParams()) -> np.ndarray:
         b[:3, i], b[3:, i] = dh, np.cross(r, dh)
         b[:3, 4 + i], b[3:, 4 + i] = dv, np.cross(r, dv)
     return b
-
-
-def fin_wrench(force: np.ndarray, zero_direction: np.ndarray, params: FinParams = FinParams()) -> np.ndarray:
-    """Body wrench (6,) of fin forces f_i along d_i(phi_i) at the hinge points (twin's Eq. 5)."""
-    f = np.asarray(force, dtype=float)
-    z = np.asarray(zero_direction, dtype=float)
-    return fin_wrench_matrix(params) @ np.concatenate([f * np.cos(z), f * np.sin(z)])
 
 
 @dataclass(frozen=True)
@@ -408,9 +403,22 @@ def build_model(
     sim: SimParams = SimParams(),
     scene: bool = False,
     model_path: str | Path | None = None,
+    rig: bool = False,
 ) -> mujoco.MjModel:
-    """Compile the robot (and the pool when ``scene``) from the parameters, fluid overrides applied."""
+    """Compile the robot (and the pool when ``scene``) from the parameters, fluid overrides applied.
+    ``rig``: the hull welded to the anchor by a nearly hard weld (a load cell: the thrust and towing
+    rigs of :mod:`ucat_twin.plant.rig`, ``Twin(clamped=True)``)."""
     spec = build_spec(hull, fin, water, sim, model_path)
+    if rig:
+        spec.add_equality(
+            name=RIG_WELD,
+            type=mujoco.mjtEq.mjEQ_WELD,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            name1=HULL_BODY,
+            name2=ANCHOR_BODY,
+            solref=[2.0 * sim.timestep, 1.0],
+            solimp=[0.9999, 0.9999, 0.001, 0.5, 2.0],  # nearly hard: a stiff load cell
+        )
     if scene:
         from ucat_twin.plant.scene import add_pool  # written by the scene module's owner; imported only when used
 
@@ -437,7 +445,6 @@ __all__ = [
     "mount_point",
     "fin_frame",
     "fin_wrench_matrix",
-    "fin_wrench",
     "MomentArms",
     "effective_moment_arms",
     "blade_inertia",

@@ -161,27 +161,8 @@ class Twin:
             else:
                 eta0 = DEFAULT_ETA0
         self._eta0 = _finite_vector("eta0", eta0, 6)
-        spec = mdl.build_spec(hull, fin, water, sim, model_path)
-        if clamped:
-            # the rig: the hull welded to the anchor, which stays where reset() puts it
-            spec.add_equality(
-                name="rig",
-                type=mujoco.mjtEq.mjEQ_WELD,
-                objtype=mujoco.mjtObj.mjOBJ_BODY,
-                name1=mdl.HULL_BODY,
-                name2=mdl.ANCHOR_BODY,
-                solref=[2.0 * sim.timestep, 1.0],
-                solimp=[0.9999, 0.9999, 0.001, 0.5, 2.0],  # nearly hard: a stiff load cell
-            )
-        if scene:
-            from ucat_twin.plant.scene import add_pool  # the pool scene; imported only when used
-
-            add_pool(spec, water)
-        try:
-            self.model: mujoco.MjModel = spec.compile()
-        except Exception as e:
-            raise ConfigError(f"the robot model does not compile: {e}") from None
-        mdl.apply_model_overrides(self.model, hull, water)
+        self.model: mujoco.MjModel = mdl.build_model(hull=hull, fin=fin, water=water, sim=sim, scene=scene,
+                                                     model_path=model_path, rig=clamped)
         m = self.model
         self.data: mujoco.MjData = mujoco.MjData(m)
         d = self.data
@@ -579,31 +560,4 @@ class Twin:
         return -np.concatenate([vec_to_ned(self._rig[3:]), vec_to_ned(self._rig[:3])])
 
 
-def measure_fin_tracking(amplitude: float = 1.2, cycles: int = 3, **twin_kwargs) -> dict[str, np.ndarray]:
-    """Drive all four fins with Eq. 4 at ``amplitude`` (zero-direction 0: the thrusts cancel, the
-    robot stays put) for ``cycles`` cycles and lock in on the hinge angles of the last cycle.
-
-    Returns per fin (FR, RR, RL, FL): ``amplitude_ratio`` (realised / commanded), ``lag_ms``
-    (phase lag of the fundamental behind the set-point, ms) and ``max_error`` (rad, largest
-    |set-point - angle| at the tick ends of the last cycle)."""
-    twin_kwargs.setdefault("scene", False)
-    tw = Twin(**twin_kwargs)
-    cmd = FinCommand(np.full(4, amplitude), np.zeros(4))
-    n = int(round(cycles * 2.0 * math.pi / tw._omega / tw.control_period))
-    t, q = [], []
-    for k in range(n):
-        tw.command(cmd)
-        tw.advance()
-        if k >= n - tw._n_window:
-            t.append(tw.t)
-            q.append(tw.true_state().fin_angle)
-    t, q = np.array(t), np.array(q)
-    s, c = np.sin(tw._omega * t), np.cos(tw._omega * t)
-    a = 2.0 * (s @ q) / len(t)
-    b = 2.0 * (c @ q) / len(t)
-    lag = -np.arctan2(b, a) / tw._omega
-    err = np.abs(amplitude * s[:, None] - q).max(axis=0)
-    return {"amplitude_ratio": np.hypot(a, b) / amplitude, "lag_ms": lag * 1e3, "max_error": err}
-
-
-__all__ = ["Twin", "FAULT_KINDS", "DEFAULT_ETA0", "measure_fin_tracking"]
+__all__ = ["Twin", "FAULT_KINDS", "DEFAULT_ETA0"]
