@@ -105,3 +105,37 @@ def test_thrust_at_zero_inflow_is_the_thrust_law_and_falls_with_inflow(derived):
     fu = rig.fin_thrust_inflow("FR", a, [u, -u], hull=derived.hull, fin=derived.fin)
     slope_twin = -(fu[0] - fu[1]) / (2 * u)
     assert slope_be > 0 and 0.5 < slope_twin / slope_be < 2.0, (slope_twin, slope_be)
+
+
+def test_derived_hinges_give_the_papers_roll_and_pitch_arms(derived):
+    """Issue 9: the derived hinge points make the twin's effective roll and pitch arms Eq. 5's M_Phi =
+    0.15 and M_theta = 0.26 m (within 1 %); the 30 degree fins then give a yaw arm of 0.26 m (0.29 in
+    Eq. 5). The Lab sim placement stays in lab_sim."""
+    from ucat_twin.plant import mjcf
+
+    arms = mjcf.effective_moment_arms(derived.fin)
+    assert arms.m_phi == pytest.approx(0.15, rel=0.01)
+    assert arms.m_theta == pytest.approx(0.26, rel=0.01)
+    assert arms.m_psi == pytest.approx(0.26 * 0.5 + 0.15 * math.cos(math.radians(30)), rel=1e-9)
+    lab = mjcf.effective_moment_arms(ps.parameter_set("lab_sim").fin)
+    assert lab.m_phi == pytest.approx(0.096) and lab.m_theta == pytest.approx(0.226)
+
+
+def test_scenario_selects_the_parameter_set(tmp_path):
+    from ucat_twin.core.errors import ConfigError
+    from ucat_twin.sim.loop import build_twin
+    from ucat_twin.sim.scenario import load_scenario
+
+    f = tmp_path / "s.toml"
+    f.write_text('name = "s"\nduration = 1.0\n[controller]\ntype = "smc"\n[model]\nparameters = "lab_sim"\n')
+    sc = load_scenario(f)
+    assert sc.model.parameters == "lab_sim"
+    tw = build_twin(sc, scene=False)
+    assert tw.hull.added_mass == ps.parameter_set("lab_sim").hull.added_mass
+    f.write_text('name = "s"\nduration = 1.0\n[controller]\ntype = "smc"\n')
+    sc = load_scenario(f)
+    assert sc.model.parameters == "derived"
+    assert build_twin(sc, scene=False).fin.mount_x == pytest.approx(0.26)
+    f.write_text('name = "s"\nduration = 1.0\n[controller]\ntype = "smc"\n[model]\nparameters = "lab"\n')
+    with pytest.raises(ConfigError, match="model.parameters.*derived, lab_sim|model.parameters.*lab_sim"):
+        load_scenario(f)

@@ -206,10 +206,17 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_list(args) -> int:
     from ucat_twin.sim.scenario import list_scenarios
 
+    from ucat_twin.core.errors import ConfigError
+    from ucat_twin.sim.scenario import load_scenario
+
     rows = list_scenarios()
     width = max((len(name) for _, name, _ in rows), default=4)
-    for _path, name, desc in rows:
-        print(f"{name:<{width}}  {desc}")
+    for path, name, desc in rows:
+        try:
+            plant = load_scenario(path).model.parameters  # the plant parameter set
+        except ConfigError:
+            plant = "?"
+        print(f"{name:<{width}}  [{plant}]  {desc}")
     return EXIT_OK
 
 
@@ -221,7 +228,8 @@ def _summary_line(name: str, m: dict) -> str:
 
     status = "ok" if m.get("complete") else f"INCOMPLETE ({m.get('error', '')})"
     return (f"{name}: rms x {f(r.get('x'))} m, y {f(r.get('y'))} m, z {f(r.get('z'))} m, psi {f(r.get('psi'))} rad, "
-            f"position {f(m.get('rms_position'))} m, saturated {100 * (m.get('saturation_fraction') or 0):.0f}% [{status}]")
+            f"position {f(m.get('rms_position'))} m, saturated {100 * (m.get('saturation_fraction') or 0):.0f}%, "
+            f"plant {m.get('parameters', '?')} [{status}]")
 
 
 def cmd_run(args) -> int:

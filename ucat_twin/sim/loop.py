@@ -60,9 +60,12 @@ def build_twin(scenario, *, scene: bool = True):
     from ucat_twin.plant.sensors import SensorParams
     from ucat_twin.plant.twin import Twin
 
+    from ucat_twin.core.paramsets import parameter_set
+
     s = scenario
-    hull = replace(HullParams(), net_buoyancy=s.water.net_buoyancy)
-    fin = replace(FinParams(), a_max=s.controller.a_max)
+    pset = parameter_set(s.model.parameters)  # the plant parameter set ([model] parameters)
+    hull = replace(pset.hull, net_buoyancy=s.water.net_buoyancy)
+    fin = replace(pset.fin, a_max=s.controller.a_max)
     sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
     sensors = SensorParams(**dataclasses.asdict(s.sensors))  # the same fields, by construction
     eta0 = None if s.initial.eta is None else np.asarray(s.initial.eta, dtype=float)

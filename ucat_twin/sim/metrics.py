@@ -33,6 +33,7 @@ def compute_metrics(log, scenario, error=None) -> dict:
             for f in scenario.faults
         ],
         "seed": scenario.seed,
+        "parameters": getattr(getattr(scenario, "model", None), "parameters", None),  # the plant parameter set
         "complete": error is None,
         "ticks": n,
         "duration_s": float(log["t"][-1]) if n else 0.0,

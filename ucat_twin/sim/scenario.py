@@ -221,6 +221,9 @@ class ModelSection:
     path: Path | None = None
     """absolute path of the model file; in a file it is written relative to that file and must
     exist. None (key absent) = the package's own model."""
+    parameters: str = "derived"
+    """plant parameter set, one of ucat_twin.core.paramsets.PARAMETER_SETS: "derived" (default:
+    hydrodynamics derived from the geometry) or "lab_sim" (the Lab sim's values)."""
 
 
 @dataclass(frozen=True)
@@ -316,7 +319,8 @@ class Scenario:
             "water": {"current": list(self.water.current), "net_buoyancy": self.water.net_buoyancy},
             "sensors": sensors,
             "initial": {} if self.initial.eta is None else {"eta": list(self.initial.eta)},
-            "model": {} if self.model.path is None else {"path": str(self.model.path)},
+            "model": {**({} if self.model.path is None else {"path": str(self.model.path)}),
+                      "parameters": self.model.parameters},
             "render": dataclasses.asdict(self.render),
         }
         return out
@@ -339,7 +343,7 @@ _TABLES: dict[str, tuple[str, ...]] = {
         "fin_angle_noise",
     ),
     "initial": ("eta",),
-    "model": ("path",),
+    "model": ("path", "parameters"),
     "render": ("width", "height", "fps", "camera"),
 }
 _FAULT_KEYS = ("fin", "kind", "time", "effectiveness")
@@ -815,7 +819,12 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
         if not ok:
             raise ck.fail("model.path", f"model file not found at {raw.resolved}", raw.raw, m_allowed)
         mpath = raw.resolved.resolve()
-    model = ModelSection(path=mpath)
+    parameters = ModelSection.parameters
+    if ck.has("model.parameters"):
+        from ucat_twin.core.paramsets import PARAMETER_SETS
+
+        parameters = ck.choice("model.parameters", ck.get("model.parameters"), PARAMETER_SETS, "parameter set")
+    model = ModelSection(path=mpath, parameters=parameters)
 
     # [render] ----------------------------------------------------------------------------------
     size_allowed = f"an even integer in [2, {MAX_RENDER_SIZE}]"
