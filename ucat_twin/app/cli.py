@@ -199,6 +199,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="shorter measurements, no main-job timing")
     p.add_argument("--main-job", action="store_true", help="also time the whole ten-scenario main job")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
+                       description="Run the ten paper runs on the derived plant at its nominal values and "
+                       "with each uncertain value at the low and high end of its range; write "
+                       "OUT/sensitivity.md (which parameters flip which finding) and OUT/sensitivity.json.",
+                       epilog="example: ucat-twin sensitivity --jobs 2")
+    p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
+    p.add_argument("--jobs", type=_nonneg_int("--jobs"), default=2, help="processes (default 2)")
+    p.add_argument("--parameters", choices=("derived", "lab_sim"), default="derived", help="plant set")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="simulated s per run (default: one lap)")
+    p.add_argument("--only", nargs="+", default=None, metavar="VALUE", help="only these uncertain values")
+    p.set_defaults(func=cmd_sensitivity)
     return ap
 
 
@@ -321,6 +334,14 @@ def cmd_bench(args) -> int:
     from ucat_twin.app import bench
 
     return bench.main(quick=args.quick, main_job=args.main_job)
+
+
+def cmd_sensitivity(args) -> int:
+    from ucat_twin.app import sensitivity
+
+    out = check_writable_dir(args.out)
+    return sensitivity.run_cli(out, jobs=max(1, args.jobs), set_name=args.parameters, duration=args.duration,
+                               only=args.only)
 
 
 class Terminated(KeyboardInterrupt):

@@ -54,16 +54,17 @@ class _PendingFault:
     effectiveness: float | None = field(compare=False, default=None)
 
 
-def build_twin(scenario, *, scene: bool = True):
+def build_twin(scenario, *, scene: bool = True, parameters=None):
     """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
-    by the scenario's fields)."""
+    by the scenario's fields). ``parameters``: a ucat_twin.core.paramsets.ParameterSet to use instead
+    of the scenario's named set (sensitivity studies: a set with varied uncertain values)."""
     from ucat_twin.plant.sensors import SensorParams
     from ucat_twin.plant.twin import Twin
 
     from ucat_twin.core.paramsets import parameter_set
 
     s = scenario
-    pset = parameter_set(s.model.parameters)  # the plant parameter set ([model] parameters)
+    pset = parameters if parameters is not None else parameter_set(s.model.parameters)  # [model] parameters
     hull = replace(pset.hull, net_buoyancy=s.water.net_buoyancy)
     fin = replace(pset.fin, a_max=s.controller.a_max)
     sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
