@@ -369,14 +369,138 @@ def routh_margins(fits, *, gains: PIDGains = PIDGains(), hull: HullParams = Hull
     return rows
 
 
+# ------------------------------------------------------------------------------ per parameter set
+RIG_AMPLITUDES: tuple[float, ...] = (0.2, 0.4, 0.8, 1.2)
+"""rad, amplitudes of the towing-rig table (issue 9)."""
+
+
+def rig_damping_table(set_name: str = "derived", amplitudes=RIG_AMPLITUDES) -> dict[str, list[float]]:
+    """The four flapping fins' linear damping per axis (surge, sway, heave N s/m; yaw N m s/rad) on the
+    towing rig of :mod:`ucat_twin.plant.rig` for the named parameter set."""
+    from ucat_twin.core.paramsets import parameter_set
+    from ucat_twin.plant import rig
+
+    p = parameter_set(set_name)
+    return {axis: [rig.linear_damping(axis, a, hull=p.hull, fin=p.fin) for a in amplitudes] for axis in rig.RIG_AXES}
+
+
+def routh_table(set_name: str = "derived", amplitudes=RIG_AMPLITUDES, gains: PIDGains = PIDGains()) -> list[dict]:
+    """Routh test of Eq. 42 per axis (surge, heave, yaw) and amplitude with the set's inertia and the
+    rig's linear damping (:func:`rig_damping_table`): rows as :func:`routh_margins`."""
+    from ucat_twin.core.paramsets import parameter_set
+
+    p = parameter_set(set_name)
+    table = rig_damping_table(set_name, amplitudes)
+    fits = [DampingFit(axis, a, d, 0.0, np.zeros((0, 2)), "towed-rig")
+            for axis in AXES for a, d in zip(amplitudes, table[axis])]
+    return routh_margins(fits, gains=gains, hull=p.hull)
+
+
+def fin_thrust_against_inflow(set_name: str = "derived", amplitudes=(0.4, 0.8, 1.2),
+                              inflows=tuple(np.linspace(0.0, 0.4, 9))) -> dict:
+    """Cycle-mean force of the FR fin along its zero-direction at each inflow speed (m/s) and
+    amplitude (rad), beside Eq. 32's still-water value (:func:`ucat_twin.plant.rig.fin_thrust_inflow`)."""
+    from ucat_twin.core.paramsets import parameter_set
+    from ucat_twin.plant import rig
+
+    p = parameter_set(set_name)
+    out = {"inflow": list(map(float, inflows)), "amplitudes": list(amplitudes), "force": {}, "eq32": {}}
+    for a in amplitudes:
+        out["force"][a] = rig.fin_thrust_inflow("FR", a, inflows, hull=p.hull, fin=p.fin).tolist()
+        out["eq32"][a] = rig.eq32_thrust(a, p.fin)
+    return out
+
+
+def thrust_inflow_figure(path, curves: dict[str, dict]) -> None:
+    """renders/fin_thrust_inflow.png: one fin's thrust against inflow per set and amplitude, Eq. 32's
+    still-water value dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ucat_twin.core.io import atomic_path
+
+    fig, ax = plt.subplots(figsize=(8.0, 5.0), dpi=100)
+    colors = {0.4: "#1f77b4", 0.8: "#2ca02c", 1.2: "#d62728"}
+    styles = {"derived": "-", "lab_sim": ":"}
+    for name, c in curves.items():
+        for a in c["amplitudes"]:
+            ax.plot(c["inflow"], c["force"][a], styles.get(name, "-"), marker="o", ms=3, color=colors.get(a),
+                    label=f"{name}, A = {a} rad")
+    for a, f in next(iter(curves.values()))["eq32"].items():
+        ax.axhline(f, color=colors.get(a), ls="--", lw=0.9)
+    ax.axvspan(0.045, 0.072, color="0.85", zorder=0, label="ellipse speed (Table 3)")
+    ax.set_xlabel("inflow along the fin's zero-direction (robot speed), m/s")
+    ax.set_ylabel("cycle-mean force along the zero-direction, N")
+    ax.set_title("One fin (FR) on the towing rig; dashed: Eq. 32's still-water thrust")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+def open_loop_surge_check(set_name: str = "derived", demand: float = 5.0) -> dict:
+    """The 5 N surge demand of scenario open_loop_surge: Eq. 28's two front fins at f = X / (2 cos psi_f)
+    (Eq. 32's amplitude), the rear fins idle. Predicted steady speeds: the Lab sim reference drag
+    sqrt(X / 56); the set's own hull drag sqrt(X / X_uu); and the rig's force balance (the speed at
+    which the towing rig's mean surge force with these fin commands is zero: hull drag, the blades'
+    damping and the thrust law together)."""
+    from ucat_twin.core.paramsets import fluid_drag_of, parameter_set
+    from ucat_twin.core.params import HullParams, thrust_constant
+    from ucat_twin.plant import rig
+    from scipy.optimize import brentq
+
+    p = parameter_set(set_name)
+    f = demand / (2.0 * math.cos(p.fin.psi_f))
+    a = math.acos(1.0 - f / thrust_constant(p.fin))
+    amps = [a, 0.0, 0.0, a]
+
+    def x_force(u: float) -> float:
+        return float(rig.towed_wrench(amps, velocity=(u, 0.0, 0.0), hull=p.hull, fin=p.fin)[0])
+
+    x_uu = fluid_drag_of(p.hull)[0]
+    return {"set": set_name, "fin_force_N": f, "amplitude_rad": a,
+            "reference_drag_speed": math.sqrt(demand / HullParams().quadratic_damping[0]),
+            "hull_drag_speed": math.sqrt(demand / x_uu), "hull_x_uu": x_uu,
+            "rig_balance_speed": brentq(x_force, 0.02, 1.0, xtol=1e-4)}
+
+
 # ------------------------------------------------------------------------------ CLI
 def main(argv=None) -> int:
     """``python -m ucat_twin.app.identify [--amplitudes 0 0.4 0.8 1.2] [--no-tow]``: the damping table
-    (steady-force fit, and the towed fit at small speeds) and the Routh verdict per axis/amplitude."""
+    (steady-force fit, and the towed fit at small speeds) and the Routh verdict per axis/amplitude;
+    ``--rig [--parameters derived]``: the towing-rig damping and Routh table of a parameter set;
+    ``--thrust-inflow FILE.png``: the thrust-against-inflow figure of both sets and the open-loop
+    surge check."""
     p = argparse.ArgumentParser(prog="python -m ucat_twin.app.identify", description=__doc__.split("\n\n")[0])
     p.add_argument("--amplitudes", type=float, nargs="+", default=list(AMPLITUDES), help="fin amplitudes, rad")
     p.add_argument("--no-tow", action="store_true", help="skip the towed (velocity-held) identification")
+    p.add_argument("--rig", action="store_true", help="towing-rig damping and Routh table of --parameters")
+    p.add_argument("--parameters", default="derived", choices=("derived", "lab_sim"), help="parameter set")
+    p.add_argument("--thrust-inflow", type=str, default=None, metavar="PNG",
+                   help="write the thrust-against-inflow figure and print the open-loop surge check")
     args = p.parse_args(argv)
+    if args.thrust_inflow:
+        curves = {name: fin_thrust_against_inflow(name) for name in ("derived", "lab_sim")}
+        thrust_inflow_figure(args.thrust_inflow, curves)
+        for name, c in curves.items():
+            for a in c["amplitudes"]:
+                print(f"{name:8s} A={a:.1f} Eq.32 {c['eq32'][a]:.3f} N; " +
+                      ", ".join(f"U={u:.2f}: {f:.3f}" for u, f in zip(c["inflow"], c["force"][a])))
+        for name in ("derived", "lab_sim"):
+            print(open_loop_surge_check(name))
+        return 0
+    if args.rig:
+        table = rig_damping_table(args.parameters)
+        print(f"{args.parameters}: towing-rig linear damping at A = {RIG_AMPLITUDES} rad")
+        for axis, vals in table.items():
+            print(f"  {axis:6s} " + " ".join(f"{v:9.4f}" for v in vals))
+        for r in routh_table(args.parameters):
+            print(f"  {r['axis']:6s} A={r['amplitude']:.1f} m={r['m']:.3f} d={r['d']:.4f} needs d > "
+                  f"{r['d_required']:.3f}: {'stable' if r['stable'] else 'UNSTABLE'}")
+        return 0
     units = {"surge": ("N s/m", "N s2/m2"), "heave": ("N s/m", "N s2/m2"), "yaw": ("N m s/rad", "N m s2/rad2")}
     print(f"{'A rad':>6} {'axis':>5} {'method':>12} {'d':>9} {'d2':>9} {'resid':>6} {'settle':>8} "
           f"{'tilt':>7}  {'d_req':>6} {'(Kd+d)Kp':>9} {'m Ki':>7} routh   units")
@@ -388,7 +512,7 @@ def main(argv=None) -> int:
             for fit, r in zip(fits, routh_margins(fits)):
                 print(f"{a:6.2f} {axis:>5} {fit.method:>12} {fit.linear:9.3f} {fit.quadratic:9.3f} "
                       f"{fit.residual:6.3f} {fit.max_change:8.1e} {fit.max_tilt:7.1e}  {r['d_required']:6.2f} "
-                      f"{r['lhs']:9.3f} {r['rhs']:7.3f} {'stable' if r['stable'] else 'UNSTABLE':8s} "
+                      f"{r['lhs']:9.3f} {r['rhs']:7.3f} {'stable' if r['stable'] else 'UNSTABLE'} "
                       f"{units[axis][0]}, {units[axis][1]} ({NU_NAMES[AXES[axis]]})", flush=True)
     return 0
 
@@ -403,6 +527,12 @@ __all__ = [
     "effective_damping",
     "towed_damping",
     "routh_margins",
+    "RIG_AMPLITUDES",
+    "rig_damping_table",
+    "routh_table",
+    "fin_thrust_against_inflow",
+    "thrust_inflow_figure",
+    "open_loop_surge_check",
     "main",
 ]
 

@@ -40,12 +40,20 @@ def _findings_from_metrics(metrics: dict) -> list[dict]:
     return findings_from_metrics(metrics)
 
 
+ORDER = ("added_inertia_yaw", "drag_surge", "blade_cn", "added_mass_heave", "added_mass_surge", "drag_sway",
+         "net_buoyancy", "cob_height", "drag_yaw", "drag_heave", "added_mass_sway", "blade_ca",
+         "added_inertia_roll", "added_inertia_pitch")
+"""Order in which the uncertain values are studied (the yaw and surge loops' inertia and damping
+first: the PID's Routh margins, shared/fidelity_notes.md); values of a set not named here follow."""
+
+
 def plants(set_name: str = DEFAULT_SET) -> list[tuple[str, dict]]:
     """(label, uncertain-value overrides) of every plant of the study: "nominal", then
-    "NAME:low" and "NAME:high" per uncertain value."""
+    "NAME:low" and "NAME:high" per uncertain value (in ORDER)."""
     p = parameter_set(set_name)
     out = [("nominal", {})]
-    for name, u in p.uncertain.items():
+    names = [n for n in ORDER if n in p.uncertain] + [n for n in p.uncertain if n not in ORDER]
+    for name, u in ((n, p.uncertain[n]) for n in names):
         out.append((f"{name}:low", {name: u.low}))
         out.append((f"{name}:high", {name: u.high}))
     return out
@@ -71,37 +79,57 @@ def _run(job: tuple[str, str, str, dict, float | None]) -> tuple[str, str, dict]
     return label, scenario_name, keep
 
 
+def _evaluate(results: dict) -> None:
+    for r in results.values():
+        if "findings" not in r and len(r["runs"]) == r["n_runs"]:
+            r["findings"] = {f["id"]: {"holds": f["holds"], "explanation": f["explanation"]}
+                             for f in _findings_from_metrics(r["runs"])}
+
+
 def run_study(*, set_name: str = DEFAULT_SET, jobs: int = 2, duration: float | None = None,
-              only: list[str] | None = None, progress=None) -> dict:
-    """Run every plant's ten paper runs; returns {"plants": {label: {"overrides", "runs", "findings"}}}."""
+              only: list[str] | None = None, progress=None, on_plant=None) -> dict:
+    """Run every plant's ten paper runs; returns {"plants": {label: {"overrides", "runs", "findings"}}}.
+    ``on_plant(study)`` is called whenever a plant's runs are complete (partial studies can be
+    written as they grow: plants without findings yet are left out of the tables)."""
     from ucat_twin.sim.scenario import PAPER_SCENARIOS
 
     todo = plants(set_name)
     if only:
         todo = [t for t in todo if t[0] == "nominal" or t[0].split(":")[0] in only]
     work = [(label, name, set_name, ov, duration) for label, ov in todo for name in PAPER_SCENARIOS]
-    results: dict[str, dict] = {label: {"overrides": ov, "runs": {}} for label, ov in todo}
+    results: dict[str, dict] = {label: {"overrides": ov, "runs": {}, "n_runs": len(PAPER_SCENARIOS)}
+                                for label, ov in todo}
+    study = {"set": set_name, "duration": duration, "plants": results}
+
+    def take(label, name, m):
+        results[label]["runs"][name] = m
+        if progress:
+            progress(label, name, m)
+        if len(results[label]["runs"]) == results[label]["n_runs"]:
+            _evaluate(results)
+            if on_plant:
+                on_plant(study)
+
     if jobs <= 1:
-        it = map(_run, work)
-        for label, name, m in it:
-            results[label]["runs"][name] = m
-            if progress:
-                progress(label, name, m)
+        for label, name, m in map(_run, work):
+            take(label, name, m)
     else:
         with ProcessPoolExecutor(max_workers=jobs) as ex:
             for label, name, m in ex.map(_run, work, chunksize=1):
-                results[label]["runs"][name] = m
-                if progress:
-                    progress(label, name, m)
-    for label, r in results.items():
-        r["findings"] = {f["id"]: {"holds": f["holds"], "explanation": f["explanation"]}
-                         for f in _findings_from_metrics(r["runs"])}
-    return {"set": set_name, "duration": duration, "plants": results}
+                take(label, name, m)
+    _evaluate(results)
+    return study
+
+
+def _done(study: dict) -> dict:
+    return {k: v for k, v in study["plants"].items() if "findings" in v}
 
 
 def flip_table(study: dict) -> list[dict]:
     """Per finding: the nominal verdict and the plants (parameter:end) where the verdict differs."""
-    plants_ = study["plants"]
+    plants_ = _done(study)
+    if "nominal" not in plants_:
+        return []
     nominal = plants_["nominal"]["findings"]
     rows = []
     for fid in FINDING_IDS:
@@ -139,7 +167,7 @@ def study_markdown(study: dict) -> str:
     lines += ["", "## Position RMS (m) of the ten runs per plant, and the findings (1 = holds)", ""]
     head = "| plant | " + " | ".join(PAPER_SCENARIOS) + " | findings 1-5 |"
     lines += [head, "|---|" + "---:|" * len(PAPER_SCENARIOS) + "---|"]
-    for label, r in study["plants"].items():
+    for label, r in _done(study).items():
         cells = [_v(r["runs"].get(n, {}).get("rms_position")) for n in PAPER_SCENARIOS]
         fs = "".join({True: "1", False: "0", None: "-"}[r["findings"].get(f, {}).get("holds")] for f in FINDING_IDS)
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {fs} |")
@@ -178,10 +206,21 @@ def run_cli(out: Path, *, jobs: int = 2, set_name: str = DEFAULT_SET, duration: 
         n[0] += 1
         print(f"[{n[0]}] {label:<28} {name:<12} position RMS {_v(m.get('rms_position'))} m", flush=True)
 
-    study = run_study(set_name=set_name, jobs=jobs, duration=duration, only=only, progress=progress)
-    study["flips"] = flip_table(study)
-    write_json(out / "sensitivity.json", study)
-    write_text(out / "sensitivity.md", study_markdown(study))
+    total = len(plants(set_name)) if not only else 1 + 2 * len(only)
+
+    def write(study, final=False):
+        done = len(_done(study))
+        study["flips"] = flip_table(study)
+        study["complete"] = final or done == total
+        write_json(out / "sensitivity.json", study)
+        md = study_markdown(study)
+        if not study["complete"]:
+            md = f"**Partial: {done} of {total} plants so far.**\n\n" + md
+        write_text(out / "sensitivity.md", md)
+
+    study = run_study(set_name=set_name, jobs=jobs, duration=duration, only=only, progress=progress,
+                      on_plant=write)
+    write(study, final=True)
     print(f"wrote {out / 'sensitivity.json'}\nwrote {out / 'sensitivity.md'}")
     return 0
 

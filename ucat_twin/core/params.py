@@ -78,6 +78,11 @@ class PoolParams:
 
 @dataclass(frozen=True)
 class HullParams:
+    """The hull. The field defaults are the ``lab_sim`` plant (the first landing's values, which the
+    controller's nominal model also reads); the default plant of a scenario is the ``derived`` set
+    of :mod:`ucat_twin.core.paramsets`, which replaces added_mass, fluid_semi_axes, fluid_coef and
+    quadratic_damping with values derived from the geometry (core.hydro)."""
+
     mass: float = 19.0
     """kg, total dry mass of the robot, fins included (Lab sim)."""
     inertia: tuple[float, float, float] = (0.1574, 0.4646, 0.5115)
@@ -106,6 +111,10 @@ class HullParams:
 
 @dataclass(frozen=True)
 class FinParams:
+    """A fin. The field defaults are the ``lab_sim`` plant; the ``derived`` set of
+    :mod:`ucat_twin.core.paramsets` moves the hinges to (0.26, 0.15) m (Eq. 5's arms) and makes the
+    blades normal-force plates (fluid_coef, added_inertia)."""
+
     psi_f: float = math.radians(30.0)
     """rad, fin orientation angle in the body's horizontal plane (Paper, Eq. 5, Fig. 3)."""
     mount_x: float = 0.226
