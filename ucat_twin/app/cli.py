@@ -15,8 +15,8 @@ from ucat_twin.sim.runfolder import RUNS_SUBDIR, is_run_folder
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-RENDERS_DIR = REPO_ROOT / "renders"
+RENDERS_DIR = Path("renders")
+"""Default output folder of render and report: renders/ in the current directory (never the install)."""
 
 
 class BadInput(Exception):

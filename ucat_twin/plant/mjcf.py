@@ -35,10 +35,11 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.frames import S, rotmat_to_quat, vec_to_mj
+from ucat_twin.core.resources import data_dir
 from ucat_twin.core.params import FIN_NAMES, GRAVITY, FinParams, HullParams, SimParams, WaterParams, fin_index
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
-"""Folder of the MJCF files (beside the package)."""
+MODELS_DIR = data_dir("models")
+"""Folder of the MJCF files (the repository's models/, shipped in the wheel as ucat_twin/models)."""
 ROBOT_XML = MODELS_DIR / "ucat.xml"
 """The robot's MJCF."""
 

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ucat_twin.core.errors import ScenarioError
+from ucat_twin.core.resources import data_dir
 from ucat_twin.plant.sensors import SensorParams
 from ucat_twin.core.params import (
     DOF_NAMES,
@@ -52,8 +53,9 @@ from ucat_twin.core.params import (
 
 #: The paper's ten runs (Table 5): each fault case (none, fins 1..4) under each law.
 PAPER_SCENARIOS = tuple(f"{s}_{c}" for s in ("nominal", "rr", "rl", "fl", "fr") for c in ("pid", "smc"))
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
-"""The folder of the shipped scenario files (repository root / scenarios)."""
+SCENARIO_DIR = data_dir("scenarios")
+"""The folder of the shipped scenario files (the repository's scenarios/, shipped in the wheel as
+ucat_twin/scenarios)."""
 
 _SIM = SimParams()
 _FIN = FinParams()
