@@ -332,7 +332,7 @@ def test_unknown_key_in_base_names_the_base(tmp_path):
 
 PAPER = [(f, c) for f in ("nominal", "rr", "rl", "fl", "fr") for c in ("pid", "smc")]
 EXTRA = ["fr_fails_mid_smc", "cross_current_smc", "two_faults_smc", "fr_detector_smc", "camera_10hz_smc",
-         "open_loop_surge"]
+         "open_loop_surge", "open_loop_surge_open_water"]
 
 
 def test_every_shipped_scenario_loads_with_its_file_name():

@@ -1,6 +1,7 @@
-"""Tests of the pool scene (ucat_twin/scene.py): the marker floor texture read back from its pixels,
+"""Tests of the scenes (ucat_twin/plant/scene.py): the marker floor texture read back from its pixels,
 the pool geometry in the compiled model, the cameras, and that the pool leaves the robot's mass
-and fluid forces alone. One test renders (EGL, in a subprocess) and skips when EGL is missing."""
+and fluid forces alone; open water (nothing to touch, the same cameras, a free 60 s surge run) and
+the scenario's [scene] kind. Two tests render (EGL, in a subprocess) and skip when EGL is missing."""
 
 from __future__ import annotations
 
@@ -20,8 +21,14 @@ from ucat_twin.core.frames import pose_to_mj
 from ucat_twin.core.params import GuidanceParams, PoolParams, WaterParams
 from ucat_twin.plant.scene import (
     CHASE_OFFSET_MJ,
+    OPEN_WATER_SEABED_DEPTH,
+    OPEN_WATER_SPAN,
+    OPEN_WATER_TOP_HEIGHT,
     POOL_START_NED,
+    add_open_water,
     add_pool,
+    add_scene,
+    seabed_texture,
     configure_scene,
     marker_codes,
     marker_floor_texture,
@@ -442,3 +449,218 @@ def test_rendered_views(tmp_path, texture):
     assert right > 0.9, right
     for flipped in (blur[::-1], blur[:, ::-1], blur[::-1, ::-1]):
         assert right > corr(flipped) + 0.15
+
+
+# --------------------------------------------------------------------------------------------
+# Open water
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def sea_model() -> mujoco.MjModel:
+    spec = robot_spec()
+    add_open_water(spec)
+    return spec.compile()
+
+
+def test_open_water_has_nothing_to_touch(sea_model):
+    m = sea_model
+    world = [i for i in range(m.ngeom) if m.geom_bodyid[i] == 0]
+    assert {m.geom(i).name for i in world} == {"seabed", "water_surface"}
+    assert all(m.geom_contype[i] == 0 and m.geom_conaffinity[i] == 0 for i in world)  # visual only
+    seabed = m.geom("seabed")
+    assert seabed.type[0] == mujoco.mjtGeom.mjGEOM_PLANE and m.tex("seabed_sand").width[0] > 0
+    assert seabed.pos[2] == -OPEN_WATER_SEABED_DEPTH and OPEN_WATER_SEABED_DEPTH > 5 * WaterParams().depth
+    assert np.all(seabed.size[:2] >= OPEN_WATER_SPAN)
+    # far from the origin and deep down the robot still touches nothing
+    d = mujoco.MjData(m)
+    for eta in ([1000.0, -800.0, 5.0, 0.3, -0.2, 2.0], [-4000.0, 4000.0, OPEN_WATER_SEABED_DEPTH + 1.0, 0, 0, 0]):
+        _place(m, d, eta)
+        assert d.ncon == 0
+
+
+def test_open_water_changes_neither_mass_nor_fluid_forces(sea_model):
+    alone = robot_spec().compile()
+    m = sea_model
+    assert (alone.nbody, alone.nv, alone.nq) == (m.nbody, m.nv, m.nq)
+    np.testing.assert_array_equal(alone.body_mass, m.body_mass)
+    np.testing.assert_array_equal(alone.body_inertia, m.body_inertia)
+    out = []
+    for model in (alone, m):
+        d = mujoco.MjData(model)
+        _place(model, d, POOL_START_NED)
+        d.qvel[:] = [0.4, -0.2, 0.1, 0.3, -0.5, 0.8, 2.0]
+        mujoco.mj_forward(model, d)
+        out.append(d.qfrc_fluid.copy())
+    assert np.abs(out[0]).max() > 1.0
+    np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_open_water_cameras_follow_the_robot(sea_model):
+    m = sea_model
+    assert m.vis.global_.offwidth >= 1280 and m.vis.global_.offheight >= 720
+    top, chase = m.camera("top"), m.camera("chase")
+    assert m.cam_projection[top.id] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    for cam in (top, chase):
+        assert cam.mode[0] == mujoco.mjtCamLight.mjCAMLIGHT_TRACK and m.body(cam.bodyid[0].item()).name == "hull"
+    d = mujoco.MjData(m)
+    hull = m.body("hull").id
+    for eta in ([-1.2, 0.0, 0.3, 0.0, 0.0, np.pi / 2], [250.0, -40.0, 0.5, 0.2, -0.1, 2.5]):
+        _place(m, d, eta)
+        xmat = d.cam("top").xmat.reshape(3, 3)
+        np.testing.assert_allclose(xmat[:, 2], [0, 0, 1], atol=1e-9)  # looks straight down
+        np.testing.assert_allclose(xmat[:, 0], [1, 0, 0], atol=1e-9)  # image right = north
+        np.testing.assert_allclose(d.cam("top").xpos - d.xpos[hull], [0, 0, OPEN_WATER_TOP_HEIGHT], atol=1e-9)
+        np.testing.assert_allclose(d.cam("chase").xpos - d.xpos[hull], CHASE_OFFSET_MJ, atol=1e-9)
+        view = -d.cam("chase").xmat.reshape(3, 3)[:, 2]
+        assert view @ -CHASE_OFFSET_MJ / np.linalg.norm(CHASE_OFFSET_MJ) > 0.9999
+
+
+def test_seabed_texture_is_deterministic_seamless_and_visible():
+    a, b = seabed_texture(), seabed_texture()
+    assert a.shape == (256, 256, 3) and a.dtype == np.uint8
+    np.testing.assert_array_equal(a, b)
+    g = a.astype(float).mean(axis=2)
+    assert g.std() > 8.0  # ripples, blotches and pebbles: something to see moving
+    inner = np.abs(np.diff(g, axis=1)).mean()
+    assert np.abs(g[:, 0] - g[:, -1]).mean() < 2.0 * inner  # the tile repeats without a seam
+    assert np.abs(g[0, :] - g[-1, :]).mean() < 2.0 * np.abs(np.diff(g, axis=0)).mean()
+    with pytest.raises(ConfigError, match="px = 8 is not allowed"):
+        seabed_texture(8)
+
+
+def test_add_scene_kinds_and_errors():
+    spec = robot_spec()
+    add_scene(spec, kind="open_water")
+    assert spec.geom("seabed") is not None and spec.geom("pool_floor") is None
+    with pytest.raises(ConfigError, match="add one scene only"):
+        add_open_water(spec)
+    spec = robot_spec()
+    add_scene(spec, kind=True)  # True: the pool
+    assert spec.geom("pool_floor") is not None
+    with pytest.raises(ConfigError, match="add one scene only"):
+        add_open_water(spec)
+    with pytest.raises(ConfigError, match=r"scene kind = 'reef' is not allowed; allowed: pool \| open_water"):
+        add_scene(robot_spec(), kind="reef")
+    with pytest.raises(ConfigError, match='no body named "hull"'):
+        add_open_water(mujoco.MjSpec())
+
+
+def test_scenario_scene_kind(tmp_path):
+    from ucat_twin.core.errors import ScenarioError
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
+
+    assert load_scenario(SCENARIO_DIR / "nominal_smc.toml").scene.kind == "pool"  # the default
+    sea = load_scenario(SCENARIO_DIR / "open_loop_surge_open_water.toml")
+    assert sea.scene.kind == "open_water" and sea.controller.type == "open_loop" and sea.duration == 60.0
+    assert scenario_from_dict(sea.to_dict(), base_dir=SCENARIO_DIR).scene == sea.scene  # round trip
+    child = tmp_path / "child.toml"  # inherited from a base like every table
+    child.write_text(f'base = "{(SCENARIO_DIR / "open_loop_surge_open_water.toml").as_posix()}"\n')
+    assert load_scenario(child).scene.kind == "open_water"
+    for body, fld, got, allowed in (('kind = "reef"', "scene.kind", "'reef'", "pool | open_water"),
+                                    ("kind = 1", "scene.kind", "1", "pool | open_water"),
+                                    ('depth = 3.0', "scene.depth", "'depth'", "kind")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(f'name = "bad"\n[scene]\n{body}\n')
+        with pytest.raises(ScenarioError) as exc:
+            load_scenario(bad)
+        msg = str(exc.value)
+        assert "\n" not in msg and fld in msg and got in msg and allowed in msg, msg
+
+
+def _surge(kind: str, duration: float):
+    """The shipped open-water surge scenario in scene ``kind``: the run's log and its largest
+    number of contacts over all control ticks."""
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
+
+    sc = load_scenario(SCENARIO_DIR / "open_loop_surge_open_water.toml")
+    d = sc.to_dict()
+    d.update(duration=duration, scene={"kind": kind})
+    sim = Simulation(scenario_from_dict(d, base_dir=SCENARIO_DIR))
+    most = 0
+    while sim.t < duration - 1e-9:
+        sim.tick()
+        most = max(most, int(sim.twin.data.ncon))
+    assert sim.error is None
+    return sim.log, most
+
+
+def test_open_water_surge_travels_freely():
+    """Issue 11: the constant 5 N surge demand from the pool's start pose (heading east). In the
+    pool the robot meets the east wall within 1.5 m; in open water it travels 60 s without a single
+    contact, at a steady speed set by the drag. The hull's reference drag 56 u|u| (HullParams, Lab
+    sim) gives u = sqrt(X / 56) = 0.30 m/s for X = 5 N; the flapping fins add their own drag, so
+    the twin's speed is lower (about 0.22 m/s, 0.74 of it): a wall, a floor or friction would stop
+    it (u -> 0), a missing drag would let it accelerate, a doubled thrust would exceed the bound."""
+    from ucat_twin.core.params import HullParams, PoolParams
+
+    wall = WaterParams().pool_y / 2 + PoolParams().wall_margin  # m, start (y = 0) to the east wall's face
+    log, contacts = _surge("pool", 15.0)
+    y = log["eta"][:, 1]
+    assert contacts > 0 and y[-1] < wall  # the pool stops it at the wall
+
+    log, contacts = _surge("open_water", 60.0)
+    t, eta, nu = log["t"], log["eta"], log["nu"]
+    assert contacts == 0
+    assert t[-1] == pytest.approx(60.0)
+    assert np.all(np.isfinite(log.data))
+    dist = eta[-1, 1] - eta[0, 1]  # along east, the heading
+    assert dist > 5 * wall, dist  # well past the pool's wall (measured 12.6 m)
+    assert np.max(np.abs(eta[:, 0] - eta[0, 0])) < 0.05 and np.max(np.abs(eta[:, 5] - np.pi / 2)) < 0.01
+    u_mid, u_end = nu[(t > 30) & (t <= 45), 0].mean(), nu[t > 45, 0].mean()
+    assert abs(u_end - u_mid) < 0.02 * u_end  # steady
+    late = t > 30
+    slope = np.polyfit(t[late], eta[late, 1], 1)[0]  # m/s over the last 30 s, from the positions
+    assert slope == pytest.approx(u_end, rel=0.03)
+    x_thrust = log["tau"][t > 30, 0].mean()
+    u_drag = np.sqrt(x_thrust / HullParams().quadratic_damping[0])
+    assert 0.6 * u_drag < u_end < 1.15 * u_drag, (u_end, u_drag)
+
+
+_SEA_RENDER_SCRIPT = textwrap.dedent(
+    """
+    import json, os, sys
+    os.environ["MUJOCO_GL"] = "egl"
+    import mujoco, numpy as np
+    sys.path.insert(0, {tests!r})
+    from test_scene import robot_spec, _place
+    from ucat_twin.plant.scene import add_open_water, configure_scene
+    spec = robot_spec(); add_open_water(spec); m = spec.compile(); d = mujoco.MjData(m)
+    try:
+        r = mujoco.Renderer(m, 180, 320)
+    except Exception as e:
+        print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+    configure_scene(r.scene)
+    out = {{}}
+    for name, eta in (("start", [-1.2, 0.0, 0.3, 0.0, 0.0, 1.5708]), ("far", [300.0, -120.0, 0.3, 0.0, 0.0, 1.5708])):
+        _place(m, d, eta)
+        r.update_scene(d, "top"); top = r.render().astype(float)
+        r.update_scene(d, "chase"); chase = r.render().astype(float)
+        out[name] = dict(top_centre=top[80:100, 150:170].mean(axis=(0, 1)).tolist(),
+                         top_ring=top[:, :100].mean(axis=(0, 1)).tolist(),
+                         chase_ring=chase[:, :60].mean(axis=(0, 1)).tolist(),
+                         top_ring_std=float(top[:, :100].mean(axis=2).std()),
+                         chase_centre=chase[80:100, 150:170].mean(axis=(0, 1)).tolist(),
+                         chase_bottom_std=float(chase[150:, :].mean(axis=2).std()))
+    print(json.dumps(out))
+    """
+)
+
+
+def test_rendered_open_water_views(tmp_path):
+    """The robot sits in the middle of both views wherever it is, and the seabed shows texture
+    (not the flat fog colour) below it in the top view and at the bottom of the chase view."""
+    script = _SEA_RENDER_SCRIPT.format(tests=os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, MUJOCO_GL="egl")
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"EGL unavailable: {out['skip']}")
+    for where in ("start", "far"):
+        o = out[where]
+        for view in ("top", "chase"):  # the orange hull (tinted by the fog) against blue-green water
+            (r, _, b), (r0, _, b0) = o[f"{view}_centre"], o[f"{view}_ring"]
+            assert b0 > r0 + 30 and r - b > r0 - b0 + 40, (where, view, o)
+        assert o["top_ring_std"] > 2.0 and o["chase_bottom_std"] > 1.0, (where, o)

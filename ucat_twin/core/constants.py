@@ -24,3 +24,8 @@ RENDER_SIZE_MAX = 3840
 
 __all__ = ["CAMERAS", "CHASE_CAMERA", "FAULT_KINDS", "RENDER_SIZE_MAX", "RENDER_SIZE_MIN",
            "SWITCHING_KINDS", "TOP_CAMERA"]
+
+#: Scenes around the robot (scenario ``[scene] kind``; plant/scene.py builds them): "pool", the
+#: paper's pool with walls and a marker floor; "open_water", no wall or floor within reach.
+SCENE_KINDS: tuple[str, ...] = ("pool", "open_water")
+__all__ += ["SCENE_KINDS"]

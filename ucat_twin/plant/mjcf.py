@@ -407,15 +407,16 @@ def build_model(
     fin: FinParams = FinParams(),
     water: WaterParams = WaterParams(),
     sim: SimParams = SimParams(),
-    scene: bool = False,
+    scene: bool | str = False,
     model_path: str | Path | None = None,
 ) -> mujoco.MjModel:
-    """Compile the robot (and the pool when ``scene``) from the parameters, fluid overrides applied."""
+    """Compile the robot (and a scene: the pool when ``scene`` is True, or the kind it names, see
+    ucat_twin.plant.scene.add_scene) from the parameters, fluid overrides applied."""
     spec = build_spec(hull, fin, water, sim, model_path)
     if scene:
-        from ucat_twin.plant.scene import add_pool  # written by the scene module's owner; imported only when used
+        from ucat_twin.plant.scene import add_scene  # the scene (True = the pool); imported only when used
 
-        add_pool(spec, water)
+        add_scene(spec, water, scene)
     try:
         model = spec.compile()
     except Exception as e:

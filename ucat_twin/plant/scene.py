@@ -1,4 +1,6 @@
-"""The pool scene of the paper's experiments (Sec. 4.1, Fig. 5), added to a model through MjSpec.
+"""The scenes around the robot, added to a model through MjSpec: the pool of the paper's
+experiments (Sec. 4.1, Fig. 5, :func:`add_pool`) and open water (:func:`add_open_water`), chosen by
+a scenario's ``[scene] kind`` (:data:`SCENE_KINDS`, :func:`add_scene`).
 
 What the paper describes: a laboratory pool 1.30 m deep whose floor carries a 3 m x 4 m grid of
 ArUco markers, 72 of 0.25 m and 216 of 0.1 m, seen by the robot's camera for position fixes.
@@ -28,6 +30,11 @@ Frames: MuJoCo's world is z-up (see :mod:`ucat_twin.core.frames`): x north, y we
 surface is z = 0 and the floor z = -depth. The grid is centred on the origin; earth NED x equals
 MuJoCo x (the pool's 4 m side), NED y = -MuJoCo y (the 3 m side).
 
+Open water (:func:`add_open_water`): no wall and no floor within reach, for runs away from walls
+(currents, long transits). The same cameras (``top`` follows the robot from above there, see the
+function) and the same underwater look; a procedural sand seabed (:func:`seabed_texture`, visual
+only, ``OPEN_WATER_SEABED_DEPTH`` below the surface) shows the motion.
+
 The recommended initial pose :data:`POOL_START_NED` puts the robot at NED (-1.2, 0, 0.3) heading
 east, so that the ellipse of Eqs. 46-47 (x_i + L_x (1 - cos w t), y_i + L_y sin w t, with
 L_x = 1.2 m, L_y = 0.75 m) is centred on the pool's centre and starts along its own tangent.
@@ -41,6 +48,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ucat_twin.core.constants import SCENE_KINDS
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import GuidanceParams, PoolParams, WaterParams
 
@@ -58,6 +66,12 @@ __all__ = [
     "marker_floor_texture",
     "add_pool",
     "configure_scene",
+    "SCENE_KINDS",
+    "OPEN_WATER_SEABED_DEPTH",
+    "OPEN_WATER_SPAN",
+    "seabed_texture",
+    "add_open_water",
+    "add_scene",
 ]
 
 POOL_START_NED = np.array([-GuidanceParams().l_x, 0.0, GuidanceParams().z_p, 0.0, 0.0, math.pi / 2])
@@ -279,6 +293,66 @@ def _look_at_quat(direction: np.ndarray) -> np.ndarray:
     return _mj_quat_from_axes(x_axis, y_axis)
 
 
+def _add_track_camera(hull, name: str, offset_mj, quat_world, **kwargs) -> None:
+    """A camera in the ``hull`` body in mode ``track``: constant world-frame offset ``offset_mj``
+    (m, MuJoCo world) from the hull's origin and constant world orientation ``quat_world``. Its pose
+    is given in the hull's frame at qpos0, so both are rotated back by the hull's spec orientation."""
+    q_hull = np.asarray(hull.quat, float)
+    r_hull = np.empty(9)
+    mujoco.mju_quat2Mat(r_hull, q_hull)
+    quat_local = np.empty(4)
+    q_hull_conj = np.empty(4)
+    mujoco.mju_negQuat(q_hull_conj, q_hull)
+    mujoco.mju_mulQuat(quat_local, q_hull_conj, np.asarray(quat_world, float))
+    hull.add_camera(name=name, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK,
+                    pos=r_hull.reshape(3, 3).T @ np.asarray(offset_mj, float), quat=quat_local, **kwargs)
+
+
+def _add_underwater_look(spec: mujoco.MjSpec, prefix: str, *, extent: float, center, fog_end: float = _FOG_END_M,
+                         zfar: float = 40.0) -> None:
+    """The underwater look shared by the scenes: the blue-green gradient skybox (texture
+    PREFIX + "water_sky"), one directional light without shadows (PREFIX + "sun"), the model's
+    statistic ``extent`` (m) and ``center`` (so that fog distances are in metres), the fog from
+    _FOG_START_M to ``fog_end`` m, the near plane at 2 cm and the far one at ``zfar`` m, the tinted
+    headlight and the offscreen framebuffer."""
+    spec.add_texture(
+        name=f"{prefix}water_sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.35, 0.62, 0.68],
+        rgb2=[0.03, 0.16, 0.22],
+        width=64,
+        height=64,
+    )
+    spec.worldbody.add_light(
+        name=f"{prefix}sun",
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        pos=[0.0, 0.0, 3.0],
+        dir=[0.25, -0.15, -1.0],
+        castshadow=False,
+        diffuse=[0.55, 0.75, 0.80],
+        specular=[0.1, 0.1, 0.1],
+        ambient=[0.10, 0.16, 0.18],
+    )
+    spec.stat.extent = extent
+    spec.stat.center = list(center)
+    vis = spec.visual
+    vis.global_.offwidth, vis.global_.offheight = OFFSCREEN_SIZE
+    # No multisampling: on Mesa's llvmpipe 4x MSAA cost 2-4x the frame time at 640 x 360 (measured
+    # 20-35 fps against 85-125 fps). A renderer that wants smooth edges sets
+    # model.vis.quality.offsamples before creating its context.
+    vis.quality.offsamples = OFFSCREEN_SAMPLES
+    vis.map.fogstart = _FOG_START_M / extent
+    vis.map.fogend = fog_end / extent
+    vis.map.znear = 0.02 / extent  # 2 cm near plane: the chase camera is close to the robot
+    vis.map.zfar = zfar / extent
+    vis.rgba.fog = [*_WATER_RGB, 1.0]
+    vis.rgba.haze = [*_WATER_RGB, 1.0]
+    vis.headlight.ambient = [0.12, 0.18, 0.20]
+    vis.headlight.diffuse = [0.35, 0.45, 0.48]
+    vis.headlight.specular = [0.05, 0.05, 0.05]
+
+
 def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: PoolParams = PoolParams()) -> None:
     """Add the pool to a spec whose worldbody already holds the robot body named "hull".
 
@@ -316,16 +390,6 @@ def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: P
     tex.data = np.ascontiguousarray(img).tobytes()
     mat = spec.add_material(name="pool_markers", texrepeat=[1.0, 1.0], texuniform=False, specular=0.1, shininess=0.1)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "pool_markers"
-
-    spec.add_texture(
-        name="pool_water_sky",
-        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-        rgb1=[0.35, 0.62, 0.68],
-        rgb2=[0.03, 0.16, 0.22],
-        width=64,
-        height=64,
-    )
 
     # --- floor, walls, deck, water surface -------------------------------------------------
     world.add_geom(
@@ -372,18 +436,6 @@ def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: P
         **visual_only,
     )
 
-    # --- light ----------------------------------------------------------------------------
-    world.add_light(
-        name="pool_sun",
-        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-        pos=[0.0, 0.0, 3.0],
-        dir=[0.25, -0.15, -1.0],
-        castshadow=False,
-        diffuse=[0.55, 0.75, 0.80],
-        specular=[0.1, 0.1, 0.1],
-        ambient=[0.10, 0.16, 0.18],
-    )
-
     # --- cameras --------------------------------------------------------------------------
     # top: orthographic, above the pool centre, looking down (-z); camera x (image right) = world +x
     # (north), camera y (image up) = world +y (west), so image down is east: the NED map from above.
@@ -398,43 +450,11 @@ def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: P
     # chase: in the hull, mode track (constant world offset and orientation, see module doc);
     # "track" rather than "trackcom" so that the offset is exactly CHASE_OFFSET_MJ from the hull
     # origin whatever the fins weigh (trackcom would add the subtree's centre-of-mass shift).
-    # Its pose is given in the hull's frame at qpos0, so the wanted world offset is rotated back
-    # by the hull's own spec orientation.
-    r_hull = np.empty(9)
-    mujoco.mju_quat2Mat(r_hull, np.asarray(hull.quat, float))
-    r_hull = r_hull.reshape(3, 3)
-    quat_world = _look_at_quat(-CHASE_OFFSET_MJ)
-    quat_local = np.empty(4)
-    q_hull_conj = np.empty(4)
-    mujoco.mju_negQuat(q_hull_conj, np.asarray(hull.quat, float))
-    mujoco.mju_mulQuat(quat_local, q_hull_conj, quat_world)
-    hull.add_camera(
-        name=CHASE_CAMERA,
-        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK,
-        pos=r_hull.T @ CHASE_OFFSET_MJ,
-        quat=quat_local,
-        fovy=55.0,
-    )
+    _add_track_camera(hull, CHASE_CAMERA, CHASE_OFFSET_MJ, _look_at_quat(-CHASE_OFFSET_MJ), fovy=55.0)
 
     # --- visual settings ------------------------------------------------------------------
     extent = math.sqrt((ox + deck) ** 2 + (oy + deck) ** 2 + ((depth + rim) / 2) ** 2)
-    spec.stat.extent = extent
-    spec.stat.center = [0.0, 0.0, (rim - depth) / 2]
-    vis = spec.visual
-    vis.global_.offwidth, vis.global_.offheight = OFFSCREEN_SIZE
-    # No multisampling: on Mesa's llvmpipe 4x MSAA cost 2-4x the frame time at 640 x 360 (measured
-    # 20-35 fps against 85-125 fps). A renderer that wants smooth edges sets
-    # model.vis.quality.offsamples before creating its context.
-    vis.quality.offsamples = OFFSCREEN_SAMPLES
-    vis.map.fogstart = _FOG_START_M / extent
-    vis.map.fogend = _FOG_END_M / extent
-    vis.map.znear = 0.02 / extent  # 2 cm near plane: the chase camera is close to the robot
-    vis.map.zfar = 40.0 / extent
-    vis.rgba.fog = [*_WATER_RGB, 1.0]
-    vis.rgba.haze = [*_WATER_RGB, 1.0]
-    vis.headlight.ambient = [0.12, 0.18, 0.20]
-    vis.headlight.diffuse = [0.35, 0.45, 0.48]
-    vis.headlight.specular = [0.05, 0.05, 0.05]
+    _add_underwater_look(spec, "pool_", extent=extent, center=(0.0, 0.0, (rim - depth) / 2))
 
 
 def configure_scene(scene: mujoco.MjvScene, fog: bool = True) -> None:
@@ -445,3 +465,112 @@ def configure_scene(scene: mujoco.MjvScene, fog: bool = True) -> None:
     scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = int(bool(fog))
     scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
     scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+
+
+# ============================================================================ open water
+OPEN_WATER_SEABED_DEPTH = 8.0
+"""m, depth of the open-water seabed below the surface (MuJoCo z = -8): far below the pool's
+1.30 m and out of reach (Twin choice, visual only: the seabed never collides)."""
+
+OPEN_WATER_SPAN = 5000.0
+"""m, half-size of the open-water surface and seabed around the origin (Twin choice): more than a
+run of the longest allowed duration (3600 s) covers at the robot's speeds (about 0.3 m/s)."""
+
+OPEN_WATER_TILE = 2.0
+"""m, side of one repeat of the seabed texture (Twin choice)."""
+
+OPEN_WATER_TOP_HEIGHT = 2.0
+"""m, height of the open-water ``top`` camera above the hull (it follows the robot)."""
+
+OPEN_WATER_TOP_VIEW = 4.0
+"""m, visible height of the open-water ``top`` camera's orthographic view (the pool's shows its
+3.84 m between the outer walls plus margins)."""
+
+_SEABED_FOG_END_M = 16.0  # fog end in open water: the seabed 8 m down stays visible, hazy
+_SEABED_SAND = np.array([196.0, 182.0, 140.0])  # RGB of the sand (uint8 scale)
+
+
+def _periodic_noise(rng: np.random.Generator, px: int, cutoff: float) -> np.ndarray:
+    """(px, px) noise of zero mean and unit standard deviation that tiles seamlessly (white noise
+    low-passed in the Fourier domain, so periodic by construction); ``cutoff`` in cycles per tile."""
+    f = np.fft.fftfreq(px) * px
+    r2 = f[:, None] ** 2 + f[None, :] ** 2
+    spectrum = np.fft.fft2(rng.standard_normal((px, px))) * np.exp(-r2 / (2.0 * cutoff**2))
+    out = np.real(np.fft.ifft2(spectrum))
+    return (out - out.mean()) / (out.std() + 1e-12)
+
+
+def seabed_texture(px: int = 256, seed: int = 7) -> np.ndarray:
+    """One seamless tile of sand seabed, (px, px, 3) uint8, deterministic: ripples (8 crests per
+    tile, i.e. 0.25 m apart with the 2 m tile, wavy along their length), blotches of lighter and
+    darker sand and scattered pebbles. Visual only: it shows motion in open water."""
+    if not (isinstance(px, (int, np.integer)) and 16 <= px <= 2048):
+        raise ConfigError(f"px = {px!r} is not allowed; it must be an integer in [16, 2048]")
+    rng = np.random.default_rng(seed)
+    u = np.arange(px) / px
+    warp = 0.06 * _periodic_noise(rng, px, 2.0)
+    ripples = np.sin(2.0 * math.pi * (8.0 * u[None, :] + warp)) ** 3  # sharp crests
+    blotch = _periodic_noise(rng, px, 3.0)
+    grain = _periodic_noise(rng, px, px / 6.0)
+    shade = 1.0 + 0.10 * ripples + 0.12 * blotch + 0.05 * grain
+    img = _SEABED_SAND[None, None, :] * shade[:, :, None]
+    rows, cols = np.mgrid[0:px, 0:px]
+    for _ in range(24):  # pebbles, wrapped around the tile's edges
+        r0, c0 = rng.uniform(0, px, 2)
+        rad = rng.uniform(0.006, 0.018) * px
+        d2 = ((rows - r0 + px / 2) % px - px / 2) ** 2 + ((cols - c0 + px / 2) % px - px / 2) ** 2
+        img[d2 <= rad**2] *= rng.uniform(0.45, 0.7)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def add_open_water(spec: mujoco.MjSpec, water: WaterParams = WaterParams()) -> None:
+    """Add open water to a spec whose worldbody already holds the robot body named "hull".
+
+    No wall and no floor within reach: the only geoms added are visual (contype = conaffinity = 0,
+    group 1), so the robot never touches anything. ``seabed``: a plane OPEN_WATER_SEABED_DEPTH
+    below the surface carrying :func:`seabed_texture` every OPEN_WATER_TILE metres;
+    ``water_surface``: the translucent slab at z = 0, as in the pool; the pool's underwater look
+    (skybox, light, fog, reaching further here so that the seabed shows). Cameras: ``chase`` as in
+    the pool; ``top`` is orthographic and looks straight down as in the pool (image right = north,
+    image down = east), but follows the robot (mode track in the hull, OPEN_WATER_TOP_HEIGHT above
+    it), since open water has no place to look at. Adds no body, joint or mass and no geom that
+    collides or meets the fluid model, so the robot's dynamics are those of :func:`add_pool`'s
+    without its contacts. ``water`` is accepted for the signature of :func:`add_scene` (its depth
+    is the pool's). Raises ConfigError for a spec without a "hull" body or a scene added twice.
+    """
+    hull = spec.body("hull")
+    if hull is None:
+        raise ConfigError('spec has no body named "hull"; add_open_water needs the robot body "hull" in the worldbody')
+    if spec.geom("seabed") is not None or spec.geom("pool_floor") is not None:
+        raise ConfigError("spec already has a scene (a geom named seabed or pool_floor); add one scene only")
+    world = spec.worldbody
+    visual_only = dict(contype=0, conaffinity=0, group=1)
+    img = seabed_texture()
+    tex = spec.add_texture(name="seabed_sand", type=mujoco.mjtTexture.mjTEXTURE_2D, width=img.shape[1],
+                           height=img.shape[0], nchannel=3)
+    tex.data = np.ascontiguousarray(img).tobytes()
+    mat = spec.add_material(name="seabed_sand", texrepeat=[1.0 / OPEN_WATER_TILE] * 2, texuniform=True,
+                            specular=0.05, shininess=0.05)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "seabed_sand"
+    span = OPEN_WATER_SPAN
+    world.add_geom(name="seabed", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0.0, 0.0, -OPEN_WATER_SEABED_DEPTH],
+                   size=[span, span, OPEN_WATER_TILE], material="seabed_sand", rgba=[1, 1, 1, 1], **visual_only)
+    world.add_geom(name="water_surface", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.0, 0.0, -0.0005],
+                   size=[span, span, 0.0005], rgba=[*_WATER_RGB, 0.18], **visual_only)
+    _add_track_camera(hull, TOP_CAMERA, [0.0, 0.0, OPEN_WATER_TOP_HEIGHT], [1.0, 0.0, 0.0, 0.0],
+                      proj=mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC, fovy=OPEN_WATER_TOP_VIEW)
+    _add_track_camera(hull, CHASE_CAMERA, CHASE_OFFSET_MJ, _look_at_quat(-CHASE_OFFSET_MJ), fovy=55.0)
+    _add_underwater_look(spec, "sea_", extent=OPEN_WATER_SEABED_DEPTH, center=(0.0, 0.0, -0.5),
+                         fog_end=_SEABED_FOG_END_M, zfar=60.0)
+
+
+def add_scene(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), kind: str | bool = "pool") -> None:
+    """Add the scene ``kind`` (one of :data:`SCENE_KINDS`; True means "pool") to ``spec``:
+    :func:`add_pool` or :func:`add_open_water`. Raises ConfigError for another kind."""
+    kind = "pool" if kind is True else kind
+    if kind == "pool":
+        add_pool(spec, water)
+    elif kind == "open_water":
+        add_open_water(spec, water)
+    else:
+        raise ConfigError(f"scene kind = {kind!r} is not allowed; allowed: {' | '.join(SCENE_KINDS)}")

@@ -140,11 +140,12 @@ class Twin:
         current=(0.0, 0.0, 0.0),
         seed: int = 0,
         eta0=None,
-        scene: bool = True,
+        scene: bool | str = True,
         model_path: str | Path | None = None,
         clamped: bool = False,
     ):
-        """``clamped=True`` holds the hull in its initial pose by a stiff weld to the anchor (a
+        """``scene``: True or "pool" (the pool), "open_water", or False (the robot alone);
+        ``clamped=True`` holds the hull in its initial pose by a stiff weld to the anchor (a
         thrust-measuring rig, like a load cell): :meth:`rig_wrench_body` reads what the robot exerts."""
         self.hull, self.fin, self.water, self.sim = hull, fin, water, sim
         self.n_substeps = self._check_periods(sim)
@@ -174,9 +175,9 @@ class Twin:
                 solimp=[0.9999, 0.9999, 0.001, 0.5, 2.0],  # nearly hard: a stiff load cell
             )
         if scene:
-            from ucat_twin.plant.scene import add_pool  # the pool scene; imported only when used
+            from ucat_twin.plant.scene import add_scene  # the scene (True = the pool); imported only when used
 
-            add_pool(spec, water)
+            add_scene(spec, water, scene)
         try:
             self.model: mujoco.MjModel = spec.compile()
         except Exception as e:

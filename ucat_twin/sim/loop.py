@@ -74,7 +74,7 @@ def build_twin(scenario, *, scene: bool = True):
         current=tuple(s.water.current),
         seed=s.seed,
         eta0=eta0,
-        scene=scene,
+        scene=s.scene.kind if scene else False,  # the scenario's [scene] kind; False: the robot alone
         model_path=s.model.path,
     )
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from ucat_twin.core.constants import SCENE_KINDS
 from ucat_twin.core.errors import ScenarioError
 from ucat_twin.core.resources import data_dir
 from ucat_twin.plant.sensors import SensorParams
@@ -240,6 +241,14 @@ class RenderSection:
 
 
 @dataclass(frozen=True)
+class SceneSection:
+    """[scene]: what surrounds the robot."""
+
+    kind: str = "pool"
+    """pool (the paper's pool: walls and a marker floor) | open_water (no wall or floor within reach)."""
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One validated scenario. Build it with :func:`load_scenario` or :func:`scenario_from_dict`."""
 
@@ -260,6 +269,7 @@ class Scenario:
     initial: InitialSection = field(default_factory=InitialSection)
     model: ModelSection = field(default_factory=ModelSection)
     render: RenderSection = field(default_factory=RenderSection)
+    scene: SceneSection = field(default_factory=SceneSection)
     inherits: tuple[Path, ...] = ()
     """the ``base`` files it inherited from, nearest first (resolved paths)."""
 
@@ -320,6 +330,7 @@ class Scenario:
             "initial": {} if self.initial.eta is None else {"eta": list(self.initial.eta)},
             "model": {} if self.model.path is None else {"path": str(self.model.path)},
             "render": dataclasses.asdict(self.render),
+            "scene": dataclasses.asdict(self.scene),
         }
         return out
 
@@ -343,6 +354,7 @@ _TABLES: dict[str, tuple[str, ...]] = {
     "initial": ("eta",),
     "model": ("path",),
     "render": ("width", "height", "fps", "camera"),
+    "scene": ("kind",),
 }
 _FAULT_KEYS = ("fin", "kind", "time", "effectiveness")
 _ALL_TOP = _TOP_KEYS + tuple(_TABLES) + ("faults",)
@@ -843,7 +855,14 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
     return Scenario(name=name, description=description, source=source, duration=duration, seed=seed,
                     sim=sim, controller=controller, faults=tuple(faults), fault_handling=fault_handling,
                     water=water, sensors=sensors, initial=initial, model=model, render=render,
-                    inherits=bases)
+                    scene=_build_scene(ck), inherits=bases)
+
+
+def _build_scene(ck: "_Checker") -> SceneSection:
+    kind = SceneSection.kind
+    if ck.has("scene.kind"):
+        kind = ck.choice("scene.kind", ck.get("scene.kind"), SCENE_KINDS, "scene kind")
+    return SceneSection(kind=kind)
 
 
 # --------------------------------------------------------------------------- public API
@@ -898,6 +917,7 @@ __all__ = [
     "InitialSection",
     "ModelSection",
     "RenderSection",
+    "SceneSection",
     "load_scenario",
     "scenario_from_dict",
     "list_scenarios",
