@@ -86,7 +86,8 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     code = {f"ucat_twin/{p.relative_to(REPO / 'ucat_twin').as_posix()}" for p in (REPO / "ucat_twin").rglob("*.py")}
     assert not code - names, f"modules missing from the wheel: {sorted(code - names)}"
 
-    _check([str(py), "-m", "pip", "install", "-q", str(wheel)], tmp_path, env, 600)
+    # --no-compile: no .pyc written for the dependencies at install time (half the install's CPU time)
+    _check([str(py), "-m", "pip", "install", "-q", "--no-compile", str(wheel)], tmp_path, env, 600)
 
     work = tmp_path / "elsewhere"
     work.mkdir()
