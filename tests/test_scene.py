@@ -568,15 +568,17 @@ def test_scenario_scene_kind(tmp_path):
         assert "\n" not in msg and fld in msg and got in msg and allowed in msg, msg
 
 
-def _surge(kind: str, duration: float):
-    """The shipped open-water surge scenario in scene ``kind``: the run's log and its largest
-    number of contacts over all control ticks."""
+def _surge(kind: str, duration: float, net_buoyancy: float | None = None):
+    """The shipped open-water surge scenario in scene ``kind`` (and with ``net_buoyancy``, N, when
+    given): the run's log and its largest number of contacts over all control ticks."""
     from ucat_twin.sim.loop import Simulation
     from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
 
     sc = load_scenario(SCENARIO_DIR / "open_loop_surge_open_water.toml")
     d = sc.to_dict()
     d.update(duration=duration, scene={"kind": kind})
+    if net_buoyancy is not None:
+        d["water"]["net_buoyancy"] = net_buoyancy
     sim = Simulation(scenario_from_dict(d, base_dir=SCENARIO_DIR))
     most = 0
     while sim.t < duration - 1e-9:
@@ -586,36 +588,56 @@ def _surge(kind: str, duration: float):
     return sim.log, most
 
 
+def _steady_speed(log) -> float:
+    """m/s, mean surge speed over the last 15 s of a 60 s run, after checking that it is steady."""
+    t, u = log["t"], log["nu"][:, 0]
+    u_mid, u_end = u[(t > 30) & (t <= 45)].mean(), u[t > 45].mean()
+    assert abs(u_end - u_mid) < 0.02 * u_end, (u_mid, u_end)  # no longer accelerating or slowing
+    late = t > 30
+    slope = np.polyfit(t[late], log["eta"][late, 1], 1)[0]  # m/s along east from the positions
+    assert slope == pytest.approx(u_end, rel=0.03)
+    return float(u_end)
+
+
 def test_open_water_surge_travels_freely():
     """Issue 11: the constant 5 N surge demand from the pool's start pose (heading east). In the
     pool the robot meets the east wall within 1.5 m; in open water it travels 60 s without a single
-    contact, at a steady speed set by the drag. The hull's reference drag 56 u|u| (HullParams, Lab
-    sim) gives u = sqrt(X / 56) = 0.30 m/s for X = 5 N; the flapping fins add their own drag, so
-    the twin's speed is lower (about 0.22 m/s, 0.74 of it): a wall, a floor or friction would stop
-    it (u -> 0), a missing drag would let it accelerate, a doubled thrust would exceed the bound."""
-    from ucat_twin.core.params import HullParams, PoolParams
+    contact, straight on, at a steady speed (measured: 12.6 m, 0.22 m/s)."""
+    from ucat_twin.core.params import PoolParams
 
     wall = WaterParams().pool_y / 2 + PoolParams().wall_margin  # m, start (y = 0) to the east wall's face
     log, contacts = _surge("pool", 15.0)
-    y = log["eta"][:, 1]
-    assert contacts > 0 and y[-1] < wall  # the pool stops it at the wall
+    assert contacts > 0 and log["eta"][-1, 1] < wall  # the pool stops it at the wall
 
     log, contacts = _surge("open_water", 60.0)
-    t, eta, nu = log["t"], log["eta"], log["nu"]
+    t, eta = log["t"], log["eta"]
     assert contacts == 0
-    assert t[-1] == pytest.approx(60.0)
-    assert np.all(np.isfinite(log.data))
+    assert t[-1] == pytest.approx(60.0) and np.all(np.isfinite(log.data))
     dist = eta[-1, 1] - eta[0, 1]  # along east, the heading
-    assert dist > 5 * wall, dist  # well past the pool's wall (measured 12.6 m)
+    assert dist > 5 * wall, dist  # well past the pool's wall
     assert np.max(np.abs(eta[:, 0] - eta[0, 0])) < 0.05 and np.max(np.abs(eta[:, 5] - np.pi / 2)) < 0.01
-    u_mid, u_end = nu[(t > 30) & (t <= 45), 0].mean(), nu[t > 45, 0].mean()
-    assert abs(u_end - u_mid) < 0.02 * u_end  # steady
-    late = t > 30
-    slope = np.polyfit(t[late], eta[late, 1], 1)[0]  # m/s over the last 30 s, from the positions
-    assert slope == pytest.approx(u_end, rel=0.03)
-    x_thrust = log["tau"][t > 30, 0].mean()
+    u = _steady_speed(log)
+    u_all = log["nu"][:, 0]
+    travelled = float(np.sum(0.5 * (u_all[1:] + u_all[:-1]) * np.diff(t)))  # integral of the surge speed
+    assert dist == pytest.approx(travelled, rel=0.02)  # the speed is along the path
+    assert 0.1 < u < 0.35
+
+
+def test_open_water_surge_at_neutral_buoyancy_reaches_the_drag_limited_speed():
+    """Level (net buoyancy 0, so no trim angle), the 5 N surge demand meets only the surge drag:
+    the hull's reference 56 u|u| (HullParams, Lab sim; the twin's calibration matches it within 2 %,
+    tests/test_twin_hydro.py) gives u = sqrt(X / 56) = 0.299 m/s. The flapping fins add a little
+    drag, so the twin runs slightly slower (measured 0.286 m/s, 0.96 of it). A wall, a floor or
+    friction would stop it, a lost drag would let it accelerate, a doubled thrust would exceed it."""
+    from ucat_twin.core.params import HullParams
+
+    log, contacts = _surge("open_water", 60.0, net_buoyancy=0.0)
+    assert contacts == 0
+    u = _steady_speed(log)
+    x_thrust = log["tau"][log["t"] > 30, 0].mean()  # N, the demand, met: the allocation does not saturate
+    assert np.all(log["saturated"] == 0) and x_thrust == pytest.approx(5.0)
     u_drag = np.sqrt(x_thrust / HullParams().quadratic_damping[0])
-    assert 0.6 * u_drag < u_end < 1.15 * u_drag, (u_end, u_drag)
+    assert 0.9 * u_drag < u < 1.02 * u_drag, (u, u_drag)
 
 
 _SEA_RENDER_SCRIPT = textwrap.dedent(
