@@ -35,10 +35,11 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.frames import S, rotmat_to_quat, vec_to_mj
+from ucat_twin.core.resources import data_dir
 from ucat_twin.core.params import FIN_NAMES, GRAVITY, FinParams, HullParams, SimParams, WaterParams, fin_index
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
-"""Folder of the MJCF files (beside the package)."""
+MODELS_DIR = data_dir("models")
+"""Folder of the MJCF files (the repository's models/, shipped in the wheel as ucat_twin/models)."""
 ROBOT_XML = MODELS_DIR / "ucat.xml"
 """The robot's MJCF."""
 
@@ -401,11 +402,12 @@ def build_model(
     fin: FinParams = FinParams(),
     water: WaterParams = WaterParams(),
     sim: SimParams = SimParams(),
-    scene: bool = False,
+    scene: bool | str = False,
     model_path: str | Path | None = None,
     rig: bool = False,
 ) -> mujoco.MjModel:
-    """Compile the robot (and the pool when ``scene``) from the parameters, fluid overrides applied.
+    """Compile the robot (and a scene: the pool when ``scene`` is True, or the kind it names, see
+    ucat_twin.plant.scene.add_scene) from the parameters, fluid overrides applied.
     ``rig``: the hull welded to the anchor by a nearly hard weld (a load cell: the thrust and towing
     rigs of :mod:`ucat_twin.plant.rig`, ``Twin(clamped=True)``)."""
     spec = build_spec(hull, fin, water, sim, model_path)
@@ -420,9 +422,9 @@ def build_model(
             solimp=[0.9999, 0.9999, 0.001, 0.5, 2.0],  # nearly hard: a stiff load cell
         )
     if scene:
-        from ucat_twin.plant.scene import add_pool  # written by the scene module's owner; imported only when used
+        from ucat_twin.plant.scene import add_scene  # the scene (True = the pool); imported only when used
 
-        add_pool(spec, water)
+        add_scene(spec, water, scene)
     try:
         model = spec.compile()
     except Exception as e:
