@@ -568,9 +568,10 @@ def test_scenario_scene_kind(tmp_path):
         assert "\n" not in msg and fld in msg and got in msg and allowed in msg, msg
 
 
-def _surge(kind: str, duration: float, net_buoyancy: float | None = None):
-    """The shipped open-water surge scenario in scene ``kind`` (and with ``net_buoyancy``, N, when
-    given): the run's log and its largest number of contacts over all control ticks."""
+def _surge(kind: str, duration: float, net_buoyancy: float | None = None, parameters: str | None = None):
+    """The shipped open-water surge scenario in scene ``kind`` (and with ``net_buoyancy``, N, and the
+    plant parameter set ``parameters`` when given): the run's log and its largest number of contacts
+    over all control ticks."""
     from ucat_twin.sim.loop import Simulation
     from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
 
@@ -579,6 +580,8 @@ def _surge(kind: str, duration: float, net_buoyancy: float | None = None):
     d.update(duration=duration, scene={"kind": kind})
     if net_buoyancy is not None:
         d["water"]["net_buoyancy"] = net_buoyancy
+    if parameters is not None:
+        d["model"]["parameters"] = parameters
     sim = Simulation(scenario_from_dict(d, base_dir=SCENARIO_DIR))
     most = 0
     while sim.t < duration - 1e-9:
@@ -628,10 +631,11 @@ def test_open_water_surge_at_neutral_buoyancy_reaches_the_drag_limited_speed():
     the hull's reference 56 u|u| (HullParams, Lab sim; the twin's calibration matches it within 2 %,
     tests/test_twin_hydro.py) gives u = sqrt(X / 56) = 0.299 m/s. The flapping fins add a little
     drag, so the twin runs slightly slower (measured 0.286 m/s, 0.96 of it). A wall, a floor or
-    friction would stop it, a lost drag would let it accelerate, a doubled thrust would exceed it."""
+    friction would stop it, a lost drag would let it accelerate, a doubled thrust would exceed it.
+    The reference drag is the lab_sim plant's (the derived plant's open-loop check is in the README)."""
     from ucat_twin.core.params import HullParams
 
-    log, contacts = _surge("open_water", 60.0, net_buoyancy=0.0)
+    log, contacts = _surge("open_water", 60.0, net_buoyancy=0.0, parameters="lab_sim")
     assert contacts == 0
     u = _steady_speed(log)
     x_thrust = log["tau"][log["t"] > 30, 0].mean()  # N, the demand, met: the allocation does not saturate
