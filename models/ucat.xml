@@ -2,9 +2,11 @@
 U-CAT, the four-fin turtle-like underwater robot (Remmas, Chemori, Kruusmaa 2023), in MuJoCo.
 
 MuJoCo frames (z up): world x north, y west, z up (water surface z = 0); body x forward, y port,
-z up. The Fossen/NED description of every number is in ucat_twin/model.py and ucat_twin/params.py;
-ucat_twin.model.build_spec rewrites every parameter-derived number below from the parameters, so
-this file is the structure plus the default values (tests/test_twin_fins.py checks they agree).
+z up. The Fossen/NED description of every number is in ucat_twin/plant/mjcf.py and
+ucat_twin/core/params.py; ucat_twin.plant.mjcf.build_spec rewrites every parameter-derived number
+below from the parameters, so this file is the structure plus the HullParams/FinParams field
+defaults, i.e. the lab_sim parameter set (tests/test_twin_fins.py checks they agree). The default
+plant of a scenario, the derived set (ucat_twin/core/paramsets.py), is written over it the same way.
 
 Bodies: "anchor" (mocap), "hull" (ball joint + three body-axis slides = 6 dofs; explicit inertia:
 geoms carry no mass), "cob" (a 1 g carrier of the

@@ -9,7 +9,8 @@ Geometry (Fossen body frame, x forward, y starboard, z down; fin order FR, RR, R
   ``a_i`` takes ``h_i`` to ``d_i(phi)``, so the hinge angle *is* the fin angle of Eq. 4 (positive
   pushes down, z being down);
 * its hinge point is ``(sx_i mount_x, -sy_i mount_y, mount_z)``: FR at (+0.226, +0.096, 0), i.e.
-  front and starboard (Lab sim);
+  front and starboard (Lab sim, the ``lab_sim`` set; the ``derived`` set puts it at (0.26, 0.15, 0),
+  so that the effective roll and pitch arms are Eq. 5's M_Phi and M_theta);
 * the blade (span along ``a_i``, chord along ``-h_i``) points away from the thrust, like a flapping
   tail, its centroid ``r_c`` from the axis (Table 1).
 

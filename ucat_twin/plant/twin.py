@@ -18,7 +18,10 @@ realised zero-direction. Each fin's thrust f_i = K (1 - cos A_meas,i) x effectiv
 d_i(mean angle) (Eq. 5's direction) at the fin's hinge point on the hull, constant over the next
 tick. A fin that does not oscillate (stuck, idle) gives no thrust without any special case.
 MuJoCo's ellipsoid fluid model acting on the flapping blades adds the oscillating side forces that
-the paper calls non-modelled (their cycle mean is about 1% of the thrust: tests/test_twin_fins.py).
+the paper calls non-modelled (their cycle mean is about 1% of the thrust: tests/test_twin_fins.py)
+and, with the body moving, the blades' damping: with the derived set's normal-force blades
+(ucat_twin.core.paramsets.blade_fluid_coef) that is where the fall of thrust with inflow comes from
+(tests/test_twin_rig.py); the thrust law has no inflow term, so the effect is counted once.
 
 Added mass, M_A = diag(X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot) (magnitudes) in the body
 frame, so that the twin obeys Fossen's M_A nu_r' + C_A(nu_r) nu_r:
