@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import integrate, special
+from scipy import special
 
 # DNV-RP-C205 (2010), Appendix D, Table D-2: added mass of rectangular plates normal to the plate,
 # C_A for b/a (long side over short side), reference volume V_R = pi/4 a^2 b.
@@ -175,8 +175,8 @@ def ellipsoid_rotational_drag(a: float, b: float, c: float, c_d: tuple[float, fl
     (the roll flow along y over the height is left out: the body is flat, c < b)."""
 
     def strip(width: float, half: float, cd: float) -> float:
-        val, _ = integrate.quad(lambda s: 2.0 * width * math.sqrt(max(0.0, 1.0 - (s / half) ** 2)) * s**3, 0.0, half)
-        return 0.5 * rho * cd * 2.0 * val
+        # 2 int_0^h 2 w sqrt(1 - s^2/h^2) s^3 ds = 4 w h^4 int_0^1 sqrt(1 - t^2) t^3 dt = 4 w h^4 (2/15)
+        return 0.5 * rho * cd * 4.0 * width * half**4 * 2.0 / 15.0
 
     return strip(a, b, c_d[2]), strip(b, a, c_d[2]), strip(c, a, c_d[1])
 

@@ -25,6 +25,7 @@ import numpy as np
 from ucat_twin.core.errors import PhysicsError
 from ucat_twin.core.types import FinCommand
 from ucat_twin.sim.metrics import compute_metrics
+from ucat_twin.core.paramsets import parameter_set  # at import: its SciPy import precedes any run output
 from ucat_twin.core.params import FIN_NAMES, FinParams, GuidanceParams, HullParams, SimParams, fin_index
 from ucat_twin.sim.runlog import RunLog
 
@@ -60,8 +61,6 @@ def build_twin(scenario, *, scene: bool = True, parameters=None):
     of the scenario's named set (sensitivity studies: a set with varied uncertain values)."""
     from ucat_twin.plant.sensors import SensorParams
     from ucat_twin.plant.twin import Twin
-
-    from ucat_twin.core.paramsets import parameter_set
 
     s = scenario
     pset = parameters if parameters is not None else parameter_set(s.model.parameters)  # [model] parameters
