@@ -1,4 +1,4 @@
-"""Tests of ucat_twin.report.report: figures, RMS table and findings from synthetic run folders.
+"""Tests of ucat_twin.report: figures, RMS table and findings from synthetic run folders.
 
 The run folders are built here: a RunLog whose rows follow the paper's ellipse (Eqs. 46-49,
 Table 3) with known, constant tracking errors, and metrics.json from the real
@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from ucat_twin.report import report
+from ucat_twin.report import figures, paper, runs
+from ucat_twin.report import findings as fnd
+from ucat_twin.report import make_report
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.io import write_json
 from ucat_twin.sim.metrics import compute_metrics
@@ -100,7 +102,7 @@ PAPER_ERRORS = {  # (ex, ey, ez, epsi): crafted so that all five findings hold
 
 def _fault_of(name):
     scen = name.split("_")[0]
-    fin = report.SCENARIO_FAULTY_FIN[scen]
+    fin = paper.SCENARIO_FAULTY_FIN[scen]
     return () if fin is None else ((fin, 0.0),)
 
 
@@ -116,7 +118,7 @@ def paper_runs(tmp_path_factory):
 def full_report(paper_runs, tmp_path_factory):
     _, dirs = paper_runs
     out = tmp_path_factory.mktemp("report")
-    return out, report.make_report(dirs, out)
+    return out, make_report(dirs, out)
 
 
 def test_synthetic_metrics_match_the_crafted_errors(paper_runs):
@@ -142,10 +144,10 @@ def test_every_file_is_written_and_pngs_decode_at_their_size(full_report):
              "saturation.png": "saturation", "run_fr_fails_mid_smc.png": "run"}
     for name, kind in kinds.items():
         img = imread(out / name)
-        w, h = report.figure_size_px(kind)
+        w, h = figures.figure_size_px(kind)
         assert img.shape[:2] == (h, w), name
         assert float(np.std(img[..., :3])) > 0.05, f"{name} looks blank"
-    assert report.figure_size_px("paths") == (1500, 1700)
+    assert figures.figure_size_px("paths") == (1500, 1700)
     assert not list(out.glob(".*tmp*")), "temporary files left behind"
 
 
@@ -154,7 +156,7 @@ def test_table_numbers_equal_the_metrics(full_report, paper_runs):
     root, _ = paper_runs
     with (out / "rms_table.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert [r["run"] for r in rows] == list(report.PAPER_RUNS) + ["fr_fails_mid_smc"]
+    assert [r["run"] for r in rows] == list(paper.PAPER_RUNS) + ["fr_fails_mid_smc"]
     md = (out / "rms_table.md").read_text().splitlines()
     assert len(md) == 2 + len(rows)
     for row, md_line in zip(rows, md[2:]):
@@ -181,7 +183,7 @@ def test_table_numbers_equal_the_metrics(full_report, paper_runs):
 
 def test_findings_all_hold_on_crafted_runs(paper_runs, full_report):
     _, dirs = paper_runs
-    res = report.findings(dirs)
+    res = fnd.findings(dirs)
     assert [f["id"] for f in res] == ["nominal_tracking", "smc_better_under_faults", "fr_hardest_for_pid",
                                       "fl_degrades_x", "rl_hurts_pid_heading"]
     assert [f["holds"] for f in res] == [True] * 5, [f["explanation"] for f in res]
@@ -217,13 +219,13 @@ def _base_metrics():
 
 def test_findings_fail_where_the_crafted_metrics_contradict_the_paper():
     m = _base_metrics()
-    assert [f["holds"] for f in report.findings_from_metrics(m)] == [True] * 5
+    assert [f["holds"] for f in fnd.findings_from_metrics(m)] == [True] * 5
     bad = dict(m)
     bad.update(_metrics(nominal_smc=(0.2, 0.0, 0.0, 0.01)))   # 0.2 m > 0.10 m threshold
     bad.update(_metrics(rr_smc=(0.09, 0.05, 0.09, 0.08)))     # SMC worse than PID under RR
     bad.update(_metrics(rl_pid=(0.45, 0.30, 0.10, 0.09)))     # RL now PID's hardest; heading < 2x
     bad.update(_metrics(fl_pid=(0.06, 0.20, 0.03, 0.07)))     # FL degrades y, not x
-    res = {f["id"]: f for f in report.findings_from_metrics(bad)}
+    res = {f["id"]: f for f in fnd.findings_from_metrics(bad)}
     assert res["nominal_tracking"]["holds"] is False
     assert res["smc_better_under_faults"]["holds"] is False
     assert "RR" in res["smc_better_under_faults"]["explanation"]
@@ -236,24 +238,24 @@ def test_findings_fail_where_the_crafted_metrics_contradict_the_paper():
 
 def test_findings_threshold_and_stopped_runs():
     m = _base_metrics()
-    res = report.findings_from_metrics(m, nominal_threshold=0.05)
+    res = fnd.findings_from_metrics(m, nominal_threshold=0.05)
     assert res[0]["holds"] is False  # nominal PID 0.062 m is above 0.05 m
     # a PID run that stopped early counts as the worst, an SMC one as worse than PID
     m2 = dict(m)
     m2.update(_metrics(fr_smc=(0.01, 0.01, 0.01, 0.01, False)))
-    res2 = {f["id"]: f for f in report.findings_from_metrics(m2)}
+    res2 = {f["id"]: f for f in fnd.findings_from_metrics(m2)}
     assert res2["smc_better_under_faults"]["holds"] is False
     m3 = dict(m)
     m3.update(_metrics(fl_pid=(0.15, 0.04, 0.03, 0.07, False)))
-    assert {f["id"]: f["holds"] for f in report.findings_from_metrics(m3)}["fl_degrades_x"] is None
+    assert {f["id"]: f["holds"] for f in fnd.findings_from_metrics(m3)}["fl_degrades_x"] is None
     with pytest.raises(ConfigError, match="nominal_threshold"):
-        report.findings_from_metrics(m, nominal_threshold=-1.0)
+        fnd.findings_from_metrics(m, nominal_threshold=-1.0)
 
 
 def test_findings_are_none_for_missing_runs():
     m = _base_metrics()
     del m["fr_pid"]
-    res = {f["id"]: f for f in report.findings_from_metrics(m)}
+    res = {f["id"]: f for f in fnd.findings_from_metrics(m)}
     assert res["smc_better_under_faults"]["holds"] is None
     assert res["fr_hardest_for_pid"]["holds"] is None
     assert "fr_pid" in res["fr_hardest_for_pid"]["explanation"]
@@ -263,29 +265,29 @@ def test_findings_are_none_for_missing_runs():
 
 
 def test_subset_leaves_not_run_panels_and_is_deterministic(tmp_path, monkeypatch):
-    monkeypatch.setattr(report, "DPI", 50)  # a quarter of the pixels: keeps the test fast
-    runs = tmp_path / "runs"
-    dirs = [make_run(runs, "fr_smc", "smc", PAPER_ERRORS["fr_smc"], (("FR", 0.0),)),
-            make_run(runs, "rl_pid", "pid", PAPER_ERRORS["rl_pid"], (("RL", 0.0),), stop_at=40.0)]
-    loaded = report.load_runs(dirs)
-    slots = report._paper_slots(loaded)
-    fig = report.figure_paths(slots, "pid")
+    monkeypatch.setattr(figures, "DPI", 50)  # a quarter of the pixels: keeps the test fast
+    root = tmp_path / "runs"
+    dirs = [make_run(root, "fr_smc", "smc", PAPER_ERRORS["fr_smc"], (("FR", 0.0),)),
+            make_run(root, "rl_pid", "pid", PAPER_ERRORS["rl_pid"], (("RL", 0.0),), stop_at=40.0)]
+    loaded = runs.load_runs(dirs)
+    slots = runs.paper_slots(loaded)
+    fig = figures.figure_paths(slots, "pid")
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
     assert texts.count("not run") == 4 * 3  # four PID scenarios missing, three panels each
     assert any(t.startswith("run stopped at t = 40.0 s") for t in texts)
-    fig = report.figure_paths(slots, "smc")
+    fig = figures.figure_paths(slots, "smc")
     assert [t.get_text() for ax in fig.axes for t in ax.texts].count("not run") == 4 * 3
-    a = report.make_report(dirs, tmp_path / "a")
-    assert [p.name for p in a] == list(report.FIGURES) + ["rms_table.md", "rms_table.csv", "findings.json",
+    a = make_report(dirs, tmp_path / "a")
+    assert [p.name for p in a] == list(figures.FIGURES) + ["rms_table.md", "rms_table.csv", "findings.json",
                                                           "findings.md"]
     for name in ("fig6_paths_pid.png", "fig8_fins_pid.png"):  # same runs, same bytes
-        again = report.write_figure(name, report.load_runs(dirs), tmp_path / "b")
+        again = figures.write_figure(name, runs.load_runs(dirs), tmp_path / "b")
         assert again.read_bytes() == (tmp_path / "a" / name).read_bytes(), name
-    w, h = report.figure_size_px("rms")
+    w, h = figures.figure_size_px("rms")
     assert imread(tmp_path / "a" / "fig10_rms.png").shape[:2] == (h, w) == (260, 850)
     rows = list(csv.DictReader((tmp_path / "a" / "rms_table.csv").open()))
     assert [(r["run"], r["complete"]) for r in rows] == [("rl_pid", "false"), ("fr_smc", "true")]
-    assert all(f["holds"] is None for f in report.findings(dirs))
+    assert all(f["holds"] is None for f in fnd.findings(dirs))
     assert (tmp_path / "a" / "findings.md").read_text().count("*not evaluated*") == 5
 
 
@@ -294,23 +296,23 @@ def test_folder_without_run_files_raises_config_error(tmp_path, paper_runs):
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(ConfigError, match=r"missing metrics.json and log.csv"):
-        report.make_report([dirs[0], empty], tmp_path / "out")
+        make_report([dirs[0], empty], tmp_path / "out")
     assert not (tmp_path / "out" / "fig6_paths_pid.png").exists()
     with pytest.raises(ConfigError, match="missing"):
-        report.findings([tmp_path / "does_not_exist"])
+        fnd.findings([tmp_path / "does_not_exist"])
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "metrics.json").write_text("{not json")
     (bad / "log.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ConfigError, match="metrics.json is not readable JSON"):
-        report.load_run(bad)
-    (bad / "metrics.json").write_text("{}")
-    with pytest.raises(ConfigError, match="log.csv is not a ucat-twin run log"):
-        report.load_run(bad)
+        runs.load_run(bad)
+    (bad / "metrics.json").write_text((dirs[0] / "metrics.json").read_text())
+    with pytest.raises(ConfigError, match=r"log.csv: column 't' missing \(and 58 more\)"):
+        runs.load_run(bad)
     with pytest.raises(ConfigError, match="empty list"):
-        report.make_report([], tmp_path / "out")
+        make_report([], tmp_path / "out")
     with pytest.raises(ConfigError, match="appears twice"):
-        report.load_runs([dirs[0], dirs[0]])
+        runs.load_runs([dirs[0], dirs[0]])
     assert issubclass(ConfigError, ValueError)
 
 
@@ -323,15 +325,15 @@ def test_real_scenario_files_are_classified(tmp_path):
     seen = set()
     for path in sorted(SCENARIO_DIR.glob("*.toml")):
         sc = load_scenario(path)
-        run = report.Run(tmp_path, compute_metrics(log, sc), log)
-        if sc.name in report.PAPER_RUNS:
+        run = runs.Run(tmp_path, compute_metrics(log, sc), log)
+        if sc.name in paper.PAPER_RUNS:
             scen, ctrl = run.slot
             seen.add(sc.name)
             assert ctrl == sc.controller.type
-            want = report.SCENARIO_FAULTY_FIN[scen]
+            want = paper.SCENARIO_FAULTY_FIN[scen]
             assert [f["fin"] for f in run.faults] == ([] if want is None else [want]), sc.name
             assert all(f["time"] == 0.0 for f in run.faults)
         else:
             assert run.slot is None, sc.name
-            assert report._safe_name(sc.name) == sc.name
-    assert seen == set(report.PAPER_RUNS)
+            assert figures._safe_name(sc.name) == sc.name
+    assert seen == set(paper.PAPER_RUNS)

@@ -201,7 +201,7 @@ def measure_main_job() -> dict:
     cores (into a temporary folder), then the report."""
     from ucat_twin.sim.scenario import PAPER_SCENARIOS
     from ucat_twin.viz.render import RenderOptions, render_many
-    from ucat_twin.report.report import make_report
+    from ucat_twin.report import make_report
 
     scenarios = [_scenario(n) for n in PAPER_SCENARIOS]
     with tempfile.TemporaryDirectory() as tmp:

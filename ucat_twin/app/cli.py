@@ -281,10 +281,10 @@ def cmd_render(args) -> int:
             print(f"error: {sc.name}: {res.get('error')}", file=sys.stderr)
             rc = EXIT_FAILURE
     if args.report and rc == EXIT_OK:
-        from ucat_twin.report import report
+        from ucat_twin.report import make_report
 
         run_dirs = [runs_dir / sc.name for sc in scenarios]
-        written = report.make_report(run_dirs, out if out.suffix.lower() != ".mp4" else out.parent)
+        written = make_report(run_dirs, out if out.suffix.lower() != ".mp4" else out.parent)
         for w in written:
             print(f"wrote {w}")
     return rc
@@ -298,13 +298,13 @@ def cmd_view(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from ucat_twin.report import report
+    from ucat_twin.report import make_report
 
     for d in args.runs:
         if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs metrics.json and log.csv)")
     out = check_writable_dir(args.out)
-    for w in report.make_report(list(args.runs), out):
+    for w in make_report(list(args.runs), out):
         print(f"wrote {w}")
     return EXIT_OK
 

@@ -1,1 +1,18 @@
-"""report layer."""
+"""The report layer: paper-style figures, the RMS table and the paper's findings, made from
+finished run folders only (it never runs a simulation; it imports only ``core`` and ``sim``).
+
+Modules: :mod:`.paper` (the paper's ten runs: names, labels), :mod:`.schema` (what a run folder
+must hold), :mod:`.runs` (reading and checking run folders), :mod:`.figures` (Figs. 6-11,
+saturation, one figure per other run), :mod:`.tables` (the RMS table), :mod:`.findings` (the
+paper's five findings on any set of runs' metrics), :mod:`.output` (atomic, signal-safe writes),
+:mod:`.make` (:func:`make_report`, the whole report). The package exports what the CLI, the
+bench and campaigns use; ``findings`` here is the module (its function ``findings`` reads folders).
+"""
+
+from ucat_twin.report.findings import FINDING_IDS, findings_from_metrics
+from ucat_twin.report.make import make_report
+from ucat_twin.report.paper import PAPER_RUNS
+from ucat_twin.report.runs import Run, load_run, load_runs
+
+__all__ = ["FINDING_IDS", "PAPER_RUNS", "Run", "findings_from_metrics", "load_run", "load_runs",
+           "make_report"]
