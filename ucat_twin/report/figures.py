@@ -129,8 +129,10 @@ def _time_limits(ax, run: Run) -> None:
 
 
 def _psi_on_ref_branch(psi: np.ndarray, psi_d: np.ndarray) -> np.ndarray:
-    """psi drawn on the 2-pi branch nearest psi_d: psi_d - wrap(psi_d - psi)."""
-    return psi_d - wrap_angle(psi_d - psi)
+    """psi drawn on the 2-pi branch nearest psi_d: psi_d - wrap(psi_d - psi) (NaN where the last
+    row of a diverged run is not finite, drawn as a gap)."""
+    with np.errstate(invalid="ignore"):
+        return psi_d - wrap_angle(psi_d - psi)
 
 
 # -- panels ---------------------------------------------------------------------------------------
