@@ -3,52 +3,25 @@ schema, log.csv's columns and plotted values) before anything is written: a bad 
 line naming the folder, the file, the field and what is allowed, exit 2 from the CLI, and an
 empty output folder.
 
-Run folders are small and real in form: a RunLog of 40 ticks and metrics from the real
-compute_metrics, written as write_run writes them."""
+Run folders are small and real in form (tests/report_runs.py)."""
 
 from __future__ import annotations
 
 import json
 import math
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from ucat_twin.app.cli import EXIT_BAD_INPUT, main
-from ucat_twin.core.errors import ConfigError, PhysicsError
-from ucat_twin.core.io import write_json
+from ucat_twin.core.errors import ConfigError
 from ucat_twin.report import make_report
 from ucat_twin.report import findings as fnd
 from ucat_twin.report.schema import PLOTTED_COLUMNS, VALUE_MAX
-from ucat_twin.sim.metrics import compute_metrics
-from ucat_twin.sim.runlog import COLUMNS, RunLog
+from ucat_twin.sim.runlog import COLUMNS
 
-
-def _run_folder(root: Path, name: str, controller: str = "pid", n: int = 40, *, stopped: bool = False) -> Path:
-    """A run folder of ``n`` ticks at 0.1 s: a slow straight path with a small error, fin FR dead from 1 s."""
-    log = RunLog(capacity=n)
-    for k in range(n):
-        t = 0.1 * k
-        eta_d = np.array([0.05 * t, 0.02 * t, 0.1, 0.0, 0.0, 0.3])
-        amp = np.full(4, 0.5)
-        log.append(t=t, eta=eta_d - 0.01, eta_d=eta_d, nu=np.zeros(6), tau=np.zeros(6), amplitude_cmd=amp,
-                   zero_direction_cmd=np.full(4, 0.2), amplitude_real=amp, zero_direction_real=np.full(4, 0.2),
-                   thrust=np.ones(4), force_alloc=np.ones(4), fault=np.zeros(4), alloc_faulty=np.zeros(4),
-                   saturated=0.0, scale=1.0)
-    error = None
-    if stopped:  # as the loop logs a diverged tick: the last row holds the non-finite state
-        log.data[-1, COLUMNS.index("x")] = np.nan
-        log.data[-1, COLUMNS.index("psi")] = np.inf
-        error = PhysicsError("non-finite qpos: the simulation diverged", t=float(log["t"][-1]), quantity="qpos")
-    sc = SimpleNamespace(name=name, controller=SimpleNamespace(type=controller), seed=0, duration=0.1 * n,
-                         faults=[SimpleNamespace(fin="FR", kind="dead", time=1.0, effectiveness=None)])
-    folder = root / name
-    folder.mkdir(parents=True)
-    log.write_csv(folder / "log.csv")
-    write_json(folder / "metrics.json", compute_metrics(log, sc, error=error))
-    return folder
+from report_runs import run_folder as _run_folder
 
 
 @pytest.fixture

@@ -1,0 +1,148 @@
+"""Issue 12: a signal during ``ucat-twin report`` leaves the files completed before it, intact, and
+no temporary file (SIGTERM and SIGHUP unwind like Ctrl-C; the report writes each file from memory
+with those signals deferred, see ucat_twin/report/output.py)."""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ucat_twin.report import load_runs
+from ucat_twin.report.figures import FIGURES, figure_names, figure_png
+from ucat_twin.report.output import signals_deferred, write_bytes
+
+from report_runs import run_folder
+
+REPO = Path(__file__).resolve().parents[1]
+TEMPORARY = ".*.tmp*"
+
+
+@pytest.fixture(scope="module")
+def run_dirs(tmp_path_factory) -> list[Path]:
+    """Two of the paper's runs and six others: 7 + 6 figures, several seconds of drawing."""
+    root = tmp_path_factory.mktemp("runs")
+    dirs = [run_folder(root, "nominal_pid"), run_folder(root, "fr_smc", "smc")]
+    dirs += [run_folder(root, f"extra_{k}", "smc" if k % 2 else "pid", n=120) for k in range(6)]
+    return dirs
+
+
+class _Terminated(KeyboardInterrupt):
+    pass
+
+
+def _raise(signum, frame):
+    raise _Terminated(signum)
+
+
+@pytest.fixture
+def raising_term_handler():
+    previous = signal.signal(signal.SIGTERM, _raise)
+    yield
+    signal.signal(signal.SIGTERM, previous)
+
+
+@pytest.mark.parametrize("where", ["creating the temporary", "writing", "renaming"])
+def test_a_signal_during_a_write_acts_after_the_complete_file(tmp_path, monkeypatch, raising_term_handler, where):
+    """TERM sent from inside each step of an atomic write (after the temporary file is created and
+    before atomic_path's cleanup is armed; between two halves of the bytes; just before the
+    rename): the file is complete, no temporary is left, and the signal's exception comes right
+    after the write."""
+    target = tmp_path / "fig.png"
+    target.write_bytes(b"earlier")
+    data = b"new complete content"
+
+    def signal_then(real):
+        def call(*args, **kwargs):
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler would raise here
+            return real(*args, **kwargs)
+        return call
+
+    if where == "creating the temporary":
+        monkeypatch.setattr(os, "chmod", signal_then(os.chmod))  # atomic_path: mkstemp, then chmod
+    elif where == "renaming":
+        monkeypatch.setattr(os, "replace", signal_then(os.replace))
+    else:
+        real_write = Path.write_bytes
+
+        def write_halves(self, payload):
+            real_write(self, payload[: len(payload) // 2])
+            os.kill(os.getpid(), signal.SIGTERM)
+            with open(self, "ab") as fh:
+                fh.write(payload[len(payload) // 2:])
+            return len(payload)
+
+        monkeypatch.setattr(Path, "write_bytes", write_halves)
+    with pytest.raises(_Terminated):
+        write_bytes(target, data)
+    monkeypatch.undo()
+    assert target.read_bytes() == data
+    assert not list(tmp_path.glob(TEMPORARY))
+    # and outside a write the handler acts at once
+    with pytest.raises(_Terminated):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1.0)
+
+
+def test_signals_deferred_restores_the_handlers_and_a_failed_write_leaves_nothing(tmp_path, monkeypatch,
+                                                                                 raising_term_handler):
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)}
+    with signals_deferred():
+        assert signal.getsignal(signal.SIGTERM) is not _raise
+    assert {s: signal.getsignal(s) for s in before} == before
+    target = tmp_path / "table.csv"
+    target.write_text("earlier, complete\n")
+
+    def full(self, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_bytes", full)
+    with pytest.raises(OSError, match="No space left"):
+        write_bytes(target, b"new")
+    assert target.read_text() == "earlier, complete\n"
+    assert not list(tmp_path.glob(TEMPORARY))
+    assert {s: signal.getsignal(s) for s in before} == before
+
+
+def _wait_for(predicate, timeout: float, step: float = 0.005) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(step)
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=["TERM", "HUP", "INT"])
+def test_signal_while_report_writes_figures_leaves_complete_files_and_no_temporary(tmp_path, run_dirs, sig):
+    out = tmp_path / "out"
+    out.mkdir()
+    first = out / FIGURES[0]
+    p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "report", *map(str, run_dirs), "--out", str(out)],
+                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # synchronise on the output itself: the first figure is complete (renamed into place), the
+        # child is drawing the next one
+        assert _wait_for(lambda: first.exists() or p.poll() is not None, 120), "no figure within 120 s"
+        assert p.poll() is None, f"report ended before the signal: rc {p.returncode}, {p.stderr.read()}"
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 128 + sig, (p.returncode, err)
+    assert err.strip().splitlines()[-1] in ("interrupted", f"terminated by signal {int(sig)}"), err
+    assert not list(out.glob(TEMPORARY)), "temporary file left behind"
+    names = figure_names(load_runs(run_dirs))
+    done = sorted((f.name for f in out.iterdir()), key=names.index)
+    assert done == names[: len(done)] and 1 <= len(done) < len(names), done
+    runs = load_runs(run_dirs)
+    for name in done:  # the files completed before the signal are whole: the bytes of a full report
+        assert (out / name).read_bytes() == figure_png(name, runs), name
