@@ -96,6 +96,14 @@ def test_signals_deferred_restores_the_handlers_and_a_failed_write_leaves_nothin
     with signals_deferred():
         assert signal.getsignal(signal.SIGTERM) is not _raise
     assert {s: signal.getsignal(s) for s in before} == before
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as under nohup: stays ignored
+    try:
+        with signals_deferred():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGHUP)
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)
     target = tmp_path / "table.csv"
     target.write_text("earlier, complete\n")
 
@@ -108,6 +116,23 @@ def test_signals_deferred_restores_the_handlers_and_a_failed_write_leaves_nothin
     assert target.read_text() == "earlier, complete\n"
     assert not list(tmp_path.glob(TEMPORARY))
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+def _default_signals() -> None:
+    """In the child, before exec: the signals' default dispositions, as in a terminal (a shell
+    starts background jobs with SIGINT ignored, nohup ignores SIGHUP; neither is the case tested)."""
+    for s in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+        signal.signal(s, signal.SIG_DFL)
+
+
+_REFERENCE: dict[str, bytes] = {}
+
+
+def _reference_png(name: str, run_dirs) -> bytes:
+    """The bytes a complete report writes for figure ``name`` (drawn here, once per module)."""
+    if name not in _REFERENCE:
+        _REFERENCE[name] = figure_png(name, load_runs(run_dirs))
+    return _REFERENCE[name]
 
 
 def _wait_for(predicate, timeout: float, step: float = 0.005) -> bool:
@@ -125,7 +150,8 @@ def test_signal_while_report_writes_figures_leaves_complete_files_and_no_tempora
     out.mkdir()
     first = out / FIGURES[0]
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "report", *map(str, run_dirs), "--out", str(out)],
-                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_default_signals)
     try:
         # synchronise on the output itself: the first figure is complete (renamed into place), the
         # child is drawing the next one
@@ -143,6 +169,5 @@ def test_signal_while_report_writes_figures_leaves_complete_files_and_no_tempora
     names = figure_names(load_runs(run_dirs))
     done = sorted((f.name for f in out.iterdir()), key=names.index)
     assert done == names[: len(done)] and 1 <= len(done) < len(names), done
-    runs = load_runs(run_dirs)
     for name in done:  # the files completed before the signal are whole: the bytes of a full report
-        assert (out / name).read_bytes() == figure_png(name, runs), name
+        assert (out / name).read_bytes() == _reference_png(name, run_dirs), name

@@ -154,6 +154,13 @@ def test_a_diverged_runs_last_row_may_be_non_finite_but_no_other_row(tmp_path, g
     _assert_refused([good, complete], tmp_path / "out2", "column 'x': got nan in data row 40")
 
 
+def test_unreadable_metrics_json_is_one_line(tmp_path, good):
+    bad = _run_folder(tmp_path / "runs", "rl_smc", "smc")
+    for text in ("{not json", "[" * 100_000, "[1, 2]"):
+        (bad / "metrics.json").write_text(text)
+        _assert_refused([good, bad], tmp_path / "out", f"run folder {str(bad)!r}: metrics.json")
+
+
 def test_plotted_columns_are_log_columns():
     assert set(PLOTTED_COLUMNS) <= set(COLUMNS)
     assert {"x", "y", "z", "psi", "x_d", "psi_d", "A_cmd_FL", "phi_real_FR"} <= set(PLOTTED_COLUMNS)

@@ -39,7 +39,7 @@ def signals_deferred() -> Iterator[None]:
     previous = {}
     try:
         for sig in DEFERRED_SIGNALS:
-            if signal.getsignal(sig) is not None:  # None: a handler set outside Python, left alone
+            if signal.getsignal(sig) not in (None, signal.SIG_IGN):  # None: set outside Python; both left alone
                 previous[sig] = signal.signal(sig, hold)
         yield
     finally:

@@ -94,7 +94,7 @@ def load_run(folder: str | Path, *, with_log: bool = True) -> Run:
     where = f"run folder {str(folder)!r}: {METRICS_FILE}"
     try:
         metrics = json.loads((folder / METRICS_FILE).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
         raise ConfigError(f"{where} is not readable JSON ({_one_line(err)})") from None
     check_metrics(metrics, where)
     log = _read_log(folder, metrics["complete"]) if with_log else None
