@@ -11,7 +11,6 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from ucat_twin.app.cli import EXIT_BAD_INPUT, main

@@ -7,12 +7,21 @@ saturation, one figure per other run), :mod:`.tables` (the RMS table), :mod:`.fi
 paper's five findings on any set of runs' metrics), :mod:`.output` (atomic, signal-safe writes),
 :mod:`.make` (:func:`make_report`, the whole report). The package exports what the CLI, the
 bench and campaigns use; ``findings`` here is the module (its function ``findings`` reads folders).
+``make_report`` is imported on first use, so that reading runs and evaluating findings does not
+import matplotlib.
 """
 
 from ucat_twin.report.findings import FINDING_IDS, findings_from_metrics
-from ucat_twin.report.make import make_report
 from ucat_twin.report.paper import PAPER_RUNS
 from ucat_twin.report.runs import Run, load_run, load_runs
 
 __all__ = ["FINDING_IDS", "PAPER_RUNS", "Run", "findings_from_metrics", "load_run", "load_runs",
            "make_report"]
+
+
+def __getattr__(name: str):
+    if name == "make_report":
+        from ucat_twin.report.make import make_report
+
+        return make_report
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
