@@ -35,5 +35,7 @@ def run_folder(root: Path, name: str, controller: str = "pid", n: int = 40, *, s
     folder = root / name
     folder.mkdir(parents=True)
     log.write_csv(folder / "log.csv")
-    write_json(folder / "metrics.json", compute_metrics(log, sc, error=error))
+    with np.errstate(invalid="ignore"):  # the diverged row's inf heading, wrapped by the metrics
+        metrics = compute_metrics(log, sc, error=error)
+    write_json(folder / "metrics.json", metrics)
     return folder
