@@ -33,10 +33,8 @@ FINDING_IDS = ("nominal_tracking", "smc_better_under_faults", "fr_hardest_for_pi
 
 
 def _findings_from_metrics(metrics: dict) -> list[dict]:
-    try:  # the report package's findings (split into report/findings.py on main)
-        from ucat_twin.report.findings import findings_from_metrics
-    except ImportError:
-        from ucat_twin.report.report import findings_from_metrics
+    from ucat_twin.report.findings import findings_from_metrics
+
     return findings_from_metrics(metrics)
 
 
@@ -70,6 +68,8 @@ def _run(job: tuple[str, str, str, dict, float | None]) -> tuple[str, str, dict]
     sc = load_scenario(SCENARIO_DIR / f"{scenario_name}.toml")
     if duration is not None:
         sc = replace(sc, duration=duration)
+    if "net_buoyancy" in overrides:  # the scenario's [water] net_buoyancy is what the twin is built with
+        sc = replace(sc, water=replace(sc.water, net_buoyancy=float(overrides["net_buoyancy"])))
     pset = vary(set_name, **overrides) if overrides else parameter_set(set_name)
     sim = Simulation(sc, twin=build_twin(sc, parameters=pset))
     result = sim.run()
