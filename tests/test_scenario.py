@@ -12,10 +12,12 @@ import pytest
 
 from ucat_twin.sim import scenario as sc
 from ucat_twin.core.errors import ConfigError, ScenarioError
+from ucat_twin.control.laws import REGISTRY
 from ucat_twin.core.params import FinParams, HullParams, SimParams
 from ucat_twin.sim.scenario import (
     SCENARIO_DIR,
     FaultSpec,
+    ScheduledFault,
     Scenario,
     list_scenarios,
     load_scenario,
@@ -82,11 +84,11 @@ BAD_CASES = [
     ("tau_five_numbers", GOOD_HEAD + '[controller]\ntype = "open_loop"\ntau = [1, 0, 0, 0, 0]\n',
      "controller.tau", "[1, 0, 0, 0, 0]", "6 finite numbers"),
     ("controller_type_unknown", GOOD_HEAD + '[controller]\ntype = "lqr"\n', "controller.type", "'lqr'",
-     "pid | smc | open_loop"),
+     " | ".join(REGISTRY)),
     ("allocation_unknown", GOOD_HEAD + '[controller]\nallocation = "lsq"\n', "controller.allocation", "'lsq'",
      "heaviside | pseudoinverse | constrained"),
     ("heading_unknown", GOOD_HEAD + '[controller]\nheading = "straight"\n', "controller.heading",
-     "'straight'", "los | paper"),
+     "'straight'", "los | paper | tangent"),
     ("dofs_unknown", GOOD_HEAD + '[controller]\ndofs = ["x", "q"]\n', "controller.dofs[1]", "'q'",
      "x | y | z | phi | theta | psi"),
     ("fault_mode_unknown", GOOD_HEAD + '[fault_handling]\nmode = "oracle"\n', "fault_handling.mode",
@@ -105,7 +107,8 @@ BAD_CASES = [
                                               ("FR", "RR", "RL")), "faults[2].fin", "'RL'",
      "at most 2 fins dead or stuck"),
     ("render_width_odd", GOOD_HEAD + "[render]\nwidth = 961\n", "render.width", "961", "even integer"),
-    ("render_width_too_big", GOOD_HEAD + "[render]\nwidth = 4000\n", "render.width", "4000", "[2, 3840]"),
+    ("render_width_too_big", GOOD_HEAD + "[render]\nwidth = 4000\n", "render.width", "4000", "[16, 3840]"),
+    ("render_width_below_renderer_minimum", GOOD_HEAD + "[render]\nwidth = 2\n", "render.width", "2", "[16, 3840]"),
     ("render_height_float", GOOD_HEAD + "[render]\nheight = 540.0\n", "render.height", "540.0",
      "expected an integer"),
     ("render_fps_zero", GOOD_HEAD + "[render]\nfps = 0\n", "render.fps", "0", "[1, 120]"),
@@ -251,7 +254,7 @@ def test_child_overrides_key_by_key_and_inherits_the_rest(tmp_path):
     s = load_scenario(child)
     assert s.duration == 20.0 and s.seed == 7
     assert s.controller.type == "pid" and s.controller.a_max == 0.8 and s.controller.heading == "paper"
-    assert s.faults == (FaultSpec("FR", "dead", 5.0),)
+    assert s.faults == (ScheduledFault(FaultSpec("FR", "dead"), 5.0),)
     assert s.water.current == (0.1, 0.0, 0.0)
     # identity is not inherited
     assert s.name == "child" and s.description == ""
@@ -262,7 +265,7 @@ def test_child_faults_replace_the_base_list(tmp_path):
     _write(tmp_path, "base.toml", BASE_TEXT)
     c1 = _write(tmp_path, "c1.toml", 'base = "base.toml"\n[[faults]]\nfin = "RL"\nkind = "stuck"\ntime = 1.0\n')
     c2 = _write(tmp_path, "c2.toml", 'base = "base.toml"\nfaults = []\n')
-    assert load_scenario(c1).faults == (FaultSpec("RL", "stuck", 1.0),)
+    assert load_scenario(c1).faults == (ScheduledFault(FaultSpec("RL", "stuck"), 1.0),)
     assert load_scenario(c2).faults == ()
 
 
@@ -356,20 +359,20 @@ def test_paper_scenarios(fault, ctl):
     if fault == "nominal":
         assert s.faults == () and s.inherits == ()
     else:
-        assert s.faults == (FaultSpec(fault.upper(), "dead", 0.0),)
+        assert s.faults == (ScheduledFault(FaultSpec(fault.upper(), "dead"), 0.0),)
         assert s.inherits == ((SCENARIO_DIR / f"nominal_{ctl}.toml").resolve(),)
 
 
 def test_extra_scenarios():
     get = {n: load_scenario(SCENARIO_DIR / f"{n}.toml") for n in EXTRA}
-    assert get["fr_fails_mid_smc"].faults == (FaultSpec("FR", "dead", 30.0),)
+    assert get["fr_fails_mid_smc"].faults == (ScheduledFault(FaultSpec("FR", "dead"), 30.0),)
     assert get["fr_fails_mid_smc"].fault_handling.mode == "known"
     assert get["cross_current_smc"].water.current == (0.0, 0.05, 0.0)
     assert get["cross_current_smc"].faults == ()
     two = get["two_faults_smc"].faults
     assert len(two) == 2 and all(f.failed and f.time == 0.0 for f in two) and {f.fin for f in two} == {"FR", "RL"}
     det = get["fr_detector_smc"]
-    assert det.fault_handling.mode == "detector" and det.faults == (FaultSpec("FR", "dead", 30.0),)
+    assert det.fault_handling.mode == "detector" and det.faults == (ScheduledFault(FaultSpec("FR", "dead"), 30.0),)
     cam = get["camera_10hz_smc"].sensors
     assert cam.position_rate == 10.0 and cam.position_noise == 0.01
     ol = get["open_loop_surge"]
@@ -418,7 +421,7 @@ def test_partial_fault_and_stuck_fault():
     s = scenario_from_dict({"name": "p", "duration": 5.0, "faults": [
         {"fin": "RR", "kind": "partial", "time": 1.0, "effectiveness": 0.4},
         {"fin": "FL", "kind": "stuck"}]})
-    assert s.faults[0] == FaultSpec("RR", "partial", 1.0, 0.4) and not s.faults[0].failed
+    assert s.faults[0] == ScheduledFault(FaultSpec("RR", "partial", 0.4), 1.0) and not s.faults[0].failed
     assert s.faults[1].failed and s.faults[1].time == 0.0
     assert [f.fin_index for f in s.faults] == [1, 3]
 
@@ -503,3 +506,59 @@ def test_lookahead_distance_reaches_the_guidance(tmp_path):
     f.write_text('name = "la"\n[controller]\nlookahead_distance = 7.0\n')
     with pytest.raises(ScenarioError, match=r"controller\.lookahead_distance.*7"):
         load_scenario(f)
+
+
+def test_each_vocabulary_has_one_home():
+    """The scenario's allowed words are the ones of the code that uses them, not copies."""
+    from ucat_twin.control import allocation, controller, guidance
+    from ucat_twin.core import constants
+
+    assert sc.CONTROLLER_TYPES == tuple(REGISTRY)
+    assert sc.HEADINGS is guidance.HEADINGS and "tangent" in sc.HEADINGS
+    assert sc.CAMERAS is constants.CAMERAS
+    assert sc.FAULT_KINDS is constants.FAULT_KINDS
+    assert sc.FAULT_MODES is controller.FAULT_MODES
+    assert sc.ALLOCATIONS is allocation.NOMINAL_METHODS
+    assert sc.MAX_FAILED_FINS == controller.MAX_ALLOCATION_FAULTS
+    assert sc.MAX_RENDER_SIZE == constants.RENDER_SIZE_MAX
+    assert sc._TABLES["sensors"] == tuple(f.name for f in __import__("dataclasses").fields(sc.SensorParams))
+
+
+def test_the_tangent_heading_of_the_guidance_is_allowed_and_reaches_it(tmp_path):
+    from ucat_twin.sim.loop import build_plugin
+
+    s = _load_text(tmp_path, GOOD_HEAD + '[controller]\nheading = "tangent"\n')
+    assert s.controller.heading == "tangent"
+    assert build_plugin(s).guidance.heading == "tangent"
+
+
+def test_every_sensor_field_is_read_from_the_file(tmp_path):
+    from dataclasses import fields
+
+    names = [f.name for f in fields(sc.SensorParams) if f.name != "position_rate"]
+    body = "".join(f"{n} = {0.001 * (k + 1)}\n" for k, n in enumerate(names))
+    s = _load_text(tmp_path, GOOD_HEAD + "[sensors]\nposition_rate = 10.0\n" + body)
+    assert s.sensors.position_rate == 10.0
+    assert [getattr(s.sensors, n) for n in names] == [0.001 * (k + 1) for k in range(len(names))]
+    assert scenario_from_dict(s.to_dict()).sensors == s.sensors
+
+
+def _readme_row(key: str) -> str:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith(f"| `{key}`")]
+    assert len(rows) == 1, (key, rows)
+    return rows[0]
+
+
+def test_the_readme_documents_the_enforced_ranges_and_words():
+    from ucat_twin.core.constants import RENDER_SIZE_MAX, RENDER_SIZE_MIN
+
+    assert f"[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]" in _readme_row("[render] width`, `height")
+    assert f"[{sc.FPS_RANGE[0]}, {sc.FPS_RANGE[1]}]" in _readme_row("[render] fps")
+    assert f"at most {sc.MAX_CONTROL_PERIOD:g}" in _readme_row("[sim] control_period")
+    assert f"[{sc.MIN_TIMESTEP:.0e}, {sc.MAX_TIMESTEP:g}]".replace("e-05", "e-5") in _readme_row("[sim] timestep")
+    for key, words in (("[controller] type", sc.CONTROLLER_TYPES), ("[controller] heading", sc.HEADINGS),
+                       ("[controller] allocation", sc.ALLOCATIONS), ("[render] camera", sc.CAMERAS),
+                       ("[[faults]] kind", sc.FAULT_KINDS), ("[fault_handling] mode", sc.FAULT_MODES)):
+        row = _readme_row(key)
+        assert all(f"`{w}`" in row for w in words), (key, words, row)

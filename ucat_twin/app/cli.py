@@ -11,7 +11,8 @@ import os
 import sys
 from pathlib import Path
 
-from ucat_twin.sim.runfolder import RUNS_SUBDIR, is_run_folder
+from ucat_twin.core.constants import CAMERAS, RENDER_SIZE_MAX, RENDER_SIZE_MIN
+from ucat_twin.sim.runfolder import LOG_FILE, METRICS_FILE, RUNS_SUBDIR, is_run_folder
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -98,7 +99,7 @@ def _nonneg_int(name):
     return conv
 
 
-def _size(name, lo=16, hi=3840):
+def _size(name, lo=RENDER_SIZE_MIN, hi=RENDER_SIZE_MAX):
     def conv(text):
         try:
             v = int(text)
@@ -112,12 +113,15 @@ def _size(name, lo=16, hi=3840):
 
 
 def _fps(text):
+    from ucat_twin.sim.scenario import FPS_RANGE
+
+    lo, hi = FPS_RANGE
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--fps must be an integer, got {text!r}") from None
-    if not 1 <= v <= 120:
-        raise argparse.ArgumentTypeError(f"--fps must be in [1, 120], got {text!r}")
+    if not lo <= v <= hi:
+        raise argparse.ArgumentTypeError(f"--fps must be in [{lo}, {hi}], got {text!r}")
     return v
 
 
@@ -130,7 +134,7 @@ def _add_render_options(p):
     p.add_argument("--width", type=_size("--width"), help="frame width, px (default 960)")
     p.add_argument("--height", type=_size("--height"), help="frame height, px (default 540)")
     p.add_argument("--fps", type=_fps, help="frames per second (default 30)")
-    p.add_argument("--camera", choices=("chase", "top"), help="camera (default chase)")
+    p.add_argument("--camera", choices=CAMERAS, help=f"camera (default {CAMERAS[0]})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -147,9 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="List the scenario files in scenarios/.", epilog="example: ucat-twin list")
     p.set_defaults(func=cmd_list)
 
-    p = sub.add_parser("run", help="run scenarios headless; write metrics.json and log.csv",
-                       description="Run scenarios headless. Each run writes DIR/NAME/metrics.json and "
-                       "DIR/NAME/log.csv and prints a one-line RMS summary.",
+    p = sub.add_parser("run", help=f"run scenarios headless; write {METRICS_FILE} and {LOG_FILE}",
+                       description=f"Run scenarios headless. Each run writes DIR/NAME/{METRICS_FILE} and "
+                       f"DIR/NAME/{LOG_FILE} and prints a one-line RMS summary.",
                        epilog="example: ucat-twin run nominal_smc fr_smc --out runs/ --duration 30")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="a scenario file or name (see list)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="output folder (default runs/)")
@@ -158,8 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", help="render scenarios to MP4 offscreen (EGL)",
                        description="Render scenarios to H.264 MP4 offscreen through EGL, one process per "
-                       "scenario on all cores, with one progress bar. Each run's metrics.json and log.csv "
-                       "are written beside the videos (in OUT/runs/NAME/).",
+                       f"scenario on all cores, with one progress bar. Each run's {METRICS_FILE} and {LOG_FILE} "
+                       f"are written beside the videos (in OUT/{RUNS_SUBDIR}/NAME/).",
                        epilog="examples:\n  ucat-twin render fr_smc --out renders/fr_smc.mp4\n"
                        "  ucat-twin render --all --report      # the main job: all MP4s + figures in renders/",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -186,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="paper-style figures and the RMS table from finished runs",
                        description="Make the paper-style figures (Figs. 6-11) and the RMS table from "
-                       "finished run folders (each holding metrics.json and log.csv).",
+                       f"finished run folders (each holding {METRICS_FILE} and {LOG_FILE}).",
                        epilog="example: ucat-twin report runs/* --out renders/")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
     p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
@@ -302,7 +306,7 @@ def cmd_report(args) -> int:
 
     for d in args.runs:
         if not is_run_folder(d):
-            raise BadInput(f"report: {str(d)!r} is not a run folder (needs metrics.json and log.csv)")
+            raise BadInput(f"report: {str(d)!r} is not a run folder (needs {METRICS_FILE} and {LOG_FILE})")
     out = check_writable_dir(args.out)
     for w in report.make_report(list(args.runs), out):
         print(f"wrote {w}")

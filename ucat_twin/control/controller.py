@@ -41,14 +41,13 @@ from ucat_twin.core.errors import ConfigError
 from ucat_twin.control.fault_detector import FaultDetector
 from ucat_twin.control.filters import CommandFilter
 from ucat_twin.control.guidance import Guidance, Reference
+from ucat_twin.core.constants import FAULT_KINDS, SWITCHING_KINDS
 from ucat_twin.core.types import FinCommand, Measurement
 from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FilterParams, FinParams, WaterParams, fin_index
 
 FAULT_MODES: tuple[str, ...] = ("known", "detector")
-FAULT_KINDS: tuple[str, ...] = ("dead", "stuck", "partial")
-SWITCHING_KINDS: tuple[str, ...] = ("dead", "stuck")
-"""Fault kinds for which the known-fault mode switches to the fault-tolerant allocation."""
+"""How the controller learns of a fault (module docstring)."""
 MAX_ALLOCATION_FAULTS = 2
 """The allocation handles at most two failed fins (one: Table 2; two: prioritised, beyond the paper)."""
 

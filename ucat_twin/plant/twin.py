@@ -74,11 +74,11 @@ from ucat_twin.core.frames import (
     world_ned_to_body_ned_r9,
     world_ned_to_mj,
 )
+from ucat_twin.core.constants import FAULT_KINDS
 from ucat_twin.core.types import FinCommand, Measurement, TrueState
 from ucat_twin.core.params import FIN_NAMES, FinParams, HullParams, SimParams, WaterParams, fin_index, thrust_constant
 from ucat_twin.plant.sensors import SensorModel, SensorParams
 
-FAULT_KINDS = ("dead", "stuck", "partial")
 DEFAULT_ETA0 = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0])
 """Initial pose without the pool (NED: 0.3 m deep, the paper's z_p); with the pool the scene's
 recommended start is used (ucat_twin.plant.scene.POOL_START_NED)."""

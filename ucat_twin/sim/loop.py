@@ -57,20 +57,18 @@ class _PendingFault:
 def build_twin(scenario, *, scene: bool = True):
     """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
     by the scenario's fields)."""
-    from ucat_twin.plant.sensors import SensorParams
     from ucat_twin.plant.twin import Twin
 
     s = scenario
     hull = replace(HullParams(), net_buoyancy=s.water.net_buoyancy)
     fin = replace(FinParams(), a_max=s.controller.a_max)
     sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
-    sensors = SensorParams(**dataclasses.asdict(s.sensors))  # the same fields, by construction
     eta0 = None if s.initial.eta is None else np.asarray(s.initial.eta, dtype=float)
     return Twin(
         hull=hull,
         fin=fin,
         sim=sim,
-        sensors=sensors,
+        sensors=s.sensors,  # the [sensors] section is a SensorParams
         current=tuple(s.water.current),
         seed=s.seed,
         eta0=eta0,

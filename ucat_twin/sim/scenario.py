@@ -37,7 +37,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from ucat_twin.control.allocation import NOMINAL_METHODS
+from ucat_twin.control.controller import FAULT_MODES, MAX_ALLOCATION_FAULTS
+from ucat_twin.control.guidance import HEADINGS
+from ucat_twin.control.laws import REGISTRY as _LAW_REGISTRY
+from ucat_twin.core.constants import CAMERAS, FAULT_KINDS, RENDER_SIZE_MAX, RENDER_SIZE_MIN, SWITCHING_KINDS
 from ucat_twin.core.errors import ScenarioError
+from ucat_twin.core.types import FaultSpec
 from ucat_twin.plant.sensors import SensorParams
 from ucat_twin.core.params import (
     DOF_NAMES,
@@ -58,7 +64,6 @@ SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 _SIM = SimParams()
 _FIN = FinParams()
 _HULL = HullParams()
-_SENSORS = SensorParams()
 _WATER = WaterParams()
 _GUID = GuidanceParams()
 _FILT = FilterParams()
@@ -75,12 +80,13 @@ MAX_CONTROL_PERIOD = 1.0 / max(_FILT.gamma_a, _FILT.gamma_phi, _GUID.gamma)
 Eqs. 33-34 and 45 run at the control period and are stable only for gamma dt < 1 (Twin)."""
 MAX_DURATION = 3600.0
 """s, the longest run (Twin: one hour at 100 Hz is 360 000 log rows; a guard against typos)."""
-MAX_RENDER_SIZE = 3840
-"""px, the largest render width or height (4K UHD)."""
+MAX_RENDER_SIZE = RENDER_SIZE_MAX
+"""px, the largest render width or height (4K UHD; core.constants.RENDER_SIZE_MAX)."""
 FPS_RANGE = (1, 120)
 """frames per second allowed for renders."""
-MAX_FAILED_FINS = 2
-"""fins that may be dead or stuck at once: with three lost, one fin cannot hold any pose."""
+MAX_FAILED_FINS = MAX_ALLOCATION_FAULTS
+"""fins that may be dead or stuck at once (the allocation handles at most two; with three lost,
+one fin cannot hold any pose)."""
 MAX_BASE_DEPTH = 16
 """longest ``base`` chain followed before the loader gives up."""
 MAX_FILE_BYTES = 1 << 20
@@ -88,13 +94,11 @@ MAX_FILE_BYTES = 1 << 20
 SEED_MAX = 2**63 - 1
 """largest seed (TOML integers are 64-bit signed; numpy seeds must be >= 0)."""
 
-CONTROLLER_TYPES = ("pid", "smc", "open_loop")
-ALLOCATIONS = ("heaviside", "pseudoinverse", "constrained")
-HEADINGS = ("los", "paper")
-FAULT_KINDS = ("dead", "stuck", "partial")
-FAILED_KINDS = ("dead", "stuck")
-FAULT_MODES = ("known", "detector")
-CAMERAS = ("chase", "top")
+# The vocabularies below are the ones the code that uses each value defines (one home each):
+CONTROLLER_TYPES: tuple[str, ...] = tuple(_LAW_REGISTRY)
+"""the registered control laws (ucat_twin.control.laws.REGISTRY)."""
+ALLOCATIONS: tuple[str, ...] = NOMINAL_METHODS
+"""the nominal allocation methods (ucat_twin.control.allocation.NOMINAL_METHODS)."""
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
 
 
@@ -132,7 +136,8 @@ class ControllerSection:
     allocation: str = "heaviside"
     """heaviside | pseudoinverse | constrained: the allocation strategy of the allocation module."""
     heading: str = "los"
-    """los (aim from the robot's position at the look-ahead point) | paper (Eq. 49 as printed)."""
+    """los (aim from the robot's position at the look-ahead point) | paper (Eq. 49 as printed) |
+    tangent (the path's tangent read of Eq. 49): control.guidance.HEADINGS."""
     a_max: float = _FIN.a_max
     """rad, largest fin oscillation amplitude, in (0, pi]."""
     lookahead_distance: float = _GUID.lookahead_distance
@@ -143,17 +148,29 @@ class ControllerSection:
 
 
 @dataclass(frozen=True)
-class FaultSpec:
-    """One [[faults]] entry: fin ``fin`` fails at simulated time ``time``."""
+class ScheduledFault:
+    """One [[faults]] entry: the validated fault ``spec`` (fin, kind, effectiveness) happens at
+    simulated time ``time``. The loop hands ``spec`` unchanged to the controller and the twin."""
 
-    fin: str
-    """FR | RR | RL | FL."""
-    kind: str
-    """dead (produces no thrust) | stuck (hinge frozen where it is) | partial (thrust scaled)."""
+    spec: FaultSpec
+    """the fault (:class:`ucat_twin.core.types.FaultSpec`, validated when built)."""
     time: float = 0.0
     """s, when the fault occurs, in [0, duration)."""
-    effectiveness: float | None = None
-    """-, partial only (required there): remaining fraction of the fin's thrust, in (0, 1)."""
+
+    @property
+    def fin(self) -> str:
+        """FR | RR | RL | FL."""
+        return self.spec.fin
+
+    @property
+    def kind(self) -> str:
+        """dead (produces no thrust) | stuck (hinge frozen where it is) | partial (thrust scaled)."""
+        return self.spec.kind
+
+    @property
+    def effectiveness(self) -> float | None:
+        """-, partial only: remaining fraction of the fin's thrust, in (0, 1); None otherwise."""
+        return self.spec.effectiveness
 
     @property
     def fin_index(self) -> int:
@@ -163,7 +180,7 @@ class FaultSpec:
     @property
     def failed(self) -> bool:
         """True for a fin that is lost (dead or stuck), False for a partial fault."""
-        return self.kind in FAILED_KINDS
+        return self.spec.switches_allocation
 
 
 @dataclass(frozen=True)
@@ -186,23 +203,11 @@ class WaterSection:
     """N, buoyancy minus weight, positive floats up."""
 
 
-@dataclass(frozen=True)
-class SensorSection:
-    """[sensors]: sampling and Gaussian noise (standard deviations) of the measurements."""
-
-    position_rate: float | None = _SENSORS.position_rate
-    """Hz, rate of the camera's position fixes, in (0, control rate]; None (key absent) = a fix
-    at every control tick. Between fixes the last fix is held (Measurement.position_fresh)."""
-    position_noise: float = _SENSORS.position_noise
-    """m, noise on x and y of each position fix."""
-    depth_noise: float = _SENSORS.depth_noise
-    """m, noise on the depth z (pressure sensor, every tick)."""
-    attitude_noise: float = _SENSORS.attitude_noise
-    """rad, noise on phi, theta, psi."""
-    rate_noise: float = _SENSORS.rate_noise
-    """rad/s, noise on the body rates p, q, r."""
-    fin_angle_noise: float = _SENSORS.fin_angle_noise
-    """rad, noise on the measured fin hinge angles."""
+SensorSection = SensorParams
+"""[sensors]: the sensor model's own parameters (:class:`ucat_twin.plant.sensors.SensorParams`):
+sampling and Gaussian noise (standard deviations) of the measurements; the keys of the section
+are its fields, so the list of sensor settings lives in one place. ``position_rate`` must lie in
+(0, control rate]; None (key absent) = a fix at every control tick."""
 
 
 @dataclass(frozen=True)
@@ -228,9 +233,9 @@ class RenderSection:
     """[render]: video settings of ``ucat-twin render``."""
 
     width: int = 960
-    """px, positive even integer <= 3840."""
+    """px, even integer in [RENDER_SIZE_MIN, RENDER_SIZE_MAX] = [16, 3840] (core.constants)."""
     height: int = 540
-    """px, positive even integer <= 3840."""
+    """px, even integer in [RENDER_SIZE_MIN, RENDER_SIZE_MAX] = [16, 3840] (core.constants)."""
     fps: int = 30
     """frames per second, integer in [1, 120]."""
     camera: str = "chase"
@@ -251,7 +256,7 @@ class Scenario:
     """seed of every random draw of the run (sensor noise), in [0, 2**63 - 1]."""
     sim: SimSection = field(default_factory=SimSection)
     controller: ControllerSection = field(default_factory=ControllerSection)
-    faults: tuple[FaultSpec, ...] = ()
+    faults: tuple[ScheduledFault, ...] = ()
     fault_handling: FaultHandlingSection = field(default_factory=FaultHandlingSection)
     water: WaterSection = field(default_factory=WaterSection)
     sensors: SensorSection = field(default_factory=SensorSection)
@@ -330,14 +335,7 @@ _TABLES: dict[str, tuple[str, ...]] = {
     "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs"),
     "fault_handling": ("mode", "detection_delay"),
     "water": ("current", "net_buoyancy"),
-    "sensors": (
-        "position_rate",
-        "position_noise",
-        "depth_noise",
-        "attitude_noise",
-        "rate_noise",
-        "fin_angle_noise",
-    ),
+    "sensors": tuple(f.name for f in dataclasses.fields(SensorParams)),
     "initial": ("eta",),
     "model": ("path",),
     "render": ("width", "height", "fps", "camera"),
@@ -643,36 +641,52 @@ class _Checker:
 def _build(data: Any, file: str, base_dir: Path, source: Path | None,
            chain: tuple[tuple[Path, str], ...]) -> Scenario:
     merged, prov, bases = _resolve(data, file, base_dir, chain)
-    top_name, top_desc = data.get("name"), data.get("description")
     ck = _Checker(merged, prov, file)
+    name, description = _build_identity(data, file, source, ck)
+    duration = ck.num_field("duration", ONE_LAP, 0.0, MAX_DURATION, lo_open=True)
+    sim = _build_sim(ck)
+    return Scenario(name=name, description=description, source=source, duration=duration,
+                    seed=_build_seed(ck), sim=sim, controller=_build_controller(ck),
+                    faults=_build_faults(ck, duration), fault_handling=_build_fault_handling(ck),
+                    water=_build_water(ck), sensors=_build_sensors(ck, sim), initial=_build_initial(ck),
+                    model=_build_model(ck), render=_build_render(ck), inherits=bases)
 
-    # name and description: from the top file only -------------------------------------------
-    name_allowed = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
+
+_NAME_ALLOWED = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
+
+
+def _build_identity(data: Mapping, file: str, source: Path | None, ck: "_Checker") -> tuple[str, str]:
+    """name and description: from the top file only (never inherited)."""
     if "name" in data:
-        name = ck.string("name", top_name, name_allowed)
+        name = ck.string("name", data["name"], _NAME_ALLOWED)
         if not _NAME_RE.match(name):
-            raise _error(file, "name", "not a valid scenario name", name, name_allowed)
+            raise _error(file, "name", "not a valid scenario name", name, _NAME_ALLOWED)
     elif source is not None:
         name = source.stem
         if not _NAME_RE.match(name):
-            raise _error(file, "name", "file name is not a valid scenario name; set name", name, name_allowed)
+            raise _error(file, "name", "file name is not a valid scenario name; set name", name, _NAME_ALLOWED)
     else:
-        raise _error(file, "name", "missing required key", MISSING, name_allowed)
+        raise _error(file, "name", "missing required key", MISSING, _NAME_ALLOWED)
     description = ""
     if "description" in data:
-        description = ck.string("description", top_desc, "one line of text")
+        description = ck.string("description", data["description"], "one line of text")
         if "\n" in description or "\r" in description or len(description) > 500:
             raise _error(file, "description", "must be one line of at most 500 characters",
                          description, "one line of text")
+    return name, description
 
-    duration = ck.num_field("duration", ONE_LAP, 0.0, MAX_DURATION, lo_open=True)
-    seed = 0
-    if ck.has("seed"):
-        seed = ck.integer("seed", ck.get("seed"), f"an integer in [0, {SEED_MAX}]")
-        if not 0 <= seed <= SEED_MAX:
-            raise ck.fail("seed", "out of range", seed, f"an integer in [0, {SEED_MAX}]")
 
-    # [sim] -------------------------------------------------------------------------------------
+def _build_seed(ck: "_Checker") -> int:
+    allowed = f"an integer in [0, {SEED_MAX}]"
+    if not ck.has("seed"):
+        return 0
+    seed = ck.integer("seed", ck.get("seed"), allowed)
+    if not 0 <= seed <= SEED_MAX:
+        raise ck.fail("seed", "out of range", seed, allowed)
+    return seed
+
+
+def _build_sim(ck: "_Checker") -> SimSection:
     timestep = ck.num_field("sim.timestep", _SIM.timestep, MIN_TIMESTEP, MAX_TIMESTEP)
     control_period = ck.num_field("sim.control_period", _SIM.control_period, 0.0, MAX_CONTROL_PERIOD,
                                   lo_open=True)
@@ -683,149 +697,170 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
                       f"not a whole multiple of sim.timestep = {timestep:g} s "
                       f"(control_period / timestep = {ratio:.6g})",
                       control_period, f"k * {timestep:g} s for a whole k >= 1, at most {MAX_CONTROL_PERIOD:g} s")
-    sim = SimSection(timestep=timestep, control_period=control_period)
+    return SimSection(timestep=timestep, control_period=control_period)
 
-    # [controller] ------------------------------------------------------------------------------
-    ctype = "smc"
+
+def _build_controller(ck: "_Checker") -> ControllerSection:
+    ctype = ControllerSection.type
     if ck.has("controller.type"):
         ctype = ck.choice("controller.type", ck.get("controller.type"), CONTROLLER_TYPES, "controller type")
+    tau_allowed = "6 finite numbers [X, Y, Z, K, M, N] in N and N m"
     tau = None
     if ck.has("controller.tau"):
         if ctype != "open_loop":
             raise ck.fail("controller.tau", f"only for controller.type = 'open_loop' (type is {ctype!r})",
                           ck.get("controller.tau"), "tau only with type = 'open_loop'")
-        tau = ck.vector("controller.tau", ck.get("controller.tau"), 6,
-                        "6 finite numbers [X, Y, Z, K, M, N] in N and N m")
+        tau = ck.vector("controller.tau", ck.get("controller.tau"), 6, tau_allowed)
     elif ctype == "open_loop":
         raise _error(ck.file("controller.type"), "controller.tau", "required by controller.type = 'open_loop'",
-                     MISSING, "6 finite numbers [X, Y, Z, K, M, N] in N and N m")
-    allocation = "heaviside"
+                     MISSING, tau_allowed)
+    allocation = ControllerSection.allocation
     if ck.has("controller.allocation"):
         allocation = ck.choice("controller.allocation", ck.get("controller.allocation"), ALLOCATIONS,
                                "allocation")
-    heading = "los"
+    heading = ControllerSection.heading
     if ck.has("controller.heading"):
         heading = ck.choice("controller.heading", ck.get("controller.heading"), HEADINGS, "heading mode")
     a_max = ck.num_field("controller.a_max", _FIN.a_max, 0.0, math.pi, lo_open=True)
     lookahead = ck.num_field("controller.lookahead_distance", _GUID.lookahead_distance, 0.0, 5.0)
-    dofs: tuple[str, ...] = ControllerSection.dofs
-    if ck.has("controller.dofs"):
-        raw = ck.get("controller.dofs")
-        allowed = "a non-empty list of distinct names from " + ", ".join(DOF_NAMES)
-        if not isinstance(raw, (list, tuple)) or not raw:
-            raise ck.fail("controller.dofs", "expected a non-empty list of names", raw, allowed)
-        seen = []
-        for i, d in enumerate(raw):
-            d = ck.choice("controller.dofs", d, DOF_NAMES, "degree of freedom", fld=f"controller.dofs[{i}]")
-            if d in seen:
-                raise ck.fail("controller.dofs", "duplicate degree of freedom", d, allowed,
-                              fld=f"controller.dofs[{i}]")
-            seen.append(d)
-        dofs = tuple(d for d in DOF_NAMES if d in seen)
-    controller = ControllerSection(type=ctype, tau=tau, allocation=allocation, heading=heading,
-                                   a_max=a_max, lookahead_distance=lookahead, dofs=dofs)
+    return ControllerSection(type=ctype, tau=tau, allocation=allocation, heading=heading,
+                             a_max=a_max, lookahead_distance=lookahead, dofs=_build_dofs(ck))
 
-    # [[faults]] --------------------------------------------------------------------------------
-    faults = []
-    failed = []
-    for i, entry in enumerate(merged.get("faults", [])):
+
+def _build_dofs(ck: "_Checker") -> tuple[str, ...]:
+    if not ck.has("controller.dofs"):
+        return ControllerSection.dofs
+    raw = ck.get("controller.dofs")
+    allowed = "a non-empty list of distinct names from " + ", ".join(DOF_NAMES)
+    if not isinstance(raw, (list, tuple)) or not raw:
+        raise ck.fail("controller.dofs", "expected a non-empty list of names", raw, allowed)
+    seen = []
+    for i, d in enumerate(raw):
+        d = ck.choice("controller.dofs", d, DOF_NAMES, "degree of freedom", fld=f"controller.dofs[{i}]")
+        if d in seen:
+            raise ck.fail("controller.dofs", "duplicate degree of freedom", d, allowed, fld=f"controller.dofs[{i}]")
+        seen.append(d)
+    return tuple(d for d in DOF_NAMES if d in seen)
+
+
+def _build_faults(ck: "_Checker", duration: float) -> tuple[ScheduledFault, ...]:
+    faults: list[ScheduledFault] = []
+    failed: list[str] = []
+    for i, entry in enumerate(ck.merged.get("faults", [])):
+        fault = _build_fault(ck, entry, f"faults[{i}]", duration)
         pre = f"faults[{i}]"
-        for req in ("fin", "kind"):
-            if req not in entry:
-                raise ck.fail("faults", "missing required key", MISSING,
-                              " | ".join(FIN_NAMES) if req == "fin" else _oneof(FAULT_KINDS), fld=f"{pre}.{req}")
-        fin = ck.choice("faults", entry["fin"], FIN_NAMES, "fin name", fld=f"{pre}.fin")
-        kind = ck.choice("faults", entry["kind"], FAULT_KINDS, "fault kind", fld=f"{pre}.kind")
-        t_allowed = f"[0, {duration:g}) s, before the end of the run (duration {duration:g} s)"
-        t = 0.0
-        if "time" in entry:
-            t = ck.number("faults", entry["time"], t_allowed, fld=f"{pre}.time")
-            if not 0.0 <= t < duration:
-                raise ck.fail("faults", "fault time outside the run", entry["time"], t_allowed, fld=f"{pre}.time")
-        eff = None
-        e_allowed = "a number in (0, 1), only with kind = 'partial'"
-        if "effectiveness" in entry:
-            if kind != "partial":
-                raise ck.fail("faults", f"only for kind = 'partial' (kind is {kind!r})", entry["effectiveness"],
-                              e_allowed, fld=f"{pre}.effectiveness")
-            eff = ck.number("faults", entry["effectiveness"], e_allowed, fld=f"{pre}.effectiveness")
-            if not 0.0 < eff < 1.0:
-                raise ck.fail("faults", "out of range", entry["effectiveness"], e_allowed,
-                              fld=f"{pre}.effectiveness")
-        elif kind == "partial":
-            raise ck.fail("faults", "required by kind = 'partial'", MISSING, e_allowed, fld=f"{pre}.effectiveness")
-        if any(f.fin == fin for f in faults):
-            raise ck.fail("faults", "duplicate fault on the same fin", fin,
+        if any(f.fin == fault.fin for f in faults):
+            raise ck.fail("faults", "duplicate fault on the same fin", fault.fin,
                           "at most one fault per fin", fld=f"{pre}.fin")
-        spec = FaultSpec(fin=fin, kind=kind, time=t, effectiveness=eff)
-        if spec.failed:
-            failed.append(fin)
+        if fault.failed:
+            failed.append(fault.fin)
             if len(failed) > MAX_FAILED_FINS:
-                raise ck.fail("faults", f"more than {MAX_FAILED_FINS} failed fins ({', '.join(failed)})", fin,
+                raise ck.fail("faults", f"more than {MAX_FAILED_FINS} failed fins ({', '.join(failed)})", fault.fin,
                               f"at most {MAX_FAILED_FINS} fins dead or stuck", fld=f"{pre}.fin")
-        faults.append(spec)
+        faults.append(fault)
+    return tuple(faults)
 
-    # [fault_handling] --------------------------------------------------------------------------
-    mode = "known"
+
+def _build_fault(ck: "_Checker", entry: Mapping, pre: str, duration: float) -> ScheduledFault:
+    """One [[faults]] table -> ScheduledFault; each value checked here with the file and field
+    named, then the FaultSpec built from the checked values (it cannot fail any more)."""
+    for req in ("fin", "kind"):
+        if req not in entry:
+            raise ck.fail("faults", "missing required key", MISSING,
+                          _oneof(FIN_NAMES) if req == "fin" else _oneof(FAULT_KINDS), fld=f"{pre}.{req}")
+    fin = ck.choice("faults", entry["fin"], FIN_NAMES, "fin name", fld=f"{pre}.fin")
+    kind = ck.choice("faults", entry["kind"], FAULT_KINDS, "fault kind", fld=f"{pre}.kind")
+    t_allowed = f"[0, {duration:g}) s, before the end of the run (duration {duration:g} s)"
+    t = 0.0
+    if "time" in entry:
+        t = ck.number("faults", entry["time"], t_allowed, fld=f"{pre}.time")
+        if not 0.0 <= t < duration:
+            raise ck.fail("faults", "fault time outside the run", entry["time"], t_allowed, fld=f"{pre}.time")
+    eff = None
+    e_allowed = "a number in (0, 1), only with kind = 'partial'"
+    if "effectiveness" in entry:
+        if kind != "partial":
+            raise ck.fail("faults", f"only for kind = 'partial' (kind is {kind!r})", entry["effectiveness"],
+                          e_allowed, fld=f"{pre}.effectiveness")
+        eff = ck.number("faults", entry["effectiveness"], e_allowed, fld=f"{pre}.effectiveness")
+        if not 0.0 < eff < 1.0:
+            raise ck.fail("faults", "out of range", entry["effectiveness"], e_allowed, fld=f"{pre}.effectiveness")
+    elif kind == "partial":
+        raise ck.fail("faults", "required by kind = 'partial'", MISSING, e_allowed, fld=f"{pre}.effectiveness")
+    return ScheduledFault(FaultSpec(fin=fin, kind=kind, effectiveness=eff), time=t)
+
+
+def _build_fault_handling(ck: "_Checker") -> FaultHandlingSection:
+    mode = FaultHandlingSection.mode
     if ck.has("fault_handling.mode"):
         mode = ck.choice("fault_handling.mode", ck.get("fault_handling.mode"), FAULT_MODES, "fault handling mode")
     delay = ck.num_field("fault_handling.detection_delay", 0.0, 0.0, MAX_DURATION)
-    fault_handling = FaultHandlingSection(mode=mode, detection_delay=delay)
+    return FaultHandlingSection(mode=mode, detection_delay=delay)
 
-    # [water] -----------------------------------------------------------------------------------
+
+def _build_water(ck: "_Checker") -> WaterSection:
     current = WaterSection.current
     if ck.has("water.current"):
         current = ck.vector("water.current", ck.get("water.current"), 3,
                             "3 finite numbers [north, east, down] in m/s")
     net_buoyancy = ck.num_field("water.net_buoyancy", _HULL.net_buoyancy, None, None)
-    water = WaterSection(current=current, net_buoyancy=net_buoyancy)
+    return WaterSection(current=current, net_buoyancy=net_buoyancy)
 
-    # [sensors] ---------------------------------------------------------------------------------
-    rate = None
-    if ck.has("sensors.position_rate"):
-        rate = ck.num_field("sensors.position_rate", 0.0, 0.0, sim.control_rate * (1 + 1e-12), lo_open=True)
-    noises = {k: ck.num_field(f"sensors.{k}", 0.0, 0.0, None)
-              for k in _TABLES["sensors"] if k != "position_rate"}
-    sensors = SensorSection(position_rate=rate, **noises)
 
-    # [initial] ---------------------------------------------------------------------------------
-    eta = None
-    if ck.has("initial.eta"):
-        eta_allowed = (f"6 finite numbers [x, y, z, phi, theta, psi] in m and rad, NED, "
-                       f"0 <= z <= {_WATER.depth:g} m")
-        eta = ck.vector("initial.eta", ck.get("initial.eta"), 6, eta_allowed)
-        if not 0.0 <= eta[2] <= _WATER.depth:
-            raise ck.fail("initial.eta", "depth z outside the water", ck.get("initial.eta")[2], eta_allowed,
-                          fld="initial.eta[2]")
-    initial = InitialSection(eta=eta)
+def _build_sensors(ck: "_Checker", sim: SimSection) -> SensorSection:
+    """Every field of SensorParams: position_rate in (0, control rate] or absent, the noises >= 0."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(SensorParams):
+        key = f"sensors.{f.name}"
+        if f.name == "position_rate":
+            if ck.has(key):
+                values[f.name] = ck.num_field(key, 0.0, 0.0, sim.control_rate * (1 + 1e-12), lo_open=True)
+        else:
+            values[f.name] = ck.num_field(key, f.default, 0.0, None)
+    return SensorSection(**values)
 
-    # [model] -----------------------------------------------------------------------------------
-    mpath = None
-    if ck.has("model.path"):
-        raw = ck.get("model.path")
-        m_allowed = "an existing MJCF file, path relative to the scenario file that names it"
-        if not isinstance(raw, _ModelPath):
-            raise ck.fail("model.path", f"wrong type, expected a string, not {type(raw).__name__}", raw, m_allowed)
-        if not raw.raw.strip():
-            raise ck.fail("model.path", "empty path", raw.raw, m_allowed)
-        try:
-            ok = raw.resolved.is_file()
-        except (OSError, ValueError):
-            ok = False
-        if not ok:
-            raise ck.fail("model.path", f"model file not found at {raw.resolved}", raw.raw, m_allowed)
-        mpath = raw.resolved.resolve()
-    model = ModelSection(path=mpath)
 
-    # [render] ----------------------------------------------------------------------------------
-    size_allowed = f"an even integer in [2, {MAX_RENDER_SIZE}]"
+def _build_initial(ck: "_Checker") -> InitialSection:
+    if not ck.has("initial.eta"):
+        return InitialSection()
+    allowed = f"6 finite numbers [x, y, z, phi, theta, psi] in m and rad, NED, 0 <= z <= {_WATER.depth:g} m"
+    eta = ck.vector("initial.eta", ck.get("initial.eta"), 6, allowed)
+    if not 0.0 <= eta[2] <= _WATER.depth:
+        raise ck.fail("initial.eta", "depth z outside the water", ck.get("initial.eta")[2], allowed,
+                      fld="initial.eta[2]")
+    return InitialSection(eta=eta)
+
+
+def _build_model(ck: "_Checker") -> ModelSection:
+    if not ck.has("model.path"):
+        return ModelSection()
+    raw = ck.get("model.path")
+    allowed = "an existing MJCF file, path relative to the scenario file that names it"
+    if not isinstance(raw, _ModelPath):
+        raise ck.fail("model.path", f"wrong type, expected a string, not {type(raw).__name__}", raw, allowed)
+    if not raw.raw.strip():
+        raise ck.fail("model.path", "empty path", raw.raw, allowed)
+    try:
+        ok = raw.resolved.is_file()
+    except (OSError, ValueError):
+        ok = False
+    if not ok:
+        raise ck.fail("model.path", f"model file not found at {raw.resolved}", raw.raw, allowed)
+    return ModelSection(path=raw.resolved.resolve())
+
+
+RENDER_SIZE_ALLOWED = f"an even integer in [{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]"
+"""The documented range of [render] width and height (core.constants, enforced by the renderer too)."""
+
+
+def _build_render(ck: "_Checker") -> RenderSection:
     dims = {}
-    for k, default in (("width", RenderSection.width), ("height", RenderSection.height)):
-        v = default
+    for k in ("width", "height"):
+        v = getattr(RenderSection, k)
         if ck.has(f"render.{k}"):
-            v = ck.integer(f"render.{k}", ck.get(f"render.{k}"), size_allowed)
-            if not (2 <= v <= MAX_RENDER_SIZE and v % 2 == 0):
-                raise ck.fail(f"render.{k}", "not a positive even size within the limit", v, size_allowed)
+            v = ck.integer(f"render.{k}", ck.get(f"render.{k}"), RENDER_SIZE_ALLOWED)
+            if not (RENDER_SIZE_MIN <= v <= RENDER_SIZE_MAX and v % 2 == 0):
+                raise ck.fail(f"render.{k}", "not an even size within the limits", v, RENDER_SIZE_ALLOWED)
         dims[k] = v
     fps = RenderSection.fps
     fps_allowed = f"an integer in [{FPS_RANGE[0]}, {FPS_RANGE[1]}]"
@@ -836,12 +871,7 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
     camera = RenderSection.camera
     if ck.has("render.camera"):
         camera = ck.choice("render.camera", ck.get("render.camera"), CAMERAS, "camera")
-    render = RenderSection(width=dims["width"], height=dims["height"], fps=fps, camera=camera)
-
-    return Scenario(name=name, description=description, source=source, duration=duration, seed=seed,
-                    sim=sim, controller=controller, faults=tuple(faults), fault_handling=fault_handling,
-                    water=water, sensors=sensors, initial=initial, model=model, render=render,
-                    inherits=bases)
+    return RenderSection(width=dims["width"], height=dims["height"], fps=fps, camera=camera)
 
 
 # --------------------------------------------------------------------------- public API
@@ -890,6 +920,7 @@ __all__ = [
     "SimSection",
     "ControllerSection",
     "FaultSpec",
+    "ScheduledFault",
     "FaultHandlingSection",
     "WaterSection",
     "SensorSection",
