@@ -1,4 +1,4 @@
-"""Closed loop: the twin driven by the controller plugin through the allocation (issue 4), and the
+"""Closed loop: the twin driven by the fault-tolerant controller through the allocation (issue 4), and the
 run-level reliability of issue 6 (determinism, divergence stops the run and keeps the log)."""
 
 import json

@@ -493,14 +493,14 @@ def test_strings_that_look_like_code_stay_strings(tmp_path):
 
 
 def test_lookahead_distance_reaches_the_guidance(tmp_path):
-    from ucat_twin.sim.loop import build_plugin
+    from ucat_twin.sim.loop import build_controller
     from ucat_twin.core.params import GuidanceParams
 
     f = tmp_path / "la.toml"
     f.write_text('name = "la"\nduration = 1.0\n[controller]\nlookahead_distance = 0.0\n')
     sc = load_scenario(f)
     assert sc.controller.lookahead_distance == 0.0
-    assert build_plugin(sc).guidance.params.lookahead_distance == 0.0
+    assert build_controller(sc).guidance.params.lookahead_distance == 0.0
     default = load_scenario(SCENARIO_DIR / "nominal_smc.toml")
     assert default.controller.lookahead_distance == GuidanceParams().lookahead_distance
     f.write_text('name = "la"\n[controller]\nlookahead_distance = 7.0\n')
@@ -525,11 +525,11 @@ def test_each_vocabulary_has_one_home():
 
 
 def test_the_tangent_heading_of_the_guidance_is_allowed_and_reaches_it(tmp_path):
-    from ucat_twin.sim.loop import build_plugin
+    from ucat_twin.sim.loop import build_controller
 
     s = _load_text(tmp_path, GOOD_HEAD + '[controller]\nheading = "tangent"\n')
     assert s.controller.heading == "tangent"
-    assert build_plugin(s).guidance.heading == "tangent"
+    assert build_controller(s).guidance.heading == "tangent"
 
 
 def test_every_sensor_field_is_read_from_the_file(tmp_path):

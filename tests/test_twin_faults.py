@@ -109,8 +109,8 @@ def test_stuck_fin_on_the_rig_pushes_nothing():
 @pytest.mark.parametrize(
     "args, pattern",
     [
-        (("XX", "dead"), r"unknown fin 'XX'; allowed: FR, RR, RL, FL"),
-        (("FR", "broken"), r"fault kind='broken' is invalid; allowed: dead, stuck, partial"),
+        (("XX", "dead"), r"fault fin='XX' is unknown; allowed: FR, RR, RL, FL"),
+        (("FR", "broken"), r"fault kind='broken' for fin FR is invalid; allowed: dead, stuck, partial"),
         (("FR", "partial"), r"effectiveness=None for a partial fault of fin FR is invalid; allowed: a number in \(0, 1\)"),
         (("FR", "partial", 1.0), r"effectiveness=1.0 .* allowed: a number in \(0, 1\)"),
         (("FR", "partial", 0.0), r"effectiveness=0.0 .* allowed: a number in \(0, 1\)"),

@@ -1,11 +1,13 @@
-"""The controller plugin: guidance -> control law -> allocation -> command filters, one call per
-control period (0.01 s, the paper's Euler step), measurements in, fin commands out.
+"""The fault-tolerant controller of the paper's Fig. 4: guidance -> control law -> allocation ->
+command filters, one call per control period (0.01 s, the paper's Euler step), measurements in,
+fin commands out.
 
-It never touches MuJoCo: the project's own loop (:mod:`ucat_twin.sim.loop`) calls :meth:`step` at the
-control rate; it is not installed as MuJoCo's ``mjcb_control`` (global to the process, and refused
-by MuJoCo's batch rollout). The same object drives headless runs, renders and the viewer.
+It is plain Python, not a MuJoCo engine plugin and never touches MuJoCo: the project's own loop
+(:mod:`ucat_twin.sim.loop`) calls :meth:`step` at the control rate; it is not installed as
+MuJoCo's ``mjcb_control`` (global to the process, and refused by MuJoCo's batch rollout). The
+same object drives headless runs, renders and the viewer.
 
-Per tick (:meth:`ControllerPlugin.step`):
+Per tick (:meth:`FaultTolerantController.step`):
   1. ``ref = guidance.step(t, meas.eta)``                        (Eqs. 45-49)
   2. ``tau = law.compute(t, meas, ref)``                         (Eq. 42 / Eq. 44 / open loop)
   3. ``allocation = allocate(tau, faulty, ...)``                  (Eqs. 5-39, Table 2, Eq. 32)
@@ -13,8 +15,13 @@ Per tick (:meth:`ControllerPlugin.step`):
   5. return ``FinCommand(A_f, phi_f)``; the twin's hinge i then follows Eq. 4,
      target_i(t) = A_f,i sin(omega t) + phi_f,i with the simulated time t.
 
-Faults (``fault_mode``):
-  ``"known"`` (default, as the paper assumes): :meth:`notify_fault` tells the plugin; the
+Faults arrive as one validated :class:`~ucat_twin.core.types.FaultSpec` through
+:meth:`notify_fault`, which may refuse one (:class:`FaultRefused`): a third dead or stuck fin,
+since the allocation handles at most two. The loop asks the controller first and changes the
+twin only when it accepted, so the two always agree on the faults (``faults``).
+
+Fault modes (``fault_mode``):
+  ``"known"`` (default, as the paper assumes): :meth:`notify_fault` tells the controller; the
       allocation switches to the fault-tolerant one for that fin (column elimination, Table 2)
       ``detection_delay`` seconds later. Kinds ``"dead"`` and ``"stuck"`` switch; ``"partial"``
       keeps the nominal allocation, because the paper's allocation only knows a fin as working or
@@ -42,7 +49,7 @@ from ucat_twin.control.fault_detector import FaultDetector
 from ucat_twin.control.filters import CommandFilter
 from ucat_twin.control.guidance import Guidance, Reference
 from ucat_twin.core.constants import FAULT_KINDS, SWITCHING_KINDS
-from ucat_twin.core.types import FinCommand, Measurement
+from ucat_twin.core.types import FaultSpec, FinCommand, Measurement
 from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FilterParams, FinParams, WaterParams, fin_index
 
@@ -52,8 +59,12 @@ MAX_ALLOCATION_FAULTS = 2
 """The allocation handles at most two failed fins (one: Table 2; two: prioritised, beyond the paper)."""
 
 
+class FaultRefused(ConfigError):
+    """A fault the controller cannot take on (e.g. a third dead or stuck fin); nothing changed."""
+
+
 @dataclass
-class PluginInfo:
+class ControllerInfo:
     """Everything the loop logs about one control tick (fin arrays (4,) in FR, RR, RL, FL order).
 
     t: s; ref: the guidance Reference; tau: (6,) body wrench demand (N, N m); allocation: the
@@ -87,13 +98,15 @@ def _check_time(name: str, value, *, positive: bool) -> float:
     return v
 
 
-class ControllerPlugin:
+class FaultTolerantController:
     """Guidance + control law + (fault-tolerant) allocation + command filters.
 
     ``controller``: a registered name ("pid", "smc", "open_loop") or a ControlLaw instance;
     ``controller_options``: keyword options for :func:`~ucat_twin.control.laws.make_controller`
     (``dt`` defaults to ``control_period``). ``guidance``: default ``Guidance(dt=control_period)``.
     ``allocation_method``: the nominal allocation of :func:`~ucat_twin.control.allocation.allocate`.
+    ``filter_params``: gains of the command filters (Eqs. 33-34); their step ``dt`` defaults to
+    ``control_period`` (default None: FilterParams() at the control period).
     ``fault_mode``: "known" or "detector" (module docstring); ``detection_delay`` (s, known mode);
     ``detector_options``: keyword options of :class:`~ucat_twin.control.fault_detector.FaultDetector`.
     """
@@ -101,7 +114,7 @@ class ControllerPlugin:
     def __init__(self, controller: str | ControlLaw = "smc", *, controller_options: dict | None = None,
                  guidance: Guidance | None = None, allocation_method: str = "heaviside",
                  fin: FinParams = FinParams(), alloc_params: AllocationParams = AllocationParams(),
-                 filter_params: FilterParams = FilterParams(), water: WaterParams = WaterParams(),
+                 filter_params: FilterParams | None = None, water: WaterParams = WaterParams(),
                  control_period: float = 0.01, fault_mode: str = "known", detection_delay: float = 0.0,
                  detector_options: dict | None = None):
         self.control_period = _check_time("control_period", control_period, positive=True)
@@ -130,6 +143,8 @@ class ControllerPlugin:
             raise ConfigError(
                 f"guidance dt = {self.guidance.dt!r} s differs from control_period = {self.control_period!r} s"
             )
+        if filter_params is None:
+            filter_params = FilterParams(dt=self.control_period)
         if not math.isclose(filter_params.dt, self.control_period, rel_tol=1e-9, abs_tol=1e-12):
             raise ConfigError(
                 f"FilterParams.dt = {filter_params.dt!r} s differs from control_period = {self.control_period!r} s"
@@ -148,12 +163,12 @@ class ControllerPlugin:
                                       **(detector_options or {}))
         self.allocation_faulty: tuple[str, ...] = ()
         """Fins the allocation currently treats as failed (FR, RR, RL, FL order)."""
-        self.notified: dict[str, str] = {}
-        """Faults told by :meth:`notify_fault`: fin -> kind (known mode; kept in detector mode too)."""
+        self.faults: dict[str, FaultSpec] = {}
+        """Faults accepted by :meth:`notify_fault`: fin -> FaultSpec (kept in detector mode too)."""
         self.detected: dict[str, float] = {}
         self._pending: dict[str, float] = {}  # fin -> time at which the allocation switches
-        self.info: PluginInfo | None = None
-        """PluginInfo of the last :meth:`step` (None before the first)."""
+        self.info: ControllerInfo | None = None
+        """ControllerInfo of the last :meth:`step` (None before the first)."""
         self._prev_zero_direction = np.zeros(4)
         self._last_cmd = FinCommand(np.zeros(4), np.zeros(4))
         self._ready = False
@@ -184,7 +199,7 @@ class ControllerPlugin:
     def step(self, t: float, meas: Measurement) -> FinCommand:
         """One control period at simulated time ``t`` (s): the fin command to follow until the next."""
         if not self._ready:
-            raise ConfigError("ControllerPlugin.step called before reset(meas)")
+            raise ConfigError("FaultTolerantController.step called before reset(meas)")
         t = float(t)
         # residual = wrap(measured angle - fin_target(t)), on floats (same values, cheaper)
         s_wt = math.sin(self.fin.omega * t)
@@ -209,7 +224,7 @@ class ControllerPlugin:
         a_f, phi_f = self.filters.step_unchecked(a_cmd, phi_cmd)  # fresh arrays, finite
         cmd = FinCommand(a_f, phi_f)
         self._last_cmd = cmd
-        self.info = PluginInfo(
+        self.info = ControllerInfo(
             t=t, ref=ref, tau=tau, allocation=alloc, amplitude_cmd=a_cmd.copy(), zero_direction_cmd=phi_cmd.copy(),
             amplitude_f=cmd.amplitude.copy(), zero_direction_f=cmd.zero_direction.copy(),
             faulty=tuple(alloc.faulty), detected=dict(self.detected), residual=residual,
@@ -251,28 +266,51 @@ class ControllerPlugin:
                 if len(self.allocation_faulty) < MAX_ALLOCATION_FAULTS:
                     self._switch(fin, t)
 
-    def notify_fault(self, fin: str, kind: str, t: float) -> None:
-        """Tell the plugin that ``fin`` failed with ``kind`` ("dead", "stuck", "partial") at time
-        ``t`` (s). Known mode: dead/stuck switch the allocation at t + detection_delay (at the
-        first step at or after it); partial keeps the nominal allocation. Detector mode: recorded,
-        otherwise ignored (the detector decides)."""
-        try:
-            fin_index(fin)
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
-        if kind not in FAULT_KINDS:
-            raise ConfigError(f"unknown fault kind {kind!r} for fin {fin}; allowed: {', '.join(FAULT_KINDS)}")
+    @property
+    def notified(self) -> dict[str, str]:
+        """The accepted faults as fin -> kind."""
+        return {fin: spec.kind for fin, spec in self.faults.items()}
+
+    def refusal(self, fault: FaultSpec) -> str | None:
+        """Why :meth:`notify_fault` would refuse ``fault`` (None: it would accept it). A dead or
+        stuck fin is refused when, with it, more than MAX_ALLOCATION_FAULTS fins would be lost
+        (told, or found by the detector): the allocation cannot hold a pose with three lost."""
+        if not isinstance(fault, FaultSpec):
+            raise ConfigError(f"a fault must be a FaultSpec, got {type(fault).__name__}")
+        if not fault.switches_allocation:
+            return None
+        lost = {f for f, spec in self.faults.items() if spec.switches_allocation} | set(self.allocation_faulty)
+        lost.discard(fault.fin)
+        if len(lost) + 1 > MAX_ALLOCATION_FAULTS:
+            names = ", ".join(n for n in FIN_NAMES if n in lost)
+            return (f"cannot treat fin {fault.fin!r} as failed: {names} already are, and the allocation "
+                    f"handles at most {MAX_ALLOCATION_FAULTS} failed fins")
+        return None
+
+    def notify_fault(self, fault: FaultSpec, t: float) -> None:
+        """Tell the controller that ``fault`` (a validated FaultSpec) happened at time ``t`` (s).
+
+        Refused with :class:`FaultRefused`, changing nothing, when :meth:`refusal` gives a reason.
+        A new fault on a fin replaces its old one. Known mode: dead/stuck switch the allocation
+        at t + detection_delay (at the first step at or after it); partial keeps (or returns to)
+        the nominal allocation for the fin. Detector mode: recorded, otherwise ignored (the
+        detector decides)."""
+        reason = self.refusal(fault)
+        if reason is not None:
+            raise FaultRefused(reason)
         t = _check_time("t", t, positive=False)
-        self.notified[fin] = kind
-        if self.fault_mode != "known" or kind not in SWITCHING_KINDS or fin in self.allocation_faulty:
+        fin = fault.fin
+        self.faults[fin] = fault
+        if self.fault_mode != "known":
             return
-        n_planned = len(set(self.allocation_faulty) | set(self._pending) | {fin})
-        if n_planned > MAX_ALLOCATION_FAULTS:
-            raise ConfigError(
-                f"cannot treat fin {fin!r} as failed: {', '.join(sorted(set(self.allocation_faulty) | set(self._pending)))} "
-                f"already are, and the allocation handles at most {MAX_ALLOCATION_FAULTS} failed fins"
-            )
-        self._pending[fin] = t + self.detection_delay
+        if not fault.switches_allocation:  # a partial fault replaces a lost fin: nominal again
+            self._pending.pop(fin, None)
+            if fin in self.allocation_faulty:
+                self.detected.pop(fin, None)
+                self.allocation_faulty = tuple(n for n in self.allocation_faulty if n != fin)
+            return
+        if fin not in self.allocation_faulty and fin not in self._pending:
+            self._pending[fin] = t + self.detection_delay
 
     def heal(self, fin: str | None = None) -> None:
         """Back to the nominal allocation for ``fin`` (all fins if None); forgets its fault."""
@@ -286,10 +324,11 @@ class ControllerPlugin:
             names = (fin,)
         for n in names:
             self._pending.pop(n, None)
-            self.notified.pop(n, None)
+            self.faults.pop(n, None)
             self.detected.pop(n, None)
             self.detector.clear(n)
         self.allocation_faulty = tuple(n for n in self.allocation_faulty if n not in names)
 
 
-__all__ = ["ControllerPlugin", "PluginInfo", "FAULT_MODES", "FAULT_KINDS", "SWITCHING_KINDS"]
+__all__ = ["FaultTolerantController", "ControllerInfo", "FaultRefused", "FAULT_MODES", "FAULT_KINDS",
+           "SWITCHING_KINDS", "MAX_ALLOCATION_FAULTS"]

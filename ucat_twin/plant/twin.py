@@ -75,7 +75,7 @@ from ucat_twin.core.frames import (
     world_ned_to_mj,
 )
 from ucat_twin.core.constants import FAULT_KINDS
-from ucat_twin.core.types import FinCommand, Measurement, TrueState
+from ucat_twin.core.types import FaultSpec, FinCommand, Measurement, TrueState
 from ucat_twin.core.params import FIN_NAMES, FinParams, HullParams, SimParams, WaterParams, fin_index, thrust_constant
 from ucat_twin.plant.sensors import SensorModel, SensorParams
 
@@ -372,27 +372,15 @@ class Twin:
         self._has_external = bool(np.any(w != 0.0))
 
     # ------------------------------------------------------------------ faults
-    def inject_fault(self, fin: str, kind: str, effectiveness: float | None = None) -> None:
-        """Fail one fin now: "dead" (servo off, fin hangs free), "stuck" (locked at the angle it
-        has), "partial" (thrust x effectiveness in (0, 1)). A new fault replaces the fin's old one."""
-        try:
-            i = fin_index(fin)
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-        if kind not in FAULT_KINDS:
-            raise ConfigError(f"fault kind={kind!r} is invalid; allowed: {', '.join(FAULT_KINDS)}")
-        if kind == "partial":
-            ok = isinstance(effectiveness, (int, float)) and not isinstance(effectiveness, bool)
-            if not (ok and 0.0 < effectiveness < 1.0):
-                raise ConfigError(
-                    f"effectiveness={effectiveness!r} for a partial fault of fin {fin} is invalid; "
-                    "allowed: a number in (0, 1)"
-                )
-        elif effectiveness is not None:
-            raise ConfigError(
-                f"effectiveness={effectiveness!r} given for a {kind!r} fault of fin {fin}; "
-                "allowed: only with kind 'partial'"
-            )
+    def inject_fault(self, fault: FaultSpec | str, kind: str = "dead", effectiveness: float | None = None) -> None:
+        """Fail one fin now, as the validated ``fault`` (a FaultSpec) says: "dead" (servo off, fin
+        hangs free), "stuck" (locked at the angle it has), "partial" (thrust x effectiveness in
+        (0, 1)). A new fault replaces the fin's old one. ``inject_fault("FR", "dead")`` is
+        short for ``inject_fault(FaultSpec("FR", "dead"))``."""
+        if not isinstance(fault, FaultSpec):
+            fault = FaultSpec(fault, kind, effectiveness)  # validates fin, kind and effectiveness
+        fin, kind, effectiveness = fault.fin, fault.kind, fault.effectiveness
+        i = fin_index(fin)
         self.heal(fin)
         m = self.model
         if kind == "dead":

@@ -3,29 +3,32 @@
 Per control tick (``SimParams.control_period``, 10 ms by default)::
 
     meas = twin.measure()                 # sensors (ideal or noisy, seeded)
-    cmd  = plugin.step(t, meas)           # guidance -> control law -> allocation -> filters
+    cmd  = controller.step(t, meas)       # guidance -> control law -> allocation -> filters
     twin.command(cmd); twin.advance()     # n physics substeps, thrust from realised fin motion
     log one row                           # t, eta, eta_d, nu, per-fin commands/realised/thrust
 
-Faults of the scenario are injected into the twin at their time and announced to the plugin
-(which, in the default "known" mode, switches to the fault-tolerant allocation after the
-detection delay). The loop knows nothing of rendering: renderers and the viewer call
+A fault (one validated :class:`~ucat_twin.core.types.FaultSpec`, from the scenario's schedule, a
+viewer key or user code) goes through :meth:`Simulation.fail`: the controller is asked first
+(it may refuse, e.g. a third dead fin: the allocation handles at most two) and the twin is
+changed second, only when the controller accepted, so the two never disagree. In the default
+"known" mode the controller then switches to the fault-tolerant allocation after the detection
+delay. The loop knows nothing of rendering: renderers and the viewer call
 :meth:`Simulation.tick` and read the state, so a run gives the same numbers with or without
 frames.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
 
-from ucat_twin.core.errors import PhysicsError
-from ucat_twin.core.types import FinCommand
+from ucat_twin.control.controller import FaultRefused
+from ucat_twin.core.errors import ConfigError, PhysicsError
+from ucat_twin.core.types import FaultSpec, FinCommand
 from ucat_twin.sim.metrics import compute_metrics
-from ucat_twin.core.params import FIN_NAMES, FinParams, GuidanceParams, HullParams, SimParams, fin_index
+from ucat_twin.core.params import FIN_NAMES, FilterParams, FinParams, GuidanceParams, HullParams, SimParams
 from ucat_twin.sim.runlog import RunLog
 
 FAULT_CODE = {None: 0, "dead": 1, "stuck": 2, "partial": 3}
@@ -43,15 +46,6 @@ class RunResult:
     @property
     def complete(self) -> bool:
         return self.error is None
-
-
-@dataclass(order=True)
-class _PendingFault:
-    time: float
-    order: int
-    fin: str = field(compare=False)
-    kind: str = field(compare=False)
-    effectiveness: float | None = field(compare=False, default=None)
 
 
 def build_twin(scenario, *, scene: bool = True):
@@ -77,9 +71,10 @@ def build_twin(scenario, *, scene: bool = True):
     )
 
 
-def build_plugin(scenario):
-    """The controller plugin that a scenario describes."""
-    from ucat_twin.control.controller import ControllerPlugin
+def build_controller(scenario):
+    """The fault-tolerant controller that a scenario describes; every period in it (control law,
+    guidance, command filters, detector) is the scenario's control period."""
+    from ucat_twin.control.controller import FaultTolerantController
     from ucat_twin.control.guidance import Guidance
 
     s = scenario
@@ -88,13 +83,14 @@ def build_plugin(scenario):
     if c.type == "open_loop":
         options = {"tau": tuple(c.tau)}
     fin = replace(FinParams(), a_max=c.a_max)
-    return ControllerPlugin(
+    return FaultTolerantController(
         c.type,
         controller_options=options,
         guidance=Guidance(replace(GuidanceParams(), lookahead_distance=c.lookahead_distance),
                           dt=s.sim.control_period, heading=c.heading),
         allocation_method=c.allocation,
         fin=fin,
+        filter_params=replace(FilterParams(), dt=s.sim.control_period),
         control_period=s.sim.control_period,
         fault_mode=s.fault_handling.mode,
         detection_delay=s.fault_handling.detection_delay,
@@ -102,38 +98,54 @@ def build_plugin(scenario):
 
 
 class Simulation:
-    """A scenario being run: twin + plugin + fault schedule + log.
+    """A scenario being run: twin + controller + fault schedule + log.
 
     ``tick()`` advances one control period; ``run()`` runs to the scenario's duration.
-    The twin and the plugin are public so that a renderer or viewer can read them, and
-    ``fail_fin``/``heal`` are the same calls a scenario's fault schedule makes.
+    The twin and the controller are public so that a renderer or viewer can read them, and
+    ``fail``/``heal`` are the same calls a scenario's fault schedule makes.
     """
 
-    def __init__(self, scenario, *, scene: bool = True, twin=None, plugin=None):
+    def __init__(self, scenario, *, scene: bool = True, twin=None, controller=None):
         self.scenario = scenario
         self.twin = twin if twin is not None else build_twin(scenario, scene=scene)
-        self.plugin = plugin if plugin is not None else build_plugin(scenario)
+        self.controller = controller if controller is not None else build_controller(scenario)
         self.control_period = float(scenario.sim.control_period)
         self.n_ticks = int(round(scenario.duration / self.control_period))
         self.log = RunLog(capacity=self.n_ticks + 1)
         self.error: PhysicsError | None = None
-        self._faults = sorted(
-            _PendingFault(f.time, i, f.fin, f.kind, f.effectiveness) for i, f in enumerate(scenario.faults)
-        )
+        # the schedule, by time (stable: equal times keep the file's order)
+        self._faults = sorted(scenario.faults, key=lambda f: f.time)
         self._next_fault = 0
+        self.refused: list[tuple[float, FaultSpec, str]] = []
+        """Scheduled faults the controller refused (time, fault, reason): possible only when a
+        viewer key or user code failed other fins first; neither the twin nor the controller
+        changed for them."""
         self.tick_count = 0
-        self.plugin.reset(self.twin.measure())
+        self.controller.reset(self.twin.measure())
+
+    @property
+    def plugin(self):
+        """The controller (old name, kept for readers of ``sim.plugin``)."""
+        return self.controller
 
     # -- fault control, shared by the schedule, the viewer and user code ---------------------
-    def fail_fin(self, fin: str, kind: str = "dead", effectiveness: float | None = None) -> None:
-        """Fail a fin now: the twin's fin fails and the plugin is told (as in the paper)."""
-        fin_index(fin)
-        self.twin.inject_fault(fin, kind, effectiveness)
-        self.plugin.notify_fault(fin, kind, self.twin.t)
+    def fail(self, fault: FaultSpec) -> None:
+        """Fail a fin now. The controller is asked first and may refuse (FaultRefused, nothing
+        changes: e.g. a third dead fin); only when it accepted is the twin's fin failed, so the
+        twin and the controller always agree on the faults."""
+        if not isinstance(fault, FaultSpec):
+            raise ConfigError(f"a fault must be a FaultSpec, got {type(fault).__name__}")
+        self.controller.notify_fault(fault, self.twin.t)
+        self.twin.inject_fault(fault)
 
     def heal(self, fin: str | None = None) -> None:
+        """Repair ``fin`` (every fin if None) in the controller and the twin."""
+        self.controller.heal(fin)
         self.twin.heal(fin)
-        self.plugin.heal(fin)
+
+    def faults_agree(self) -> bool:
+        """True when the twin and the controller hold the same faults (fin -> kind)."""
+        return dict(self.twin.faults) == self.controller.notified
 
     @property
     def t(self) -> float:
@@ -148,14 +160,17 @@ class Simulation:
         eps = 1e-9
         while self._next_fault < len(self._faults) and self._faults[self._next_fault].time <= self.twin.t + eps:
             f = self._faults[self._next_fault]
-            self.fail_fin(f.fin, f.kind, f.effectiveness)
             self._next_fault += 1
+            try:
+                self.fail(f.spec)
+            except FaultRefused as err:
+                self.refused.append((float(self.twin.t), f.spec, str(err)))
 
     def tick(self) -> None:
         """One control period: faults due, measure, control, command, physics, log."""
         self._apply_due_faults()
         meas = self.twin.measure()
-        cmd: FinCommand = self.plugin.step(meas.t, meas)
+        cmd: FinCommand = self.controller.step(meas.t, meas)
         self.twin.command(cmd)
         try:
             self.twin.advance()
@@ -167,11 +182,11 @@ class Simulation:
         self.tick_count += 1
 
     def _log_row(self) -> None:
-        twin, info = self.twin, self.plugin.info
+        twin, info = self.twin, self.controller.info
         st = twin.true_state()
         faults = twin.faults
         fault_code = np.array([FAULT_CODE[faults.get(n)] for n in FIN_NAMES], dtype=float)
-        alloc_faulty = np.array([1.0 if n in self.plugin.allocation_faulty else 0.0 for n in FIN_NAMES])
+        alloc_faulty = np.array([1.0 if n in self.controller.allocation_faulty else 0.0 for n in FIN_NAMES])
         alloc = info.allocation
         self.log.append(
             t=st.t,
@@ -208,13 +223,8 @@ class Simulation:
 
     def result(self) -> RunResult:
         metrics = compute_metrics(self.log, self.scenario, error=self.error)
-        metrics["detected"] = {k: float(v) for k, v in getattr(self.plugin.info, "detected", {}).items()}
+        metrics["detected"] = {k: float(v) for k, v in getattr(self.controller.info, "detected", {}).items()}
         return RunResult(self.scenario.name, self.log, metrics, self.error)
 
 
-def run_scenario(scenario, *, scene: bool = True, progress=None) -> RunResult:
-    """Build and run a scenario headless."""
-    return Simulation(scenario, scene=scene).run(progress=progress)
-
-
-__all__ = ["Simulation", "RunResult", "run_scenario", "build_twin", "build_plugin", "FAULT_CODE"]
+__all__ = ["Simulation", "RunResult", "build_twin", "build_controller", "FAULT_CODE"]

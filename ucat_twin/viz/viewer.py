@@ -7,9 +7,10 @@ the viewer's user scene: the reference ellipse of Eqs. 46-47 (at the depth of Eq
 filtered reference eta_d (Eq. 45), the robot's trail and a red shell over each failed fin; a text
 overlay gives the scenario, controller, time, fault state and allocation in use.
 
-Keys (see :data:`KEY_HELP`): 1-4 fail FR, RR, RL, FL on the spot through
-:meth:`Simulation.fail_fin` (the same call the fault schedule makes, so the plugin switches to the
-fault-tolerant allocation of Table 2), 0 heals every fin (:meth:`Simulation.heal`), space pauses.
+Keys (see :data:`KEY_HELP`): 1-4 fail FR, RR, RL, FL on the spot through :func:`apply_key` and
+:meth:`Simulation.fail` (the same call the fault schedule makes: the controller is asked first and
+may refuse, e.g. a third fin, and only then the twin's fin fails, so the two always agree), 0 heals
+every fin (:meth:`Simulation.heal`), space pauses.
 MuJoCo calls the key callback on the viewer's thread; the callback only queues the key, and the
 loop thread applies it under ``viewer.lock()`` between two ticks.
 
@@ -36,7 +37,7 @@ import numpy as np
 from ucat_twin.core.errors import PhysicsError, UcatError
 from ucat_twin.core.frames import vec_to_mj
 
-__all__ = ["KEY_HELP", "KEY_ACTIONS", "STATE_ENV", "view", "ViewerLoop"]
+__all__ = ["KEY_HELP", "KEY_ACTIONS", "STATE_ENV", "apply_key", "view", "ViewerLoop"]
 
 KEY_ACTIONS: dict[str, tuple[str, str | None]] = {
     "1": ("fail", "FR"),
@@ -71,6 +72,31 @@ SYNC_PERIOD = 1.0 / 60.0
 MAX_LAG = 0.25
 """s: when the twin falls further behind the wall clock than this, the clock is reset (the run
 goes slower than real time rather than try to catch up in a burst)."""
+
+
+def apply_key(sim, key: str) -> tuple[str | None, str | None, str]:
+    """Apply one viewer key to the Simulation ``sim``: (action, fin, message); action None for a
+    key without one. A fail key builds one FaultSpec and hands it to :meth:`Simulation.fail`,
+    which asks the controller before it changes the twin; "pause" is left to the caller."""
+    from ucat_twin.control.controller import FaultRefused
+    from ucat_twin.core.types import FaultSpec
+
+    action = KEY_ACTIONS.get(key)
+    if action is None:
+        return None, None, ""
+    kind, fin = action
+    if kind == "fail":
+        if fin in sim.twin.faults:
+            return kind, fin, f"{fin} is already failed"
+        try:
+            sim.fail(FaultSpec(fin, "dead"))
+        except FaultRefused as err:  # e.g. a third fin: neither the controller nor the twin changed
+            return kind, fin, f"{fin} not failed: {err}"
+        return kind, fin, f"{fin} dead"
+    if kind == "heal":
+        sim.heal()
+        return kind, fin, "all fins healed"
+    return kind, fin, ""
 
 
 class ViewerLoop:
@@ -112,29 +138,16 @@ class ViewerLoop:
             except queue.Empty:
                 return applied
             key = chr(code) if 0 <= code < 0x110000 else ""
-            action = KEY_ACTIONS.get(key)
-            if action is None:
+            if key not in KEY_ACTIONS:
                 continue
-            kind, fin = action
             t = float(self.sim.t)
             with self.handle.lock():
-                if kind == "fail":
-                    if fin in self.sim.twin.faults:
-                        msg = f"{fin} is already failed"
-                    else:
-                        try:
-                            self.sim.fail_fin(fin, "dead")
-                            msg = f"{fin} dead"
-                        except (UcatError, ValueError) as err:  # e.g. a third fin: the plugin refuses
-                            msg = f"{fin} not failed: {err}"
-                elif kind == "heal":
-                    self.sim.heal()
-                    msg = "all fins healed"
-                else:
+                kind, fin, msg = apply_key(self.sim, key)
+                if kind == "pause":
                     self.paused = not self.paused
                     msg = "paused" if self.paused else "resumed"
             self.events.append({"key": key, "t": t, "action": kind, "fin": fin, "result": msg,
-                                "allocation_faulty": list(self.sim.plugin.allocation_faulty)})
+                                "allocation_faulty": list(self.sim.controller.allocation_faulty)})
             print(f"viewer: key {key!r} at t = {t:.2f} s: {msg}", file=self.out, flush=True)
             applied = True
 

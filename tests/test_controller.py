@@ -12,11 +12,11 @@ from ucat_twin.control.laws.open_loop import OpenLoop
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.control.fault_detector import FaultDetector
 from ucat_twin.control.guidance import Guidance
-from ucat_twin.core.types import FinCommand, Measurement
+from ucat_twin.core.types import FaultSpec, FinCommand, Measurement
 from ucat_twin.core.kinematics import jacobian
 from ucat_twin.control.nominal_model import NominalModel
 from ucat_twin.core.params import FIN_NAMES, FilterParams, FinParams
-from ucat_twin.control.controller import ControllerPlugin, PluginInfo
+from ucat_twin.control.controller import ControllerInfo, FaultRefused, FaultTolerantController
 
 DT = 0.01
 ETA0 = np.array([0.5, 0.5, 0.3, 0.0, 0.0, 0.0])
@@ -28,8 +28,8 @@ def meas_at(t, eta=ETA0, nu=np.zeros(6), fin_angle=np.zeros(4)):
                        fin_angle=np.array(fin_angle, dtype=float))
 
 
-def started(controller="smc", **kw) -> ControllerPlugin:
-    p = ControllerPlugin(controller, **kw)
+def started(controller="smc", **kw) -> FaultTolerantController:
+    p = FaultTolerantController(controller, **kw)
     p.reset(meas_at(0.0))
     return p
 
@@ -43,7 +43,7 @@ def test_step_returns_fin_command_and_fills_info():
     assert isinstance(cmd, FinCommand)
     assert cmd.amplitude.shape == (4,) and cmd.zero_direction.shape == (4,)
     info = p.info
-    assert isinstance(info, PluginInfo) and isinstance(info.allocation, AllocationResult)
+    assert isinstance(info, ControllerInfo) and isinstance(info.allocation, AllocationResult)
     assert info.t == pytest.approx(49 * DT)
     assert info.tau.shape == (6,) and info.ref.eta_d.shape == (6,)
     for a in (info.amplitude_cmd, info.zero_direction_cmd, info.amplitude_f, info.zero_direction_f, info.residual):
@@ -73,9 +73,9 @@ def test_filters_start_at_rest_and_follow_eqs_33_34():
 
 def test_controller_instance_and_options():
     law = OpenLoop(tau=[1.0, 0, 0, 0, 0, 0])
-    p = ControllerPlugin(law)
+    p = FaultTolerantController(law)
     assert p.controller is law
-    q = ControllerPlugin("pid", controller_options={"dofs": ("x", "psi")})
+    q = FaultTolerantController("pid", controller_options={"dofs": ("x", "psi")})
     assert q.controller.dofs == ("x", "psi") and q.controller.dt == 0.01
 
 
@@ -93,7 +93,7 @@ def test_fault_switches_after_detection_delay_and_faulty_force_is_zero():
     p = started("smc", detection_delay=0.5)
     for k in range(100):
         p.step(k * DT, meas_at(k * DT))
-    p.notify_fault("FR", "dead", 1.0)
+    p.notify_fault(FaultSpec("FR", "dead"), 1.0)
     for k in range(100, 150):  # t = 1.00 .. 1.49 s: still nominal
         p.step(k * DT, meas_at(k * DT))
         assert p.allocation_faulty == () and p.info.allocation.faulty == ()
@@ -110,20 +110,25 @@ def test_fault_switches_after_detection_delay_and_faulty_force_is_zero():
 
 def test_partial_fault_keeps_nominal_allocation():
     p = started("smc")
-    p.notify_fault("RL", "partial", 0.0)
+    p.notify_fault(FaultSpec("RL", "partial", 0.5), 0.0)
     p.step(0.0, meas_at(0.0))
     assert p.allocation_faulty == () and p.notified == {"RL": "partial"}
 
 
 def test_two_faults_then_heal():
     p = started("smc")
-    p.notify_fault("RL", "stuck", 0.0)
-    p.notify_fault("FR", "dead", 0.0)
+    p.notify_fault(FaultSpec("RL", "stuck"), 0.0)
+    p.notify_fault(FaultSpec("FR", "dead"), 0.0)
     p.step(0.0, meas_at(0.0))
     assert p.allocation_faulty == ("FR", "RL")
     assert p.info.allocation.force[0] == 0.0 and p.info.allocation.force[2] == 0.0
-    with pytest.raises(ConfigError, match="handles at most 2 failed fins"):
-        p.notify_fault("FL", "dead", 0.01)
+    with pytest.raises(FaultRefused, match="handles at most 2 failed fins"):
+        p.notify_fault(FaultSpec("FL", "dead"), 0.01)
+    assert p.notified == {"RL": "stuck", "FR": "dead"}  # the refused fault changed nothing
+    p.notify_fault(FaultSpec("FL", "partial", 0.5), 0.01)  # a partial fault is never refused
+    p.step(DT, meas_at(DT))
+    assert p.allocation_faulty == ("FR", "RL")
+    p.heal("FL")
     p.heal("FR")
     p.step(DT, meas_at(DT))
     assert p.allocation_faulty == ("RL",) and p.info.allocation.force[0] > 0.0
@@ -133,9 +138,30 @@ def test_two_faults_then_heal():
     assert p.allocation_faulty == () and p.info.allocation.faulty == ()
 
 
+def test_a_partial_fault_replacing_a_dead_one_returns_the_fin_to_the_allocation():
+    p = started("smc")
+    p.notify_fault(FaultSpec("RR", "dead"), 0.0)
+    p.step(0.0, meas_at(0.0))
+    assert p.allocation_faulty == ("RR",)
+    p.notify_fault(FaultSpec("RR", "partial", 0.3), DT)
+    p.step(DT, meas_at(DT))
+    assert p.allocation_faulty == () and p.notified == {"RR": "partial"}
+    assert p.info.allocation.force[1] > 0.0
+
+
+def test_detector_mode_also_refuses_a_third_lost_fin():
+    p = started("smc", fault_mode="detector")
+    p.notify_fault(FaultSpec("FR", "dead"), 0.0)
+    p.notify_fault(FaultSpec("RR", "stuck"), 0.0)
+    assert p.refusal(FaultSpec("FL", "dead")) is not None and p.refusal(FaultSpec("FR", "stuck")) is None
+    with pytest.raises(FaultRefused, match=r"cannot treat fin 'RL' as failed: FR, RR already are"):
+        p.notify_fault(FaultSpec("RL", "dead"), 0.0)
+    assert p.notified == {"FR": "dead", "RR": "stuck"}
+
+
 def test_heal_cancels_a_pending_switch():
     p = started("smc", detection_delay=1.0)
-    p.notify_fault("FL", "dead", 0.0)
+    p.notify_fault(FaultSpec("FL", "dead"), 0.0)
     p.heal("FL")
     for k in range(150):
         p.step(k * DT, meas_at(k * DT))
@@ -144,7 +170,7 @@ def test_heal_cancels_a_pending_switch():
 
 def test_fault_survives_reset():
     p = started("smc")
-    p.notify_fault("RR", "dead", 0.0)
+    p.notify_fault(FaultSpec("RR", "dead"), 0.0)
     p.step(0.0, meas_at(0.0))
     p.reset(meas_at(5.0))
     p.step(5.0, meas_at(5.0))
@@ -189,7 +215,7 @@ def test_detector_sees_a_stuck_fin_and_not_a_partial_one():
 
 def test_plugin_detector_mode_isolates_a_dead_fin():
     p = started("smc", fault_mode="detector")
-    p.notify_fault("FR", "dead", 0.0)  # ignored in detector mode
+    p.notify_fault(FaultSpec("FR", "dead"), 0.0)  # ignored in detector mode
     frozen = None
     t_fault = 2.0
     for k in range(400):
@@ -209,24 +235,25 @@ def test_plugin_detector_mode_isolates_a_dead_fin():
 # -- input checks ---------------------------------------------------------------------------
 def test_plugin_config_errors():
     with pytest.raises(ConfigError, match="fault_mode must be one of known, detector; got 'oracle'"):
-        ControllerPlugin("smc", fault_mode="oracle")
+        FaultTolerantController("smc", fault_mode="oracle")
     with pytest.raises(ConfigError, match="detection_delay must be a finite time >= 0 s, got -1"):
-        ControllerPlugin("smc", detection_delay=-1)
+        FaultTolerantController("smc", detection_delay=-1)
     with pytest.raises(ConfigError, match="unknown controller 'mpc'; allowed: open_loop, pid, smc"):
-        ControllerPlugin("mpc")
+        FaultTolerantController("mpc")
     with pytest.raises(ConfigError, match="guidance dt = 0.02 s differs from control_period = 0.01 s"):
-        ControllerPlugin("smc", guidance=Guidance(dt=0.02))
+        FaultTolerantController("smc", guidance=Guidance(dt=0.02))
     with pytest.raises(ConfigError, match="FilterParams.dt = 0.02 s differs from control_period = 0.01 s"):
-        ControllerPlugin("smc", filter_params=FilterParams(dt=0.02))
+        FaultTolerantController("smc", filter_params=FilterParams(dt=0.02))
     with pytest.raises(ConfigError):
-        ControllerPlugin("smc", allocation_method="magic")
-    p = ControllerPlugin("smc")
+        FaultTolerantController("smc", allocation_method="magic")
+    p = FaultTolerantController("smc")
     with pytest.raises(ConfigError, match=r"step called before reset\(meas\)"):
         p.step(0.0, meas_at(0.0))
-    with pytest.raises(ConfigError, match="unknown fin 'XX'; allowed: FR, RR, RL, FL"):
-        p.notify_fault("XX", "dead", 0.0)
-    with pytest.raises(ConfigError, match="unknown fault kind 'broken' for fin FR; allowed: dead, stuck, partial"):
-        p.notify_fault("FR", "broken", 0.0)
+    with pytest.raises(ConfigError, match="a fault must be a FaultSpec, got str"):
+        p.notify_fault("FR", 0.0)
+    with pytest.raises(ConfigError, match="t must be a finite time >= 0 s, got -1"):
+        p.notify_fault(FaultSpec("FR", "dead"), -1)
+    assert p.faults == {}
 
 
 # -- a fin-driven loop on the nominal Fossen model -----------------------------------------
@@ -234,11 +261,11 @@ def fin_loop(controller: str, faulty=(), n: int = 2500):
     """Plugin -> fins (mean thrust of Eq. 32's drag model along each zero-direction, Eq. 5) ->
     6-DOF Fossen model of the nominal parameters; a dead fin gives no thrust."""
     plant = NominalModel()
-    p = ControllerPlugin(controller)
+    p = FaultTolerantController(controller)
     eta, nu = ETA0.copy(), np.zeros(6)
     p.reset(meas_at(0.0, eta, nu))
     for fin in faulty:
-        p.notify_fault(fin, "dead", 0.0)
+        p.notify_fault(FaultSpec(fin, "dead"), 0.0)
     errors, forces = [], []
     for k in range(n):
         t = k * DT
