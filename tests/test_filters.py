@@ -149,7 +149,7 @@ def test_reset_and_state():
     [
         (lambda: CommandFilter(FilterParams(dt=0.0)), ["dt", "0.0"]),
         (lambda: CommandFilter(FilterParams(gamma_a=-1.0)), ["gamma_a", "-1.0"]),
-        (lambda: CommandFilter(FilterParams(gamma_a=150.0)), ["gamma_a", "< 1"]),
+        (lambda: CommandFilter(FilterParams(gamma_a=150.0)), ["gamma_a", "<= 1"]),
         (lambda: CommandFilter(n=0), ["n", "0"]),
         (lambda: CommandFilter().step(np.zeros(3), np.zeros(4)), ["amplitude_cmd", "(4,)"]),
         (lambda: CommandFilter().step(np.zeros(4), [0, 0, float("nan"), 0]), ["zero_direction_cmd", "finite"]),

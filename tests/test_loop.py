@@ -150,3 +150,28 @@ def test_fin_names_in_the_log_follow_the_paper_order():
     res = _run("nominal_smc", 0.5)
     cols = res.log.columns
     assert [c[-2:] for c in cols if c.startswith("thrust_")] == list(FIN_NAMES)
+
+
+@pytest.mark.parametrize("period", [0.002, 0.02, 0.1])
+@pytest.mark.parametrize("mode", ["known", "detector"])
+def test_every_allowed_control_period_runs(period, mode):
+    """Issue 11: [sim] control_period = 0.02 failed (the filters kept the paper's 0.01 s). Every
+    period of the allowed range runs, and every Euler step (law, guidance, command filters,
+    detector) takes the scenario's period."""
+    from ucat_twin.sim.scenario import scenario_from_dict
+
+    sc = scenario_from_dict({"name": f"cp{period}", "duration": 3.0, "sim": {"control_period": period},
+                             "faults": [{"fin": "FR", "kind": "dead", "time": 1.0}],
+                             "fault_handling": {"mode": mode}})
+    sim = Simulation(sc, scene=False)
+    ctl = sim.controller
+    assert ctl.filter_params.dt == ctl.controller.dt == ctl.guidance.dt == ctl.detector.dt == period
+    res = sim.run()
+    assert res.complete, res.error
+    t = res.log["t"]
+    assert len(t) == round(3.0 / period)
+    np.testing.assert_allclose(np.diff(t), period, rtol=1e-9)
+    assert np.all(np.isfinite(res.log["eta"]))
+    assert 0.0 < res.log["eta"][-1, 2] < 1.3
+    if mode == "known":
+        assert ctl.allocation_faulty == ("FR",) and res.metrics["detected"]["FR"] == pytest.approx(1.0, abs=period)

@@ -222,6 +222,10 @@ class FaultTolerantController:
         a_cmd = alloc.amplitude
         phi_cmd = self._prev_zero_direction
         a_f, phi_f = self.filters.step_unchecked(a_cmd, phi_cmd)  # fresh arrays, finite
+        # Eq. 33 keeps A_f in [0, A_max] exactly (control.filters); at the dead-beat limit
+        # gamma_A dt = 1 (a 0.1 s period) rounding can leave -1 ulp around 0: clip it.
+        if a_f.min() < 0.0:
+            np.maximum(a_f, 0.0, out=a_f)
         cmd = FinCommand(a_f, phi_f)
         self._last_cmd = cmd
         self.info = ControllerInfo(

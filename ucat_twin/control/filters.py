@@ -10,8 +10,11 @@ the step dt = 0.01 s (Paper: "Euler's integration method, with a step-size of 0.
 
 The discrete filter has the double eigenvalue 1 - gamma dt (0.9 for gamma_A, 0.97 for gamma_phi):
 like the continuous one it never overshoots, and from rest inside [lo, hi] it stays inside
-[lo, hi] for any command sequence inside [lo, hi] when gamma dt < 1 (both q = x' + gamma (x - lo)
-and x - lo stay >= 0). So filtered amplitudes never leave [0, A_max]. gamma dt >= 1 is refused.
+[lo, hi] for any command sequence inside [lo, hi] when gamma dt <= 1 (both q = x' + gamma (x - lo)
+and x - lo stay >= 0: x_{k+1} - lo = (1 - gamma dt)(x_k - lo) + dt q_k and q_{k+1} =
+(1 - gamma dt) q_k + gamma^2 dt (u_k - lo)). So filtered amplitudes never leave [0, A_max].
+gamma dt = 1 (a 0.1 s control period with gamma_A = 10) is the dead-beat limit; beyond it the
+filter overshoots, and gamma dt > 1 is refused.
 
 Wrap-around: the zero-direction command may be wrapped to (-pi, pi] (as the allocation returns
 it). The filter keeps an unwrapped target, moved from the previous target by the wrapped
@@ -77,9 +80,9 @@ def _check_filter_params(params: FilterParams) -> None:
         g = getattr(params, name)
         if not (math.isfinite(g) and g > 0.0):
             raise ConfigError(f"FilterParams.{name} = {g!r} 1/s; allowed: a finite value > 0")
-        if g * params.dt >= 1.0:
+        if g * params.dt > 1.0 + 1e-12:
             raise ConfigError(
-                f"FilterParams.{name} * dt = {g} * {params.dt} = {g * params.dt!r}; allowed: < 1 "
+                f"FilterParams.{name} * dt = {g} * {params.dt} = {g * params.dt!r}; allowed: <= 1 "
                 "(forward Euler of Eqs. 33-34 overshoots or diverges beyond)"
             )
 

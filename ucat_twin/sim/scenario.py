@@ -77,7 +77,8 @@ MIN_TIMESTEP = 1e-5
 """s, the smallest physics timestep (Twin: a guard against runs that would never end)."""
 MAX_CONTROL_PERIOD = 1.0 / max(_FILT.gamma_a, _FILT.gamma_phi, _GUID.gamma)
 """s, the longest control period, 1 / max(gamma_A, gamma_phi, gamma) = 0.1 s: the Euler steps of
-Eqs. 33-34 and 45 run at the control period and are stable only for gamma dt < 1 (Twin)."""
+Eqs. 33-34 and 45 run at the control period and stay free of overshoot only for gamma dt <= 1 (Twin;
+control.filters)."""
 MAX_DURATION = 3600.0
 """s, the longest run (Twin: one hour at 100 Hz is 360 000 log rows; a guard against typos)."""
 MAX_RENDER_SIZE = RENDER_SIZE_MAX
