@@ -123,7 +123,7 @@ BAD_CASES = [
     ("faults_not_a_list", GOOD_HEAD + 'faults = "FR"\n', "faults", "'FR'", "[[faults]] tables"),
     ("base_missing", 'base = "nowhere.toml"\nname = "t"\n', "base", "'nowhere.toml'", "an existing scenario file"),
     ("description_multiline", GOOD_HEAD + 'description = """a\nb"""\n', "description", "'a\\nb'",
-     "one line of text"),
+     "one line of at most 500 printable characters"),
 ]
 
 _MSG_RE = re.compile(r"^(?P<file>.+?): (?P<field>\S+): (?P<problem>.+) \(got (?P<got>.+); allowed (?P<allowed>.+)\)$")

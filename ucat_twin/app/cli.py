@@ -1,7 +1,10 @@
 """The ``ucat-twin`` command line (also ``python -m ucat_twin``).
 
-Exit codes: 0 success, 1 simulation or rendering failure, 2 bad input (scenario, option, path).
-Bad input prints one line naming the file, field, value and what is allowed, never a traceback.
+Exit codes: 0 success; 1 a failure of the simulation or of the world (the run diverged, a full
+disk, no permission); 2 bad input (scenario, option, path, model file); 128 + N after signal N
+(130 SIGINT, 143 SIGTERM, 129 SIGHUP). Every error is one line naming what failed (file, field,
+value and what is allowed; or the path and the cause), never a traceback. All input of every
+scenario of a command, down to its compiled model, is checked before anything is written.
 """
 
 from __future__ import annotations
@@ -30,47 +33,91 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+def _shown(arg: str, limit: int = 80) -> str:
+    """A command-line argument for a message: repr, shortened when very long."""
+    text = repr(arg)
+    return text if len(text) <= limit else f"{text[:limit - 5]}...' ({len(arg)} characters)"
+
+
 def resolve_scenario_path(arg: str) -> Path:
     """A scenario argument: a path to a TOML file, or a name of a file in scenarios/."""
     from ucat_twin.sim.scenario import SCENARIO_DIR
 
     p = Path(arg)
-    if p.suffix == ".toml" or p.exists() or os.sep in arg:
-        return p
-    cand = SCENARIO_DIR / f"{arg}.toml"
-    if cand.exists():
-        return cand
+    try:
+        if p.suffix == ".toml" or p.exists() or os.sep in arg:
+            return p
+        cand = SCENARIO_DIR / f"{arg}.toml"
+        if cand.exists():
+            return cand
+    except (OSError, ValueError) as err:  # e.g. ENAMETOOLONG, an embedded NUL
+        cause = getattr(err, "strerror", None) or str(err)
+        raise BadInput(f"scenario {_shown(arg)}: not a usable path ({cause})") from None
     names = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
     import difflib
 
     close = difflib.get_close_matches(arg, names, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
-    raise BadInput(f"scenario {arg!r}: no such file or scenario name{hint} (see 'ucat-twin list')")
+    raise BadInput(f"scenario {_shown(arg)}: no such file or scenario name{hint} (see 'ucat-twin list')")
 
 
 def load_scenarios(args_list, duration=None, seed=None):
+    """Every scenario of the command, validated; two with one name (their outputs would
+    overwrite each other) are refused."""
     from ucat_twin.sim.scenario import load_scenario
 
     out = []
+    by_name: dict[str, str] = {}
     for a in args_list:
         sc = load_scenario(resolve_scenario_path(a))
         if duration is not None or seed is not None:
             sc = sc.with_overrides(duration=duration, seed=seed)
+        if sc.name in by_name:
+            raise BadInput(f"scenarios {_shown(by_name[sc.name])} and {_shown(a)} both have the name "
+                           f"{sc.name!r}: their outputs would overwrite each other (set a distinct name)")
+        by_name[sc.name] = a
         out.append(sc)
     return out
 
 
-def check_writable_dir(path: Path, what: str = "--out") -> Path:
-    """Create ``path`` if needed and check it can be written; BadInput otherwise."""
+def prepare_scenarios(scenarios, *, keep: bool):
+    """Build every scenario's Simulation (robot model, pool, controller) before anything is
+    written, so a broken ``[model] path`` of any of them stops the command first (one line,
+    exit 2). ``keep``: return the Simulations (run uses them); else only the scenarios with
+    their own model are built (render's workers build their own)."""
+    from ucat_twin.sim.modelfile import prepare
+
+    sims = []
+    for sc in scenarios:
+        if keep:
+            sims.append(prepare(sc))
+        elif sc.model.path is not None:
+            prepare(sc)
+    return sims
+
+
+def check_writable_dir(path: Path, what: str = "--out") -> list[Path]:
+    """Create ``path`` if needed and check it can be written; returns the folders it created
+    (to remove again if nothing is written). BadInput (exit 2) for a path that cannot be a
+    folder, OutputError (exit 1) when the world refuses (no permission, read-only, full)."""
+    import errno
+
+    from ucat_twin.core.errors import OutputError
+    from ucat_twin.core.io import make_dirs
+
     try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise BadInput(f"{what} {str(path)!r}: cannot create folder ({err.strerror})") from None
+        created = make_dirs(path)
+    except OutputError as err:
+        if err.errno in (errno.ENOTDIR, errno.EEXIST, errno.ENAMETOOLONG, errno.EINVAL):
+            raise BadInput(f"{what} {str(path)!r}: cannot create folder ({os.strerror(err.errno)})") from None
+        raise
     if not path.is_dir():
         raise BadInput(f"{what} {str(path)!r}: not a folder")
     if not os.access(path, os.W_OK | os.X_OK):
-        raise BadInput(f"{what} {str(path)!r}: folder is not writable")
-    return path
+        err = OutputError(f"{path}: cannot write (folder is not writable: {os.strerror(errno.EACCES)})")
+        err.errno, err.path = errno.EACCES, str(path)
+        raise err
+    return created
 
 
 def _positive_float(name):
@@ -207,12 +254,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # -- commands ---------------------------------------------------------------------------------
+def printable(text: str) -> str:
+    """``text`` with every control or separator character escaped (never raw to a terminal)."""
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in str(text))
+
+
 def cmd_list(args) -> int:
     from ucat_twin.sim.scenario import list_scenarios
 
-    rows = list_scenarios()
-    width = max((len(name) for _, name, _ in rows), default=4)
-    for _path, name, desc in rows:
+    rows = [(printable(name), printable(desc)) for _path, name, desc in list_scenarios()]
+    width = max((len(name) for name, _ in rows), default=4)
+    for name, desc in rows:
         print(f"{name:<{width}}  {desc}")
     return EXIT_OK
 
@@ -229,28 +281,39 @@ def _summary_line(name: str, m: dict) -> str:
 
 
 def cmd_run(args) -> int:
-    from tqdm import tqdm
-
-    from ucat_twin.sim.loop import Simulation
-    from ucat_twin.sim.runfolder import write_run
+    from ucat_twin.core.io import remove_empty_dirs
 
     scenarios = load_scenarios(args.scenarios, args.duration, args.seed)
-    out = check_writable_dir(args.out)
+    sims = prepare_scenarios(scenarios, keep=True)  # all input validated before anything is written
+    out = args.out
+    created = check_writable_dir(out)
     rc = EXIT_OK
-    for sc in scenarios:
-        sim = Simulation(sc)
-        with tqdm(total=sim.n_ticks, desc=sc.name, unit="tick", leave=False, disable=None,
-                  file=sys.stderr) as bar:
-            result = sim.run(progress=bar)
-        write_run(result, out / sc.name)
-        print(_summary_line(sc.name, result.metrics))
-        if not result.complete:
-            print(f"error: {sc.name}: {result.error}", file=sys.stderr)
-            rc = EXIT_FAILURE
+    try:
+        for sc, sim in zip(scenarios, sims):
+            rc = max(rc, _run_one(sc, sim, out))
+    finally:
+        remove_empty_dirs(created)  # a folder this command made and left empty (interrupted early)
     return rc
 
 
+def _run_one(sc, sim, out: Path) -> int:
+    from tqdm import tqdm
+
+    from ucat_twin.sim.runfolder import write_run
+
+    with tqdm(total=sim.n_ticks, desc=sc.name, unit="tick", leave=False, disable=None,
+              file=sys.stderr) as bar:
+        result = sim.run(progress=bar)
+    write_run(result, out / sc.name)
+    print(_summary_line(sc.name, result.metrics))
+    if not result.complete:
+        print(f"error: {sc.name}: {result.error}", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
 def cmd_render(args) -> int:
+    from ucat_twin.core.errors import ConfigError
     from ucat_twin.viz import render
 
     if args.all and args.scenarios:
@@ -265,9 +328,16 @@ def cmd_render(args) -> int:
         names = args.scenarios
     scenarios = load_scenarios(names, args.duration, args.seed)
     out = args.out if args.out is not None else RENDERS_DIR
+    if out.suffix.lower() == ".mp4" and len(scenarios) != 1:
+        raise BadInput(f"--out {str(out)!r}: a .mp4 file needs exactly one scenario, got {len(scenarios)}")
+    options = render.RenderOptions.from_args(args)
+    for sc in scenarios:  # every input checked before any folder is made
+        try:
+            options.resolve(sc)
+        except ConfigError as err:
+            raise BadInput(f"{sc.source or sc.name}: render options: {err}") from None
+    prepare_scenarios(scenarios, keep=False)
     if out.suffix.lower() == ".mp4":
-        if len(scenarios) != 1:
-            raise BadInput(f"--out {str(out)!r}: a .mp4 file needs exactly one scenario, got {len(scenarios)}")
         check_writable_dir(out.parent if str(out.parent) else Path("."))
         targets = [out]
         runs_dir = out.parent / RUNS_SUBDIR
@@ -275,7 +345,6 @@ def cmd_render(args) -> int:
         check_writable_dir(out)
         targets = [out / f"{sc.name}.mp4" for sc in scenarios]
         runs_dir = out / RUNS_SUBDIR
-    options = render.RenderOptions.from_args(args)
     results = render.render_many(scenarios, targets, options, runs_dir=runs_dir, processes=args.jobs)
     rc = EXIT_OK
     for sc, res in zip(scenarios, results):
@@ -353,9 +422,16 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         return int(args.func(args) or 0)
-    except (BadInput, ConfigError, OutputError) as err:
+    except (BadInput, ConfigError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OutputError as err:  # a failure of the world: full disk, no permission
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    except OSError as err:  # any other refusal of the system, still one line with path and cause
+        where = f"{err.filename}: " if getattr(err, "filename", None) else ""
+        print(f"error: {where}{err.strerror or err}", file=sys.stderr)
+        return EXIT_FAILURE
     except PhysicsError as err:
         print(f"error: simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILURE

@@ -26,4 +26,6 @@ class PhysicsError(UcatError, RuntimeError):
 
 
 class OutputError(UcatError, OSError):
-    """An output path that cannot be written."""
+    """An output that cannot be written because of the world (full disk, no permission, read-only
+    file system): the message names the path and the cause; ``errno`` is the system's, ``path``
+    the output's. The CLI exits 1 (a failure of the world, not of the input)."""

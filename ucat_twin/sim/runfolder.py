@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ucat_twin.core.io import write_json
+from ucat_twin.core.io import atomic_path, json_text, make_dirs, remove_empty_dirs
 
 METRICS_FILE = "metrics.json"
 LOG_FILE = "log.csv"
@@ -24,11 +24,21 @@ def is_run_folder(folder: Path) -> bool:
 
 
 def write_run(result, folder: Path) -> None:
-    """metrics.json and log.csv of one run (a :class:`~ucat_twin.sim.loop.RunResult`), each atomic."""
+    """metrics.json and log.csv of one run (a :class:`~ucat_twin.sim.loop.RunResult`), together:
+    both texts are formatted, then both written under temporary names, and only when both are
+    complete renamed into place. A failure (full disk, no permission: OutputError; a signal)
+    leaves the folder as it was: the earlier pair of files, or no folder if this call made it."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    result.log.write_csv(folder / LOG_FILE)
-    write_json(folder / METRICS_FILE, result.metrics)
+    log_text = result.log.to_csv_text()
+    metrics_text = json_text(result.metrics)
+    created = make_dirs(folder)
+    try:
+        with atomic_path(folder / LOG_FILE) as log_tmp, atomic_path(folder / METRICS_FILE) as metrics_tmp:
+            log_tmp.write_text(log_text)
+            metrics_tmp.write_text(metrics_text)
+    except BaseException:
+        remove_empty_dirs(created)
+        raise
 
 
 __all__ = ["LOG_FILE", "METRICS_FILE", "RUNS_SUBDIR", "RUN_FILES", "is_run_folder", "write_run"]

@@ -86,8 +86,11 @@ class RunLog:
         return buf.getvalue()
 
     def write_csv(self, path: str | Path) -> None:
+        """The CSV at ``path``, atomically. The text is formatted before the temporary file is
+        created, so the temporary file exists only for the moment of the write itself."""
+        text = self.to_csv_text()
         with atomic_path(path) as tmp:
-            tmp.write_text(self.to_csv_text())
+            tmp.write_text(text)
 
     @classmethod
     def read_csv(cls, path: str | Path) -> "RunLog":

@@ -431,6 +431,8 @@ def _parse_file(path: Path, shown: str) -> dict:
         if size > MAX_FILE_BYTES:
             raise _error(shown, "file", "file too large", f"{size} bytes", f"at most {MAX_FILE_BYTES} bytes")
         raw = path.read_bytes()
+    except ScenarioError:
+        raise  # already one clean line (a ScenarioError is a ValueError: never wrap it again)
     except ValueError as exc:  # e.g. an embedded NUL in the path
         raise _error(shown, "file", f"not a usable path ({exc})", str(path), "an existing .toml file") from None
     except OSError as exc:
@@ -646,6 +648,9 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
     name, description = _build_identity(data, file, source, ck)
     duration = ck.num_field("duration", ONE_LAP, 0.0, MAX_DURATION, lo_open=True)
     sim = _build_sim(ck)
+    if duration < sim.control_period * (1.0 - 1e-9):
+        raise ck.fail("duration", f"shorter than one control tick (sim.control_period = {sim.control_period:g} s)",
+                      duration, f"[{sim.control_period:g}, {MAX_DURATION:g}] s: at least one control tick")
     return Scenario(name=name, description=description, source=source, duration=duration,
                     seed=_build_seed(ck), sim=sim, controller=_build_controller(ck),
                     faults=_build_faults(ck, duration), fault_handling=_build_fault_handling(ck),
@@ -654,6 +659,7 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
 
 
 _NAME_ALLOWED = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
+_DESCRIPTION_ALLOWED = "one line of at most 500 printable characters (no control characters)"
 
 
 def _build_identity(data: Mapping, file: str, source: Path | None, ck: "_Checker") -> tuple[str, str]:
@@ -670,10 +676,14 @@ def _build_identity(data: Mapping, file: str, source: Path | None, ck: "_Checker
         raise _error(file, "name", "missing required key", MISSING, _NAME_ALLOWED)
     description = ""
     if "description" in data:
-        description = ck.string("description", data["description"], "one line of text")
+        description = ck.string("description", data["description"], _DESCRIPTION_ALLOWED)
         if "\n" in description or "\r" in description or len(description) > 500:
             raise _error(file, "description", "must be one line of at most 500 characters",
-                         description, "one line of text")
+                         description, _DESCRIPTION_ALLOWED)
+        bad = next((ch for ch in description if not ch.isprintable()), None)
+        if bad is not None:  # terminal escapes (ESC, BEL), U+2028 line separators, tabs ...
+            raise _error(file, "description", f"holds the control or separator character U+{ord(bad):04X}",
+                         description, _DESCRIPTION_ALLOWED)
     return name, description
 
 
