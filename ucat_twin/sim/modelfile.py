@@ -108,12 +108,15 @@ def check_model_file(path: str | Path) -> None:
 
 def model_error(scenario, cause: object) -> ScenarioError:
     """``<scenario file>: model.path: <cause> (got <path>)``, one line."""
-    from ucat_twin.sim.scenario import _error
+    from ucat_twin.sim.scenario import _one_line
 
     text = " ".join(str(cause).split())
     text = re.sub(r"^model_path='[^']*'\s*:?\s*", "", text)  # the plant names the path itself
     file = str(scenario.source) if scenario.source is not None else "<dict>"
-    return _error(file, "model.path", text or type(cause).__name__, str(scenario.model.path))
+    path = str(scenario.model.path)
+    err = ScenarioError(_one_line(f"{file}: model.path: {text or type(cause).__name__} (got {path!r})"))
+    err.file, err.field, err.value = file, "model.path", path
+    return err
 
 
 def prepare(scenario, *, scene: bool = True):
