@@ -401,20 +401,43 @@ def _raise_terminated(signum, frame):
     raise Terminated(signum)
 
 
-def _install_signal_handlers() -> None:
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP raise Terminated while a command runs; returns the handlers before."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
-        return  # signal handlers can only be set in the main thread
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _raise_terminated)
+        return {}  # signal handlers can only be set in the main thread
+    return {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
+
+
+def _restore_signal_handlers(previous: dict) -> None:
+    """Back to the handlers before :func:`main` (the default: a signal ends the process). A
+    signal after the command, while the interpreter shuts down, must not raise Terminated in an
+    atexit hook (a traceback printed after the work was complete)."""
+    import signal
+
+    from ucat_twin.core.io import signals_held
+
+    with signals_held():  # a signal now takes the restored handler, once the block ends
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def main(argv: list[str] | None = None) -> int:
+    previous = _install_signal_handlers()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as err:  # a signal during parsing or while an error is printed
+        signum = err.signum if isinstance(err, Terminated) else 2
+        return 128 + signum
+    finally:
+        _restore_signal_handlers(previous)
+
+
+def _main(argv: list[str] | None) -> int:
     from ucat_twin.core.errors import ConfigError, OutputError, PhysicsError, UcatError
 
-    _install_signal_handlers()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):

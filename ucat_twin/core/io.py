@@ -22,25 +22,23 @@ import os
 import signal
 import tempfile
 from pathlib import Path
-from typing import Iterator
 
 from ucat_twin.core.errors import OutputError
 
 _HELD_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 
-@contextlib.contextmanager
-def signals_held() -> Iterator[None]:
+class signals_held:
     """Hold SIGINT, SIGTERM and SIGHUP back in this thread for a few system calls; a signal sent
     meanwhile is delivered when the block ends (POSIX; elsewhere a no-op)."""
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+    def __enter__(self) -> None:
+        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS) if hasattr(signal, "pthread_sigmask") else None
+
+    def __exit__(self, *exc) -> bool:
+        if self._old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+        return False
 
 
 def output_error(path: str | os.PathLike, err: OSError) -> OutputError:
@@ -54,37 +52,87 @@ def output_error(path: str | os.PathLike, err: OSError) -> OutputError:
     return out
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it to ``path``, else delete it.
+class atomic_paths:
+    """Write several files as one: ``with atomic_paths([a, b]) as (ta, tb): ...`` yields a
+    temporary path beside each final path; when the block ends normally every temporary is
+    renamed to its final name (all renames with the signals held, so none lands between them),
+    otherwise every temporary is deleted and the final files stay as they were.
 
-    ``suffix`` defaults to the final file's suffix (some writers, such as ffmpeg, choose the
-    format by extension). An OSError (full disk, no permission, ...) raised while creating,
-    writing or renaming becomes an OutputError naming ``path``."""
-    final = Path(path)
-    sfx = final.suffix if suffix is None else suffix
-    tmp_path: Path | None = None
-    try:
+    A class rather than a generator on purpose: the temporaries are made, and their names
+    recorded, inside ``__enter__``'s own ``try`` with the signals held, so no signal can be
+    delivered between a file's creation and the code that deletes it (a generator-based
+    context manager can receive a signal in contextlib's ``__enter__`` after its ``yield``,
+    where the ``with`` statement never calls ``__exit__``).
+
+    ``suffix`` defaults to each final file's suffix (some writers, such as ffmpeg, choose the
+    format by extension). An OSError (full disk, no permission, ...) while creating, writing or
+    renaming becomes an OutputError naming the final path."""
+
+    _single = False
+
+    def __init__(self, paths, suffix: str | None = None):
+        self.finals = [Path(p) for p in paths]
+        self.suffix = suffix
+        self.temps: list[Path] = []
+
+    def __enter__(self):
+        final = self.finals[0] if self.finals else Path(".")
+        try:
+            with signals_held():
+                for final in self.finals:
+                    final.parent.mkdir(parents=True, exist_ok=True)
+                    sfx = final.suffix if self.suffix is None else self.suffix
+                    fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=f".tmp{sfx}", dir=final.parent)
+                    self.temps.append(Path(tmp))
+                    os.close(fd)
+                    # mkstemp creates the file 0600; give it the mode an ordinary open() would.
+                    umask = os.umask(0)
+                    os.umask(umask)
+                    os.chmod(tmp, 0o666 & ~umask)
+            # (still inside the try: a signal delivered as the block ends is cleaned up here)
+            result = self.temps[0] if self._single else list(self.temps)
+        except BaseException as err:
+            self._discard()
+            if isinstance(err, OSError):
+                raise output_error(final, err) from err
+            raise
+        return result
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            final = self.finals[0] if self.finals else Path(".")
+            try:
+                with signals_held():
+                    for final, tmp in zip(self.finals, list(self.temps)):
+                        os.replace(tmp, final)
+                        self.temps.remove(tmp)
+            except BaseException as err:
+                self._discard()
+                if isinstance(err, OSError):
+                    raise output_error(final, err) from err
+                raise
+            return False
+        self._discard()
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
+            raise output_error(self.finals[0], exc) from exc
+        return False
+
+    def _discard(self) -> None:
         with signals_held():
-            final.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=f".tmp{sfx}", dir=final.parent)
-            tmp_path = Path(tmp)
-            os.close(fd)
-            # mkstemp creates the file 0600; give it the mode an ordinary open() would (0666 & ~umask).
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp_path, 0o666 & ~umask)
-        yield tmp_path
-        os.replace(tmp_path, final)
-        tmp_path = None
-    except BaseException as err:
-        with signals_held():
-            if tmp_path is not None:
+            for tmp in self.temps:
                 with contextlib.suppress(OSError):
-                    tmp_path.unlink()
-        if isinstance(err, OSError) and not isinstance(err, OutputError):
-            raise output_error(final, err) from err
-        raise
+                    tmp.unlink()
+            self.temps.clear()
+
+
+class atomic_path(atomic_paths):
+    """``with atomic_path(path) as tmp:`` write ``tmp``; on success it is renamed to ``path``,
+    else deleted (:class:`atomic_paths` for one file)."""
+
+    _single = True
+
+    def __init__(self, path: str | os.PathLike, suffix: str | None = None):
+        super().__init__([path], suffix)
 
 
 def make_dirs(folder: str | os.PathLike) -> list[Path]:

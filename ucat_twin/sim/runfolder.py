@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ucat_twin.core.io import atomic_path, json_text, make_dirs, remove_empty_dirs
+from ucat_twin.core.io import atomic_paths, json_text, make_dirs, remove_empty_dirs
 
 METRICS_FILE = "metrics.json"
 LOG_FILE = "log.csv"
@@ -26,14 +26,15 @@ def is_run_folder(folder: Path) -> bool:
 def write_run(result, folder: Path) -> None:
     """metrics.json and log.csv of one run (a :class:`~ucat_twin.sim.loop.RunResult`), together:
     both texts are formatted, then both written under temporary names, and only when both are
-    complete renamed into place. A failure (full disk, no permission: OutputError; a signal)
+    complete renamed into place (the two renames with the signals held: never one without the
+    other). A failure (full disk, no permission: OutputError; a signal)
     leaves the folder as it was: the earlier pair of files, or no folder if this call made it."""
     folder = Path(folder)
     log_text = result.log.to_csv_text()
     metrics_text = json_text(result.metrics)
     created = make_dirs(folder)
     try:
-        with atomic_path(folder / LOG_FILE) as log_tmp, atomic_path(folder / METRICS_FILE) as metrics_tmp:
+        with atomic_paths([folder / LOG_FILE, folder / METRICS_FILE]) as (log_tmp, metrics_tmp):
             log_tmp.write_text(log_text)
             metrics_tmp.write_text(metrics_text)
     except BaseException:
