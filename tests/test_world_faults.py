@@ -203,6 +203,33 @@ def test_a_signal_while_the_temporary_is_made_leaves_no_temporary(tmp_path, monk
     assert _files(tmp_path) == []
 
 
+def test_a_signal_inside_a_held_block_is_handled_at_its_end_even_with_other_threads():
+    """The kernel gives a signal to any thread that does not block it (tqdm's monitor thread);
+    a per-thread mask therefore did not hold it back from the main thread's Python handler."""
+    import threading
+
+    from ucat_twin.app.cli import Terminated, _raise_terminated
+    from ucat_twin.core.io import signals_held
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    done = []
+    try:
+        with pytest.raises(Terminated):
+            with signals_held():
+                os.kill(os.getpid(), signal.SIGTERM)
+                for _ in range(200):  # give the handler every chance to run early
+                    time.sleep(0.001)
+                done.append("the block ran to its end")
+        assert done == ["the block ran to its end"]
+        assert signal.getsignal(signal.SIGTERM) is _raise_terminated
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        stop.set()
+
+
 def _run_and_signal(out: Path, sig: int, wait_for) -> subprocess.CompletedProcess:
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--duration", "20",

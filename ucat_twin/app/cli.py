@@ -226,7 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("view", help="interactive passive viewer (workstations)",
                        description="Run a scenario in real time in MuJoCo's passive viewer under the "
-                       "controller plugin. Keys: 1-4 fail FR, RR, RL, FL on the spot (the allocation "
+                       "fault-tolerant controller. Keys: 1-4 fail FR, RR, RL, FL on the spot (the allocation "
                        "switches to the fault-tolerant one), 0 heals all fins, space pauses.",
                        epilog="example: ucat-twin view nominal_smc")
     p.add_argument("scenario", metavar="SCENARIO")
@@ -367,6 +367,7 @@ def cmd_view(args) -> int:
     from ucat_twin.viz import viewer
 
     (sc,) = load_scenarios([args.scenario], args.duration, args.seed)
+    prepare_scenarios([sc], keep=False)  # a broken [model] path: one line, before any window
     return viewer.view(sc, max_time=args.max_time)
 
 
@@ -417,10 +418,10 @@ def _restore_signal_handlers(previous: dict) -> None:
     atexit hook (a traceback printed after the work was complete)."""
     import signal
 
-    from ucat_twin.core.io import signals_held
-
-    with signals_held():  # a signal now takes the restored handler, once the block ends
-        for sig, handler in previous.items():
+    for sig, handler in previous.items():
+        try:
+            signal.signal(sig, handler)
+        except KeyboardInterrupt:  # one more signal as the command ends: its work is done
             signal.signal(sig, handler)
 
 

@@ -3,11 +3,12 @@ into place, so an interrupted run never leaves a truncated file under the final 
 earlier good file is kept until the new one is complete.
 
 Signals: the temporary file's whole life lies inside the ``try`` that deletes it. SIGINT, SIGTERM
-and SIGHUP (which the CLI turns into exceptions) are held back while the file is created and
-while it is deleted, so a signal can never land between ``mkstemp`` and the cleanup's reach (an
-earlier version created the file before entering the ``try``: a signal in that window left a
-hidden 0-byte ``.NAME.*.tmp.EXT`` behind). A signal that arrives meanwhile is delivered right
-after, inside the ``try``. Only SIGKILL (which nothing can catch) can leave a temporary file.
+and SIGHUP (which the CLI turns into exceptions) are held back (:class:`signals_held`) while the
+file is created and recorded, while the files are renamed and while they are deleted, so a
+signal can never land between ``mkstemp`` and the cleanup's reach (an earlier version created
+the file before entering the ``try``: a signal in that window left a hidden 0-byte
+``.NAME.*.tmp.EXT`` behind). A signal that arrives meanwhile is handled right after, inside the
+``try``. Only SIGKILL (which nothing can catch) can leave a temporary file.
 
 Failures of the world (full disk, no permission, read-only file system) become an
 :class:`~ucat_twin.core.errors.OutputError` naming the final path and the cause, with the
@@ -21,6 +22,7 @@ import json
 import os
 import signal
 import tempfile
+import threading
 from pathlib import Path
 
 from ucat_twin.core.errors import OutputError
@@ -29,15 +31,43 @@ _HELD_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIG
 
 
 class signals_held:
-    """Hold SIGINT, SIGTERM and SIGHUP back in this thread for a few system calls; a signal sent
-    meanwhile is delivered when the block ends (POSIX; elsewhere a no-op)."""
+    """Hold SIGINT, SIGTERM and SIGHUP back for a few system calls: a signal that arrives inside
+    the block is recorded and handed to its handler when the block ends (so the handler's
+    exception, e.g. the CLI's Terminated, is raised there, where the caller's cleanup can see it).
+
+    Done at the level of Python's handlers, not with ``pthread_sigmask``: a mask holds a signal
+    back from one thread only, and the kernel then gives it to another thread (tqdm's monitor
+    thread, a pool's threads), whose C handler still makes Python run the handler in the main
+    thread at once. Python runs signal handlers only in the main thread, so in any other thread
+    this is a no-op (no handler can interrupt that thread anyway)."""
 
     def __enter__(self) -> None:
-        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS) if hasattr(signal, "pthread_sigmask") else None
+        self._saved: dict = {}
+        self._pending: list[int] = []
+        if threading.current_thread() is not threading.main_thread():
+            return
+        try:
+            for sig in _HELD_SIGNALS:
+                self._saved[sig] = signal.signal(sig, self._record)
+        except BaseException:  # a signal while the handlers are swapped: put them back first
+            self._restore()
+            raise
+
+    def _record(self, signum, frame) -> None:
+        self._pending.append(signum)
+
+    def _restore(self) -> None:
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
 
     def __exit__(self, *exc) -> bool:
-        if self._old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+        self._restore()
+        for sig in dict.fromkeys(self._pending):
+            handler = self._saved.get(sig)
+            if callable(handler):
+                handler(sig, None)  # e.g. raises Terminated or KeyboardInterrupt here
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), sig)  # the default action (ends the process)
         return False
 
 

@@ -113,7 +113,7 @@ class SimSection:
     timestep: float = _SIM.timestep
     """s, physics timestep, in [1e-5, 0.002]."""
     control_period: float = _SIM.control_period
-    """s, period of the controller plugin (Paper: 0.01 s), a whole multiple of timestep, <= 0.1."""
+    """s, period of the fault-tolerant controller (Paper: 0.01 s), a whole multiple of timestep, <= 0.1."""
 
     @property
     def substeps(self) -> int:
