@@ -104,3 +104,11 @@ def test_parser_has_all_commands():
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     assert set(COMMANDS) <= set(sub.choices)
+
+
+def test_report_of_a_finished_run_writes_into_out(tmp_path, capsys):
+    assert main(["run", "nominal_smc", "--duration", "0.5", "--out", str(tmp_path / "runs")]) == 0
+    out = tmp_path / "figs"
+    assert main(["report", str(tmp_path / "runs" / "nominal_smc"), "--out", str(out)]) == 0
+    written = [line.removeprefix("wrote ") for line in capsys.readouterr().out.splitlines() if line.startswith("wrote ")]
+    assert written and all(Path(w).parent == out and Path(w).is_file() for w in written)

@@ -377,7 +377,8 @@ def cmd_report(args) -> int:
     for d in args.runs:
         if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs {METRICS_FILE} and {LOG_FILE})")
-    out = check_writable_dir(args.out)
+    out = args.out
+    check_writable_dir(out)
     for w in report.make_report(list(args.runs), out):
         print(f"wrote {w}")
     return EXIT_OK
