@@ -230,6 +230,32 @@ def test_a_signal_inside_a_held_block_is_handled_at_its_end_even_with_other_thre
         stop.set()
 
 
+def test_a_signal_swallowed_in_a_del_still_ends_the_run(tmp_path, capsys, monkeypatch):
+    """Python swallows an exception a signal handler raises inside a weakref callback or
+    __del__ ("Exception ignored"; seen once in 50 loaded runs, in importlib's module-lock
+    callback): the command must still stop, print one line and write nothing."""
+    from ucat_twin.app import cli
+    from ucat_twin.sim.loop import Simulation
+
+    class Collected:
+        def __del__(self):
+            cli._raise_terminated(signal.SIGTERM, None)  # the real handler, where Python swallows it
+
+    real_tick = Simulation.tick
+
+    def tick(self):
+        real_tick(self)
+        if self.tick_count == 5:
+            Collected()  # dropped at once: __del__ runs here
+
+    monkeypatch.setattr(Simulation, "tick", tick)
+    out = tmp_path / "out"
+    assert main(["run", "nominal_smc", "--duration", "1", "--out", str(out)]) == 128 + signal.SIGTERM
+    err = capsys.readouterr().err
+    assert _one_error_line(err) == f"terminated by signal {int(signal.SIGTERM)}" and "Exception ignored" not in err
+    assert _files(out) == []
+
+
 def _run_and_signal(out: Path, sig: int, wait_for) -> subprocess.CompletedProcess:
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--duration", "20",

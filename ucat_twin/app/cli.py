@@ -303,7 +303,8 @@ def _run_one(sc, sim, out: Path) -> int:
 
     with tqdm(total=sim.n_ticks, desc=sc.name, unit="tick", leave=False, disable=None,
               file=sys.stderr) as bar:
-        result = sim.run(progress=bar)
+        result = sim.run(progress=_CheckedProgress(bar))
+    check_signals()
     write_run(result, out / sc.name)
     print(_summary_line(sc.name, result.metrics))
     if not result.complete:
@@ -399,8 +400,45 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
+_RECEIVED: list[int] = []
+"""Signals received while a command runs (SIGTERM/SIGHUP), in order."""
+
+
 def _raise_terminated(signum, frame):
+    _RECEIVED.append(signum)
     raise Terminated(signum)
+
+
+def check_signals() -> None:
+    """Raise Terminated again for a signal already received. Python swallows an exception that
+    a signal handler raises while it runs a weakref callback or ``__del__`` (it prints
+    "Exception ignored" and goes on), so the command checks at each control tick and before it
+    writes: a signal is never lost."""
+    if _RECEIVED:
+        raise Terminated(_RECEIVED[0])
+
+
+def _unraisable(hook):
+    """sys.unraisablehook that stays silent for a swallowed Terminated (check_signals raises it
+    again) and leaves every other unraisable exception to ``hook``."""
+
+    def quiet(unraisable):
+        if isinstance(unraisable.exc_value, Terminated):
+            return
+        hook(unraisable)
+
+    return quiet
+
+
+class _CheckedProgress:
+    """A progress bar whose update first checks for a signal received (check_signals)."""
+
+    def __init__(self, bar):
+        self.bar = bar
+
+    def update(self, n: int = 1) -> None:
+        check_signals()
+        self.bar.update(n)
 
 
 def _install_signal_handlers() -> dict:
@@ -427,14 +465,22 @@ def _restore_signal_handlers(previous: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    _RECEIVED.clear()
+    hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable(hook)
     previous = _install_signal_handlers()
     try:
-        return _main(argv)
+        rc = _main(argv)
+        if _RECEIVED and rc < 128:  # a swallowed signal after the last check: still reported
+            print(f"terminated by signal {_RECEIVED[0]}", file=sys.stderr)
+            rc = 128 + _RECEIVED[0]
+        return rc
     except KeyboardInterrupt as err:  # a signal during parsing or while an error is printed
         signum = err.signum if isinstance(err, Terminated) else 2
         return 128 + signum
     finally:
         _restore_signal_handlers(previous)
+        sys.unraisablehook = hook
 
 
 def _main(argv: list[str] | None) -> int:
