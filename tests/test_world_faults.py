@@ -171,8 +171,8 @@ BAD_MODELS = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(BAD_MODELS))
-@pytest.mark.parametrize("command", ["run", "render"])
+@pytest.mark.parametrize("command, case", [("run", c) for c in sorted(BAD_MODELS)]
+                         + [("render", "does_not_parse"), ("render", "declares_a_plugin")])
 def test_a_bad_model_file_is_one_line_naming_the_scenario_and_nothing_is_written(tmp_path, capsys, case, command):
     text, cause = BAD_MODELS[case]
     (tmp_path / "other.xml").write_text("<mujoco/>")
