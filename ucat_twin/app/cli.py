@@ -98,7 +98,12 @@ def _nonneg_int(name):
     return conv
 
 
-def _size(name, lo=16, hi=3840):
+def _size(name, lo=None, hi=None):
+    from ucat_twin.core.constants import RENDER_SIZE_MAX, RENDER_SIZE_MIN
+
+    lo = RENDER_SIZE_MIN if lo is None else lo
+    hi = RENDER_SIZE_MAX if hi is None else hi
+
     def conv(text):
         try:
             v = int(text)
@@ -112,12 +117,14 @@ def _size(name, lo=16, hi=3840):
 
 
 def _fps(text):
+    from ucat_twin.core.constants import RENDER_FPS_MAX, RENDER_FPS_MIN
+
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--fps must be an integer, got {text!r}") from None
-    if not 1 <= v <= 120:
-        raise argparse.ArgumentTypeError(f"--fps must be in [1, 120], got {text!r}")
+    if not RENDER_FPS_MIN <= v <= RENDER_FPS_MAX:
+        raise argparse.ArgumentTypeError(f"--fps must be in [{RENDER_FPS_MIN}, {RENDER_FPS_MAX}], got {text!r}")
     return v
 
 
@@ -130,7 +137,9 @@ def _add_render_options(p):
     p.add_argument("--width", type=_size("--width"), help="frame width, px (default 960)")
     p.add_argument("--height", type=_size("--height"), help="frame height, px (default 540)")
     p.add_argument("--fps", type=_fps, help="frames per second (default 30)")
-    p.add_argument("--camera", choices=("chase", "top"), help="camera (default chase)")
+    from ucat_twin.core.constants import CAMERAS
+
+    p.add_argument("--camera", choices=CAMERAS, help="camera (default chase)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -347,6 +356,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return EXIT_BAD_INPUT
+    from ucat_twin.viz.gl import backend_for_command
+
+    backend_for_command(args.command)  # MUJOCO_GL, once, before anything imports MuJoCo
     try:
         return int(args.func(args) or 0)
     except (BadInput, ConfigError, OutputError) as err:

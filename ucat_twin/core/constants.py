@@ -21,6 +21,9 @@ CAMERAS: tuple[str, ...] = (CHASE_CAMERA, TOP_CAMERA)
 #: px, the rendered frame's width and height: even integers (H.264 with yuv420p) in this range.
 RENDER_SIZE_MIN = 16
 RENDER_SIZE_MAX = 3840
+#: frames per second of a render: integers in this range.
+RENDER_FPS_MIN = 1
+RENDER_FPS_MAX = 120
 
 __all__ = ["CAMERAS", "CHASE_CAMERA", "FAULT_KINDS", "RENDER_SIZE_MAX", "RENDER_SIZE_MIN",
            "SWITCHING_KINDS", "TOP_CAMERA"]

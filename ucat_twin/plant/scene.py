@@ -12,7 +12,10 @@ force to the robot):
   plus a plain floor around it out to the walls (visual only);
 * four thin ``pool_wall_*`` boxes ``PoolParams.wall_margin`` outside the grid, from the floor up
   to the rim; they collide, so the robot cannot leave the pool;
-* ``water_surface``: a translucent visual-only slab at z = 0 (contype = conaffinity = 0, group 1);
+* ``water_surface``: a translucent visual-only slab at z = 0 (contype = conaffinity = 0, group 1),
+  seen through from above; ``water_surface_underside``: an opaque plane at z = 0 facing down, the
+  surface as seen from below, in geom group 3 (hidden by default; the renderer's chase view shows
+  it instead of the slab and the sky);
 * a deck around the pool at rim height, visual only, so that the top view has a frame;
 * the underwater look: a blue-green gradient skybox, blue-green fog (``<visual><map fogstart
   fogend>``, ``<rgba fog haze>``), one directional light without shadows, a tinted headlight;
@@ -103,6 +106,10 @@ _PAPER = 240
 _FOG_START_M = 0.6
 _FOG_END_M = 8.0
 _WATER_RGB = (0.16, 0.46, 0.54)
+_SURFACE_BELOW_RGB = (0.24, 0.52, 0.60)  # the water surface seen from below (as the slab over the sky looked)
+_SURFACE_BELOW_EMISSION = 0.38
+UNDERSIDE_GROUP = 3
+"""geom group of ``water_surface_underside`` (hidden by MuJoCo's default MjvOption, groups 0-2 shown)."""
 _TOP_FOVY_MARGIN = 0.12  # m added around the outer wall faces in the top camera's view
 
 
@@ -391,6 +398,10 @@ def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: P
     mat = spec.add_material(name="pool_markers", texrepeat=[1.0, 1.0], texuniform=False, specular=0.1, shininess=0.1)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "pool_markers"
 
+    # the surface from below glows with the daylight above it: emissive, so lights do not change it
+    spec.add_material(name="pool_surface_below", rgba=[*_SURFACE_BELOW_RGB, 1.0], emission=_SURFACE_BELOW_EMISSION,
+                      specular=0.0, shininess=0.0)
+
     # --- floor, walls, deck, water surface -------------------------------------------------
     world.add_geom(
         name="pool_floor",
@@ -434,6 +445,21 @@ def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: P
         size=[ix, iy, 0.0005],
         rgba=[*_WATER_RGB, 0.18],
         **visual_only,
+    )
+    # The surface seen from below: an opaque plane facing down, in geom group 3 (hidden unless
+    # a renderer shows that group: MuJoCo draws a plane seen from behind translucent, so the top
+    # view and the viewer leave it out). Under water the chase render draws it instead of the
+    # slab over the sky: no translucent pass and no skybox behind it (issue 10).
+    world.add_geom(
+        name="water_surface_underside",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        pos=[0.0, 0.0, 0.0],
+        quat=[0.0, 1.0, 0.0, 0.0],  # 180 deg about x: the plane's normal points down
+        size=[ix, iy, 0.5],
+        material="pool_surface_below",  # its colour: the geom keeps the default rgba, so the material's counts
+        contype=0,
+        conaffinity=0,
+        group=UNDERSIDE_GROUP,
     )
 
     # --- cameras --------------------------------------------------------------------------

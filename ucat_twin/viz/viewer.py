@@ -13,19 +13,18 @@ fault-tolerant allocation of Table 2), 0 heals every fin (:meth:`Simulation.heal
 MuJoCo calls the key callback on the viewer's thread; the callback only queues the key, and the
 loop thread applies it under ``viewer.lock()`` between two ticks.
 
-The viewer needs a display (``DISPLAY``) and OpenGL through GLFW. For a test or a headless check,
+The viewer needs a display (``DISPLAY``) and OpenGL through GLFW, the platform's default backend:
+this module does not set ``MUJOCO_GL``; ``ucat-twin view`` leaves it as the user set it (see
+:mod:`ucat_twin.viz.gl`). For a test or a headless check,
 set ``UCAT_TWIN_VIEWER_STATE=FILE`` (or pass ``state_path``): on exit the viewer writes a small JSON
 of its final state there (time, faults, allocation in use, the keys it applied).
 """
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "glfw")
-
 import collections
 import math
+import os
 import queue
 import sys
 import time
@@ -77,7 +76,7 @@ class ViewerLoop:
     """The loop of :func:`view`, separated from the window for clarity: keys, pacing, drawing."""
 
     def __init__(self, sim, handle, *, max_time: float | None = None, realtime: float = 1.0, out=sys.stdout):
-        from ucat_twin.viz import render
+        from ucat_twin.viz import overlays
 
         self.sim = sim
         self.handle = handle
@@ -90,12 +89,12 @@ class ViewerLoop:
         self.error: PhysicsError | None = None
         model = sim.twin.model
         self._hull = int(sim.twin.hull_body_id)
-        self._fin_geoms = render.fin_geom_ids(model, tuple(sim.twin.fin_body_ids))
-        self._ellipse = render.reference_path_mj(sim)
-        self.clock = render.FaultClock(sim.t)
+        self._fin_geoms = overlays.fin_geom_ids(model, tuple(sim.twin.fin_body_ids))
+        self._ellipse = overlays.reference_path_mj(sim)
+        self.clock = overlays.FaultClock(sim.t)
         self._trail: collections.deque[np.ndarray] = collections.deque(maxlen=301)
         self._next_trail = -math.inf
-        self._render = render
+        self._overlays = overlays
         self.lag_resets = 0
 
     # -- keys (viewer thread) ------------------------------------------------------------------
@@ -149,49 +148,29 @@ class ViewerLoop:
     def _draw(self) -> None:
         import mujoco
 
-        r = self._render
+        ov = self._overlays
         scn = self.handle.user_scn
         if scn is None:
             return
         scn.ngeom = 0
-        eye = np.eye(3).ravel()
-
-        def add():
-            if scn.ngeom >= scn.maxgeom:
-                return None
-            g = scn.geoms[scn.ngeom]
-            scn.ngeom += 1
-            return g
-
-        def line(a, b, rgba, width):
-            g = add()
-            if g is not None:
-                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye,
-                                    np.asarray(rgba, dtype=np.float32))
-                mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
-
         pts = self._ellipse
         for i in range(len(pts) - 1):
-            line(pts[i], pts[i + 1], r.REFERENCE_RGBA, 2.0)
+            ov.add_line(scn, pts[i], pts[i + 1], ov.REFERENCE_RGBA, 2.0)
         trail = list(self._trail) + [np.array(self.sim.twin.data.xpos[self._hull], dtype=float)]
         for i in range(len(trail) - 1):
-            line(trail[i], trail[i + 1], r.TRAIL_RGBA, 3.0)
-        eta_d = getattr(getattr(self.sim.plugin.info, "ref", None), "eta_d", None)
-        if eta_d is not None and np.all(np.isfinite(eta_d)):
-            g = add()
-            if g is not None:
-                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.025, 0.0, 0.0]),
-                                    vec_to_mj(np.asarray(eta_d[:3], dtype=float)), eye,
-                                    np.asarray(r.REFERENCE_RGBA, dtype=np.float32))
+            ov.add_line(scn, trail[i], trail[i + 1], ov.TRAIL_RGBA, 3.0)
+        eta_d = ov.eta_d_of(self.sim)
+        if eta_d is not None:
+            ov.add_sphere(scn, vec_to_mj(eta_d[:3]), ov.REFERENCE_MARKER_RADIUS, ov.REFERENCE_RGBA)
         model, data = self.sim.twin.model, self.sim.twin.data
         for fin, kind in self.sim.twin.faults.items():
-            rgba = np.asarray(r.FAULT_RGBA.get(kind, r.FAULT_RGBA["dead"])[:3] + (FAULT_SHELL_RGBA[3],),
+            rgba = np.asarray(ov.FAULT_RGBA.get(kind, ov.FAULT_RGBA["dead"])[:3] + (FAULT_SHELL_RGBA[3],),
                               dtype=np.float32)
             for gid in self._fin_geoms.get(fin, ()):
                 aabb = np.asarray(model.geom_aabb[gid], dtype=float)  # centre (3), half sizes (3), geom frame
                 xmat = np.asarray(data.geom_xmat[gid], dtype=float).reshape(3, 3)
                 pos = np.asarray(data.geom_xpos[gid], dtype=float) + xmat @ aabb[:3]
-                g = add()
+                g = ov.add_geom(scn)
                 if g is not None:
                     mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_BOX, aabb[3:] * FAULT_SHELL_SCALE + 0.002,
                                         pos, xmat.ravel(), rgba)
@@ -199,7 +178,7 @@ class ViewerLoop:
     def _texts(self) -> None:
         import mujoco
 
-        lines = self._render.caption_lines(self.sim, self.clock)
+        lines = self._overlays.caption_lines(self.sim, self.clock)
         left = "\n".join(text for text, _ in lines)
         state = "PAUSED" if self.paused else ("finished" if self.sim.done else "running")
         if self.error is not None:

@@ -1,0 +1,51 @@
+"""Which OpenGL backend MuJoCo uses, chosen once at a program's entry point (issue 11).
+
+MuJoCo reads ``MUJOCO_GL`` when it is first imported and keeps that backend for the process, so
+the choice must be made before anything imports MuJoCo, and by the program, not by whichever
+module happens to be imported first. This module imports nothing but the standard library.
+
+* Offscreen work (``ucat-twin render``, ``bench``, the render pool's workers): EGL unless the user
+  set ``MUJOCO_GL`` (``egl``, ``osmesa``, ``glfw``): :func:`use_offscreen`.
+* The interactive viewer (``ucat-twin view``): the platform's default (GLFW windows), i.e.
+  ``MUJOCO_GL`` left as the user set it or unset: :func:`use_window`.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+__all__ = ["OFFSCREEN_BACKEND", "use_offscreen", "use_window", "mujoco_imported", "backend_for_command"]
+
+OFFSCREEN_BACKEND = "egl"
+"""the backend for offscreen rendering when the user chose none (headless, GPU or Mesa)."""
+
+OFFSCREEN_COMMANDS = ("render", "bench")
+WINDOW_COMMANDS = ("view",)
+
+
+def mujoco_imported() -> bool:
+    """Whether MuJoCo is already imported in this process (then its backend is fixed)."""
+    return "mujoco" in sys.modules
+
+
+def use_offscreen() -> str:
+    """Set ``MUJOCO_GL`` to egl unless the user set it; returns the backend in force."""
+    if not os.environ.get("MUJOCO_GL"):
+        os.environ["MUJOCO_GL"] = OFFSCREEN_BACKEND
+    return os.environ["MUJOCO_GL"]
+
+
+def use_window() -> str | None:
+    """Leave ``MUJOCO_GL`` as the user set it (unset: MuJoCo's platform default, GLFW)."""
+    return os.environ.get("MUJOCO_GL") or None
+
+
+def backend_for_command(command: str | None) -> str | None:
+    """Choose the backend for a CLI command (before MuJoCo is imported); returns it (None: the
+    platform's default). Commands that render nothing leave the environment alone."""
+    if command in OFFSCREEN_COMMANDS:
+        return use_offscreen()
+    if command in WINDOW_COMMANDS:
+        return use_window()
+    return os.environ.get("MUJOCO_GL") or None

@@ -1,0 +1,291 @@
+"""Many renders in parallel: :func:`render_many` runs each scenario in its own process ('spawn'),
+at most ``processes`` at once, with one progress bar over all their control ticks.
+
+Process life (issue 12):
+
+* The parent chooses the OpenGL backend for its workers (``MUJOCO_GL`` as the user set it, else
+  ``egl``) and ``LP_NUM_THREADS`` (the user's, else 1: one worker per core, so Mesa's llvmpipe
+  needs no threads of its own), and each worker sets both before it imports MuJoCo.
+* A worker dies with its parent: ``PR_SET_PDEATHSIG`` = SIGTERM on Linux
+  (:func:`ucat_twin.viz.lifetime.die_with_parent`) and, everywhere, a watchdog thread on the
+  parent's process sentinel (the pipe that closes when the parent dies) that sends the worker
+  SIGTERM. Its ffmpeg dies with it (:mod:`ucat_twin.viz.video`). A worker stopped so deletes its
+  temporary MP4 and writes no run folder; a SIGKILLed parent leaves no process and no file.
+* SIGTERM/SIGHUP/SIGINT in a worker only set a flag; the worker stops at its next control tick
+  (or the next step of its start), so the stop never lands inside a finaliser or a half-built
+  writer, and it unwinds cleanly: ffmpeg killed and waited for, the temporary MP4 deleted.
+* Ctrl-C, SIGTERM or SIGHUP to the parent stops every worker (SIGTERM, then SIGKILL after
+  STOP_TIMEOUT s) and re-raises; a worker that had to be killed has its temporary MP4 deleted by
+  the parent (the worker reports its name when it creates it).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue as queue_mod
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any, Sequence
+
+from ucat_twin.core.errors import ConfigError, UcatError
+from ucat_twin.viz.gl import OFFSCREEN_BACKEND
+from ucat_twin.viz.options import RenderOptions
+
+__all__ = ["render_many", "worker_environment", "STOP_TIMEOUT"]
+
+STOP_TIMEOUT = 15.0
+"""s a stopped worker is given to clean up before it is killed."""
+
+_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, n))
+
+
+def worker_environment() -> dict[str, str]:
+    """The variables a render worker sets before importing MuJoCo: the GL backend (the user's
+    ``MUJOCO_GL``, else egl) and Mesa's llvmpipe threads (the user's ``LP_NUM_THREADS``, else 1)."""
+    return {"MUJOCO_GL": os.environ.get("MUJOCO_GL") or OFFSCREEN_BACKEND,
+            "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS") or "1"}
+
+
+# ---------------------------------------------------------------------------- the worker
+_stop_signal: int | None = None
+
+
+class Stopped(SystemExit):
+    """Raised in a worker at a safe point after a stop signal (or its parent's death)."""
+
+
+def _on_stop_signal(signum, frame):  # pragma: no cover - runs in the worker
+    global _stop_signal
+    if _stop_signal is None:
+        _stop_signal = signum
+
+
+def _check_stop() -> None:
+    if _stop_signal is not None:
+        raise Stopped(128 + _stop_signal)
+
+
+def _watch_parent(sentinel) -> None:  # pragma: no cover - runs in the worker
+    """Watchdog thread: when the parent's sentinel becomes ready (the parent died), stop."""
+    from multiprocessing.connection import wait
+
+    wait([sentinel])
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+class _QueueProgress:
+    """A tqdm-like ``update`` that forwards tick counts to the parent in batches; every call is
+    also the worker's safe point to stop at."""
+
+    def __init__(self, q, index: int, batch: int = 50):
+        self.q, self.index, self.batch, self.pending = q, index, batch, 0
+
+    def update(self, n: int = 1) -> None:
+        _check_stop()
+        self.pending += n
+        if self.pending >= self.batch:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending:
+            self.q.put(("tick", self.index, self.pending))
+            self.pending = 0
+
+
+def _child(index: int, parent_pid: int, env: dict, scenario, video: str, options: RenderOptions,
+           runs_dir: str | None, q) -> None:  # pragma: no cover - runs in the worker (tested end to end)
+    """One render in a worker process; sends ("temp", index, path) when its temporary MP4 exists
+    and ("done", index, dict) at the end."""
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, _on_stop_signal)
+    from ucat_twin.viz.lifetime import die_with_parent
+
+    die_with_parent(parent_pid, signal.SIGTERM)
+    parent = mp.parent_process()
+    if parent is not None:
+        threading.Thread(target=_watch_parent, args=(parent.sentinel,), name="parent-watchdog", daemon=True).start()
+    os.environ.update(env)  # before MuJoCo is imported in this process (the GL backend is chosen then)
+    progress = _QueueProgress(q, index)
+    out: dict[str, Any] = {"ok": False, "video": str(video), "metrics": {}}
+    try:
+        _check_stop()
+        from ucat_twin.viz.video import render_scenario
+
+        _check_stop()
+        res = render_scenario(scenario, video, options, progress=progress,
+                              on_temp=lambda p: q.put(("temp", index, str(p))))
+        progress.flush()
+        _check_stop()
+        if runs_dir is not None:
+            from ucat_twin.sim.runfolder import write_run
+
+            write_run(res.run, Path(runs_dir) / scenario.name)
+        out.update(metrics=res.run.metrics, frames=res.frames, render_seconds=res.render_seconds,
+                   encode_seconds=res.encode_seconds, wall_seconds=res.wall_seconds, ok=res.ok)
+        if not res.ok:
+            out["error"] = f"simulation failed: {res.run.error}"
+    except (UcatError, ValueError, OSError, RuntimeError) as err:
+        if _stop_signal is not None:
+            raise Stopped(128 + _stop_signal) from None
+        out["error"] = f"{type(err).__name__}: {err}"
+    except KeyboardInterrupt:
+        raise Stopped(130) from None
+    q.put(("done", index, out))
+
+
+# ---------------------------------------------------------------------------- the parent
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], options: RenderOptions | None = None,
+                *, runs_dir: str | os.PathLike | None = None, processes: int | None = None,
+                progress: bool | None = None) -> list[dict]:
+    """Render each scenario to its target MP4, one process per scenario ('spawn' context), at most
+    ``processes`` at once (default: the CPUs this process may use), with ONE tqdm progress bar over
+    all the control ticks of the job. Each worker also writes ``runs_dir/NAME/metrics.json`` and
+    ``log.csv`` (:func:`ucat_twin.sim.runfolder.write_run`) when ``runs_dir`` is given.
+
+    Returns one dict per scenario, in order: ``ok`` (bool), ``video`` (str), ``metrics`` (dict),
+    ``error`` (str, when not ok), plus ``frames``, ``render_seconds``, ``encode_seconds``,
+    ``wall_seconds`` when the worker finished. A simulation failure (PhysicsError) gives ok False
+    with the run's log and metrics (complete False) still written. Ctrl-C, SIGTERM or SIGHUP stops
+    every worker (each deletes its temporary MP4) and re-raises (KeyboardInterrupt, or what the
+    signal handler in force raises, e.g. the CLI's Terminated).
+    ``progress``: None = a bar when stderr is a terminal (tqdm's ``disable=None``), True/False forces.
+    """
+    from tqdm import tqdm
+
+    scenarios = list(scenarios)
+    targets = [Path(t) for t in targets]
+    if len(targets) != len(scenarios):
+        raise ConfigError(f"targets: got {len(targets)} paths for {len(scenarios)} scenarios; one per scenario")
+    if not scenarios:
+        return []
+    opts = options or RenderOptions()
+    resolved = [opts.resolve(sc) for sc in scenarios]  # bad options fail here, before any process
+    if processes is None or processes == 0:
+        processes = _usable_cpus()
+    if not isinstance(processes, int) or processes < 1:
+        raise ConfigError(f"processes = {processes!r} is not allowed; it must be an integer >= 1")
+    processes = min(processes, len(scenarios))
+    runs = None if runs_dir is None else str(runs_dir)
+    env = worker_environment()
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    results: list[dict | None] = [None] * len(scenarios)
+    temps: dict[int, list[str]] = {}
+    running: dict[int, Any] = {}
+    pending = list(range(len(scenarios)))
+    total = sum(int(sc.n_ticks) for sc in scenarios)
+    disable = None if progress is None else (not progress)
+    bar = tqdm(total=total, desc=f"render {len(scenarios)} scenario{'s' * (len(scenarios) > 1)}", unit="tick",
+               file=sys.stderr, disable=disable, dynamic_ncols=True)
+
+    def handle(msg) -> None:
+        kind, i, payload = msg
+        if kind == "tick":
+            bar.update(payload)
+        elif kind == "temp":
+            temps.setdefault(i, []).append(payload)
+        elif kind == "done":
+            results[i] = payload
+
+    def drain(timeout: float) -> None:
+        try:
+            handle(q.get(timeout=timeout))
+            while True:
+                handle(q.get_nowait())
+        except queue_mod.Empty:
+            pass
+
+    def remove_temps(i: int) -> None:
+        for t in temps.pop(i, ()):
+            try:
+                os.unlink(t)
+            except FileNotFoundError:
+                pass
+            except OSError:  # pragma: no cover - nothing more can be done
+                pass
+
+    # A stop signal to the parent: remember it, then do what the handler in force does (the CLI's
+    # raises Terminated, Python's SIGINT handler KeyboardInterrupt); should that exception be lost
+    # (a signal inside a finaliser), the loop below raises it again at its next turn.
+    stopped: list[int] = []
+    previous: dict[int, Any] = {}
+
+    def on_signal(signum, frame):
+        stopped.append(signum)
+        prev = previous.get(signum)
+        if callable(prev):
+            prev(signum, frame)
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    def reraise() -> None:
+        signum = stopped[-1]
+        prev = previous.get(signum)
+        if callable(prev):
+            prev(signum, None)
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in _STOP_SIGNALS:
+            prev = signal.getsignal(sig)
+            if prev is signal.SIG_IGN or prev is None:
+                continue
+            previous[sig] = prev if callable(prev) else None
+            signal.signal(sig, on_signal)
+    try:
+        while pending or running:
+            if stopped:
+                reraise()
+            while pending and len(running) < processes:
+                i = pending.pop(0)
+                p = ctx.Process(target=_child, name=f"ucat-render-{scenarios[i].name}",
+                                args=(i, os.getpid(), env, scenarios[i], str(targets[i]), resolved[i], runs, q))
+                p.start()
+                running[i] = p
+            drain(0.2)
+            for i, p in list(running.items()):
+                if results[i] is not None or not p.is_alive():
+                    p.join(timeout=30 if results[i] is not None else 1)
+                    if results[i] is None:
+                        drain(0.5)
+                    if results[i] is None:
+                        results[i] = {"ok": False, "video": str(targets[i]), "metrics": {},
+                                      "error": f"render process for {scenarios[i].name} exited with code {p.exitcode}"}
+                    if p.exitcode != 0:
+                        remove_temps(i)
+                    temps.pop(i, None)
+                    del running[i]
+        drain(0.0)
+    except BaseException:
+        for p in running.values():
+            if p.is_alive():
+                p.terminate()  # SIGTERM: the worker stops at its next tick and deletes its temporary MP4
+        for i, p in running.items():
+            p.join(timeout=STOP_TIMEOUT)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=5)
+        try:
+            drain(0.0)
+        except BaseException:  # noqa: BLE001 - a broken queue must not hide the interrupt
+            pass
+        for i in list(running):
+            remove_temps(i)  # only a killed worker can have left one
+        raise
+    finally:
+        for sig, prev in previous.items():
+            signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
+        bar.close()
+        q.close()
+    return [r if r is not None else {"ok": False, "video": str(t), "metrics": {}, "error": "not rendered"}
+            for r, t in zip(results, targets)]

@@ -1,0 +1,259 @@
+"""Video encoding: an H.264 writer (ffmpeg's libx264 through a pipe), the ``on_tick`` recorder
+that grabs frame k at the first control tick whose simulated time is >= k / fps, and
+:func:`render_scenario`, one run to one MP4 (written atomically).
+
+The writer runs the ffmpeg binary that imageio-ffmpeg ships (``imageio_ffmpeg.get_ffmpeg_exe``)
+itself, rather than through imageio's writer, so that its life is bound to the process that owns
+it: on Linux ffmpeg gets ``PR_SET_PDEATHSIG`` = SIGKILL (:mod:`ucat_twin.viz.lifetime`), so it
+dies with the render process instead of finishing the file under a name nobody renames or deletes;
+it runs in its own process group (a Ctrl-C at the terminal reaches the render process, which stops
+ffmpeg itself); and on any exception :meth:`FFmpegWriter.abort` kills it and *waits* for it before
+the temporary file is deleted, so no ffmpeg can write the file after its owner cleaned up.
+The command line is the one imageio-ffmpeg used (rawvideo rgb24 in, libx264 yuv420p out).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ucat_twin.core.errors import ConfigError, OutputError
+from ucat_twin.core.io import atomic_path
+from ucat_twin.viz.lifetime import _prctl, set_parent_death_signal
+from ucat_twin.viz.options import RenderOptions, frame_count
+
+__all__ = ["FFmpegWriter", "open_writer", "VideoRecorder", "RenderResult", "render_scenario"]
+
+_BLOCKED = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP} if hasattr(signal, "SIGHUP") else {signal.SIGINT,
+                                                                                             signal.SIGTERM}
+
+
+def _ffmpeg_preexec() -> None:  # pragma: no cover - runs in the forked child before exec
+    os.setpgrp()
+    set_parent_death_signal(signal.SIGKILL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, set())  # the parent blocked signals around the fork
+
+
+class FFmpegWriter:
+    """Frames in, an H.264 MP4 out: ``append_data(frame)`` per (height, width, 3) uint8 frame, then
+    :meth:`close` (waits for ffmpeg, raises OSError if it failed) or :meth:`abort` (kills it)."""
+
+    def __init__(self, path: str | os.PathLike, options: RenderOptions):
+        import imageio_ffmpeg
+
+        o = options
+        self.path = Path(path)
+        self.size = (int(o.height), int(o.width))
+        self.cmd = [
+            imageio_ffmpeg.get_ffmpeg_exe(), "-y",
+            "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{o.width}x{o.height}", "-pix_fmt", "rgb24",
+            "-r", str(int(o.fps)), "-i", "-", "-an",
+            "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", "error",
+            "-preset", str(o.preset), "-crf", str(int(o.crf)), "-movflags", "+faststart",
+            str(self.path),
+        ]
+        self.frames = 0
+        self._p: subprocess.Popen | None = None
+        self._err = tempfile.TemporaryFile()  # ffmpeg's messages (a file: a full pipe cannot block it)
+        _prctl()  # load the C library now, not in the forked child
+        # Block the stop signals while ffmpeg starts, so that a Ctrl-C or SIGTERM cannot arrive
+        # between the fork and the moment this object holds the process (and could stop it).
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _BLOCKED)
+        try:
+            self._p = subprocess.Popen(self.cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                       stderr=self._err, preexec_fn=_ffmpeg_preexec)
+        finally:
+            try:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a pending signal's handler runs now
+            except BaseException:
+                self.abort()
+                raise
+
+    def append_data(self, frame: np.ndarray) -> None:
+        if self._p is None:
+            raise OSError(f"{self.path}: the video writer is closed")
+        frame = np.ascontiguousarray(frame, dtype=np.uint8)
+        if frame.shape != self.size + (3,):
+            raise ValueError(f"frame shape {frame.shape} differs from the writer's {self.size + (3,)}")
+        try:
+            self._p.stdin.write(memoryview(frame).cast("B"))
+        except (BrokenPipeError, OSError) as err:
+            msg = self._finish_error()
+            raise OSError(f"ffmpeg stopped writing {self.path} ({msg or err})") from None
+        self.frames += 1
+
+    def _finish_error(self) -> str:
+        p = self._p
+        self._p = None
+        if p is None:
+            return ""
+        try:
+            p.kill()
+        except OSError:
+            pass
+        p.wait()
+        return self._message()
+
+    def _message(self) -> str:
+        try:
+            self._err.seek(0)
+            lines = self._err.read().decode(errors="replace").strip().splitlines()
+            self._err.close()
+        except (OSError, ValueError):
+            return ""
+        return lines[-1] if lines else ""
+
+    def close(self) -> None:
+        """End the stream and wait for ffmpeg to finish the file; OSError when ffmpeg failed."""
+        p = self._p
+        if p is None:
+            return
+        self._p = None
+        try:
+            try:
+                p.stdin.close()  # end of stream: ffmpeg finishes the file
+            except (BrokenPipeError, OSError):
+                pass
+            p.wait()
+        except BaseException:
+            p.kill()
+            p.wait()
+            raise
+        message = self._message()
+        if p.returncode != 0:
+            raise OSError(f"ffmpeg failed writing {self.path} (exit {p.returncode}: {message or 'no message'})")
+
+    def abort(self) -> None:
+        """Kill ffmpeg and wait until it is gone (so it can no longer write the file)."""
+        p = self._p
+        self._p = None
+        if p is None:
+            return
+        try:
+            p.kill()
+        except OSError:
+            pass
+        try:
+            p.stdin.close()
+        except (OSError, ValueError):
+            pass
+        p.wait()
+        self._message()
+
+    def __del__(self):  # a writer dropped without close(): never leave ffmpeg running
+        if getattr(self, "_p", None) is not None:
+            try:
+                self.abort()
+            except Exception:  # noqa: BLE001 - interpreter shutdown
+                pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def open_writer(path: Path, options: RenderOptions) -> FFmpegWriter:
+    """An H.264 (libx264) yuv420p MP4 writer at the options' fps, crf and preset."""
+    return FFmpegWriter(path, options)
+
+
+class VideoRecorder:
+    """An ``on_tick`` callback for :meth:`Simulation.run` that writes frames to an open writer:
+    frame k is grabbed at the first tick with simulated time >= k / fps."""
+
+    def __init__(self, sim, writer, options: RenderOptions | None = None, n_frames: int | None = None):
+        from ucat_twin.viz.frames import FrameRenderer
+
+        self.frames = FrameRenderer(sim, options)
+        self.options = self.frames.options
+        self.writer = writer
+        self.n_frames = frame_count(sim.scenario.duration, self.options.fps) if n_frames is None else int(n_frames)
+        self.written = 0
+        self.render_seconds = 0.0
+        self.encode_seconds = 0.0
+        self(sim, observe=False)  # frame 0: the initial state
+
+    def __call__(self, sim, observe: bool = True) -> None:
+        if observe:
+            self.frames.observe(sim)
+        fps = self.options.fps
+        while self.written < self.n_frames and float(sim.t) + 1e-9 >= self.written / fps:
+            t0 = time.perf_counter()
+            frame = self.frames.render(sim)
+            t1 = time.perf_counter()
+            self.writer.append_data(frame)
+            self.encode_seconds += time.perf_counter() - t1
+            self.render_seconds += t1 - t0
+            self.written += 1
+
+    def close(self) -> None:
+        self.frames.close()
+
+
+@dataclass
+class RenderResult:
+    """A finished render: the run's result (log, metrics, error), the video and timings."""
+
+    run: Any  # ucat_twin.sim.loop.RunResult
+    video: Path
+    frames: int
+    render_seconds: float
+    encode_seconds: float
+    wall_seconds: float
+
+    @property
+    def ok(self) -> bool:
+        return self.run.error is None
+
+
+def render_scenario(scenario, video: str | os.PathLike, options: RenderOptions | None = None, *,
+                    progress=None, sim=None, on_temp: Callable[[Path], None] | None = None) -> RenderResult:
+    """Run ``scenario`` and write its MP4 to ``video`` (atomically: a temporary name beside it,
+    renamed when complete). A PhysicsError stops the run; the video then ends at the failure and
+    the result carries the error. ``progress``: a tqdm-like object updated once per tick (and with
+    0 at each step of the start). ``on_temp(path)`` is called with the temporary file's name as
+    soon as it exists (the render pool deletes it should the process have to be killed)."""
+    from ucat_twin.sim.loop import Simulation
+
+    video = Path(video)
+    if video.suffix.lower() != ".mp4":
+        raise ConfigError(f"video = {str(video)!r} is not allowed; it must be a path ending in .mp4")
+    opts = (options or RenderOptions()).resolve(scenario)
+    step = progress.update if progress is not None else (lambda n=0: None)
+    if sim is None:
+        sim = Simulation(scenario)
+    step(0)
+    t_start = time.perf_counter()
+    try:
+        with atomic_path(video) as tmp:
+            if on_temp is not None:
+                on_temp(tmp)
+            writer = open_writer(tmp, opts)
+            try:
+                rec = VideoRecorder(sim, writer, opts)
+                try:
+                    step(0)
+                    result = sim.run(on_tick=rec, progress=progress)
+                finally:
+                    rec.close()
+            except BaseException:
+                writer.abort()  # ffmpeg killed and gone before the temporary file is deleted
+                raise
+            writer.close()
+    except OSError as err:
+        raise OutputError(f"video {str(video)!r}: cannot be written ({err})") from err
+    return RenderResult(result, video, rec.written, rec.render_seconds, rec.encode_seconds,
+                        time.perf_counter() - t_start)
