@@ -118,3 +118,76 @@ def test_scenario_model_path_resolves_relative_to_the_scenario_file(tmp_path):
                        cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "o" / "custom" / "metrics.json").is_file()
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every live process below ``pid`` (children, grandchildren, ...), from /proc."""
+    parents: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            parents.setdefault(ppid, []).append(int(d.name))
+    out, todo = set(), [pid]
+    while todo:
+        for c in parents.get(todo.pop(), ()):
+            if c not in out:
+                out.add(c)
+                todo.append(c)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+@needs_egl
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; PR_SET_PDEATHSIG is Linux's")
+def test_a_sigkilled_render_parent_leaves_no_process_and_no_file(tmp_path):
+    """SIGKILL to `ucat-twin render` (no handler can run in it): its worker and the worker's
+    ffmpeg are gone within 5 s, and no MP4, temporary file or run folder appears afterwards."""
+    target = tmp_path / "nominal_smc.mp4"
+    p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "render", "nominal_smc", "--duration", "60",
+                          "--width", "160", "--height", "90", "--out", str(target)],
+                         cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    family: set[int] = set()
+    try:
+        # wait until the worker's ffmpeg runs (frames are being encoded), then kill the parent
+        def encoding() -> bool:
+            return any("ffmpeg" in _cmdline(c) for c in _descendants(p.pid))
+
+        assert _wait_for(encoding, 120), "the render never started encoding"
+        family = _descendants(p.pid)
+        assert len(family) >= 2  # the worker (and its resource tracker, if any) and ffmpeg
+        time.sleep(0.3)
+        p.kill()
+        p.wait(timeout=10)
+        gone = _wait_for(lambda: not any(_alive(c) for c in family), 5.0)
+        assert gone, [(c, _cmdline(c)) for c in family if _alive(c)]
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for c in family | _descendants(p.pid):  # orphans of a failed check: never leave them running
+            if _alive(c):
+                try:
+                    os.kill(c, signal.SIGKILL)
+                except OSError:
+                    pass
+    time.sleep(2.0)  # an orphan would go on and write the video and the run folder now
+    assert not target.exists()
+    assert not list(tmp_path.glob(".*.tmp*")), list(tmp_path.iterdir())
+    runs = tmp_path / "runs"
+    assert not runs.exists() or not [q for q in runs.rglob("*") if q.is_file()]

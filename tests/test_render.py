@@ -347,3 +347,162 @@ def test_sigterm_during_render_leaves_no_mp4_and_no_temporary_file(tmp_path):
     assert p.returncode != 0
     assert not video.exists()
     assert list(tmp_path.iterdir()) == [], stderr
+
+
+# ---------------------------------------------------------------------------- ranges, one definition
+def test_render_size_range_is_one_definition_for_readme_options_and_cli(tmp_path):
+    """README, RenderOptions and the CLI allow exactly [RENDER_SIZE_MIN, RENDER_SIZE_MAX], even."""
+    import re
+
+    from ucat_twin.app.cli import main
+    from ucat_twin.core.constants import RENDER_FPS_MAX, RENDER_FPS_MIN, RENDER_SIZE_MAX, RENDER_SIZE_MIN
+
+    readme = (REPO / "README.md").read_text()
+    row = next(line for line in readme.splitlines() if line.startswith("| `[render] width`"))
+    assert re.search(rf"\[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}\]", row), row
+    row = next(line for line in readme.splitlines() if line.startswith("| `[render] fps`"))
+    assert re.search(rf"\[{RENDER_FPS_MIN}, {RENDER_FPS_MAX}\]", row), row
+    lo, hi = RENDER_SIZE_MIN, RENDER_SIZE_MAX
+    assert render.RenderOptions(width=lo, height=lo).resolve(None).width == lo
+    assert render.RenderOptions(width=hi, height=hi).resolve(None).height == hi
+    for bad in (lo - 2, hi + 2, lo + 1):
+        with pytest.raises(ConfigError, match=rf"width = {bad} is not allowed; it must be an even integer in \[{lo}, {hi}\]"):
+            render.RenderOptions(width=bad).resolve(None)
+        with pytest.raises(SystemExit) as exc:
+            main(["render", "nominal_smc", "--width", str(bad), "--out", str(tmp_path)])
+        assert exc.value.code == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_size_from_the_scenario_file_names_the_file_and_field_when_refused():
+    import dataclasses
+
+    sc = _scenario()
+    bad = dataclasses.replace(sc, render=dataclasses.replace(sc.render, width=2))
+    with pytest.raises(ConfigError) as exc:
+        render.RenderOptions().resolve(bad)
+    assert str(exc.value).endswith("render.width = 2 is not allowed; it must be an even integer in [16, 3840]")
+    assert str(exc.value).startswith(str(sc.source))
+
+
+# ---------------------------------------------------------------------------- the GL backend
+def test_importing_the_renderer_or_the_viewer_never_sets_mujoco_gl():
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    code = ("import os, ucat_twin.viz.render, ucat_twin.viz.viewer, ucat_twin.app.bench\n"
+            "print(repr(os.environ.get('MUJOCO_GL')))")
+    p = subprocess.run([PY, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "None"
+
+
+def test_the_cli_chooses_the_backend_per_command(monkeypatch):
+    from ucat_twin.viz.gl import backend_for_command
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    assert backend_for_command("view") is None and "MUJOCO_GL" not in os.environ  # the platform's default
+    assert backend_for_command("run") is None and "MUJOCO_GL" not in os.environ
+    assert backend_for_command("render") == "egl" and os.environ["MUJOCO_GL"] == "egl"
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")  # the user's choice wins
+    assert backend_for_command("bench") == "osmesa" and backend_for_command("view") == "osmesa"
+
+
+def _env_without_gl() -> dict:
+    return {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+
+
+@needs_egl
+def test_render_with_mujoco_gl_unset_works(tmp_path):
+    video = tmp_path / "tiny.mp4"
+    p = subprocess.run([PY, "-m", "ucat_twin", "render", "fr_smc", "--duration", "0.3", "--width", "64",
+                        "--height", "36", "--out", str(video)], cwd=REPO, env=_env_without_gl(),
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "GLFW" not in p.stderr and "libc++abi" not in p.stderr, p.stderr
+    import imageio.v3 as iio
+
+    assert np.stack(list(iio.imiter(video))).shape == (9, 36, 64, 3)
+
+
+@needs_egl
+def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
+    p = subprocess.run([PY, "-m", "ucat_twin", "bench", "--quick"], cwd=REPO, env=_env_without_gl(),
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    out = p.stdout + p.stderr
+    assert "GLFW" not in out and "libc++abi" not in out and "unavailable" not in out, out
+    import re
+
+    for size in ("640x360", "960x540"):
+        m = re.search(rf"4\. render +{size}: (\d+) frames/s rendering, (\d+) frames/s with H\.264 encoding", out)
+        assert m and int(m.group(1)) > 0 and int(m.group(2)) > 0, out
+    assert "physics figures pinned" in out and "render figures unpinned" in out
+    assert re.search(r"main job \(est\.\) : \d+\.\d min wall", out), out
+
+
+# ---------------------------------------------------------------------------- the look (issue 10)
+@needs_egl
+def test_chase_view_in_the_pool_draws_no_skybox_and_no_slab_and_the_top_view_keeps_both():
+    import mujoco
+    from mujoco.rendering.classic import gl_context
+
+    from ucat_twin.viz.frames import WATER_SLAB_GEOM, WATER_UNDERSIDE_GEOM
+
+    if not getattr(gl_context.GLContext, "__module__", "").startswith("mujoco.egl"):
+        pytest.skip("MuJoCo was imported in this process before MUJOCO_GL=egl was set")
+    sim = Simulation(_scenario("fr_smc", 0.2))
+    m = sim.twin.model
+    slab = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, WATER_SLAB_GEOM)
+    under = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, WATER_UNDERSIDE_GEOM)
+    assert slab >= 0 and under >= 0
+    rgba0 = m.geom_rgba.copy()
+    for camera, expect in (("chase", False), ("top", True)):
+        with render.FrameRenderer(sim, render.RenderOptions(width=64, height=36, camera=camera)) as fr:
+            frame = fr.render(sim)
+            scn = fr._renderer.scene
+            ids = {int(scn.geoms[i].objid) for i in range(scn.ngeom)
+                   if scn.geoms[i].objtype == mujoco.mjtObj.mjOBJ_GEOM}
+            assert (slab in ids) is expect and (under in ids) is (not expect)
+            assert bool(scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]) is expect
+            assert (fr._vis_model.vis.global_.offwidth, fr._vis_model.vis.global_.offheight) == (64, 36)
+            assert frame.shape == (36, 64, 3) and frame[18:].std() > 5.0
+    assert np.array_equal(m.geom_rgba, rgba0)  # the twin's model is untouched
+
+
+def test_a_killed_writer_owner_takes_its_ffmpeg_with_it(tmp_path):
+    """The ffmpeg of an FFmpegWriter dies when the process that owns it is SIGKILLed (no cleanup
+    code runs there): PR_SET_PDEATHSIG, so it cannot finish the file later."""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux's")
+    out = tmp_path / "v.mp4"
+    code = (
+        "import sys, time, numpy as np\n"
+        "from ucat_twin.viz.options import RenderOptions\n"
+        "from ucat_twin.viz.video import FFmpegWriter\n"
+        f"w = FFmpegWriter({str(out)!r}, RenderOptions(width=64, height=36, fps=30).resolve(None))\n"
+        "w.append_data(np.zeros((36, 64, 3), np.uint8))\n"
+        "print(w._p.pid, flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    p = subprocess.Popen([PY, "-c", code], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        pid = int(p.stdout.readline())
+        assert Path(f"/proc/{pid}").exists()
+        p.kill()
+        p.wait(timeout=10)
+        deadline = time.monotonic() + 5
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(pid), "ffmpeg outlived the process that owned it"
+    finally:
+        if p.poll() is None:
+            p.kill()
+    time.sleep(0.5)
+    assert not out.exists() or out.stat().st_size < 100  # killed, not a finished MP4
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")

@@ -123,7 +123,9 @@ class FrameRenderer:
             vm.vis.quality.offsamples = 0
             self._renderer = mujoco.Renderer(vm, height=o.height, width=o.width)
         self._option = mujoco.MjvOption()
-        self._option.geomgroup[UNDERSIDE_GROUP] = int(enclosed)  # the surface's underside, seen from below
+        # the surface's underside, seen from below, stands in for the slab (and the sky behind it)
+        self.underside = enclosed and not self.water_slab
+        self._option.geomgroup[UNDERSIDE_GROUP] = int(self.underside)
         configure_scene(self._renderer.scene)  # fog on; shadows, reflections off (the scene's flags)
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = int(self.skybox)
         self._hull = int(twin.hull_body_id)

@@ -65,8 +65,8 @@ class RenderOptions:
     trail_seconds: s, how much of the robot's past path the trail shows (> 0).
     crf:           H.264 constant rate factor, 0 (lossless) .. 51 (worst); 23 is x264's default.
     preset:        x264 preset (speed against file size at the same crf): "superfast" by default
-                   (measured here: 2.0x the encoding speed of "veryfast" for a file about 1.3x larger,
-                   same crf, so the same look); one of PRESETS.
+                   (measured on 300 chase frames at 960 x 540: 6.2 ms of encoder CPU per frame
+                   against 8.8 for "veryfast", the file 1.9x larger at the same crf 23); one of PRESETS.
     caption:       draw the caption (scenario, controller, time, faults, allocation).
     antialias:     multisamples per pixel; None = auto: the model's (4) on a GPU, 0 on a software
                    renderer (Mesa llvmpipe), where multisampling costs 3-4x the frame time.
