@@ -242,11 +242,12 @@ def main_job_frames() -> tuple[int, int, int]:
 
 
 def estimate_main_job(r: dict, cores: int) -> dict:
-    """The main job's wall time from one render measurement at its size: every frame costs the CPU
-    of its physics (one frame period of control ticks), its rendering and its encoding; one worker
+    """The main job's wall time from one render measurement at its size: every control tick costs
+    its physics (and logging) CPU, every frame its rendering and its encoding CPU; one worker
     per core keeps every core busy (so wall = total CPU / cores; the report is not included)."""
-    n, frames, _ = main_job_frames()
-    parts = {k: frames * r[f"{k}_cpu_ms_per_frame"] / 1e3 for k in ("physics", "render", "encode")}
+    n, frames, ticks = main_job_frames()
+    parts = {k: frames * r[f"{k}_cpu_ms_per_frame"] / 1e3 for k in ("render", "encode")}
+    parts = {"physics": ticks * r["physics_cpu_ms_per_frame"] / r["ticks_per_frame"] / 1e3, **parts}
     total = sum(parts.values())
     return {"scenarios": n, "frames": frames, "cpu_s": parts, "wall_s": total / max(cores, 1)}
 
@@ -369,6 +370,8 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
                     env={**gl_env, **RENDER_VARIANTS[variant]["env"]})
             except Exception as err:  # a machine without EGL still gets the other figures
                 say(f"4. render {w}x{h} ({variant}): unavailable ({err})")
+        if "before" in got:
+            measured[(w, h, "before")] = got["before"]
         if "after" in got:
             r = got["after"]
             measured[(w, h)] = r
@@ -388,8 +391,11 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
     if (960, 540) in measured:
         est = estimate_main_job(measured[(960, 540)], cores)
         parts = ", ".join(f"{k} {v / 60:.1f}" for k, v in est["cpu_s"].items())
+        before = ""
+        if (960, 540, "before") in measured:
+            before = f"; before issue 10: {estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s'] / 60:.1f} min"
         say(f"   main job (est.) : {est['wall_s'] / 60:.1f} min wall for `render --all` ({est['scenarios']} scenarios, "
-            f"{est['frames']:,} frames at 960x540 on {cores} cores; CPU min: {parts}; report not included) "
+            f"{est['frames']:,} frames at 960x540 on {cores} cores; CPU min: {parts}; report not included{before}) "
             "[target <= 8 min]")
     if main_job and not quick:
         mj = measure_main_job()
