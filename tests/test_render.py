@@ -435,7 +435,10 @@ def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
     for size in ("640x360", "960x540"):
         m = re.search(rf"4\. render +{size}: (\d+) frames/s rendering, (\d+) frames/s with H\.264 encoding", out)
         assert m and int(m.group(1)) > 0 and int(m.group(2)) > 0, out
-    assert "physics figures pinned" in out and "render figures unpinned" in out
+    assert "physics figures pinned to CPU" in out
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    # the physics figures' pin does not carry into the render measurement
+    assert re.search(rf"render process  : on {cpus} of {cpus} CPUs", out), out
     assert re.search(r"main job \(est\.\) : \d+\.\d min wall", out), out
 
 

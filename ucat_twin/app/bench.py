@@ -217,9 +217,14 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
             fr.close()
     children1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     encode_cpu = (children1.ru_utime + children1.ru_stime) - (children0.ru_utime + children0.ru_stime)
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        cpus = os.cpu_count() or 1
     return {
         "size": f"{width}x{height}",
         "variant": variant,
+        "cpus": cpus,
         "gl_renderer": fr.gl_renderer,
         "render_fps": frames / render_t,
         "render_encode_fps": frames / (render_t + encode_t),
@@ -340,8 +345,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         cores = os.cpu_count() or 1
     say(f"machine: {machine_description()}")
     floor = _measure_in_child("floor", {"seconds": 1.0 if quick else 3.0}, pin=True)
-    say(f"process: each figure in its own process; physics figures {floor.get('pin', 'not pinned')}; "
-        "render figures unpinned")
+    say(f"process: each figure in its own process; physics figures {floor.get('pin', 'not pinned')}")
     say(f"1. physics floor   : {floor['steps_per_s']:,.0f} mj_step/s at dt = {floor['timestep_s'] * 1e3:g} ms "
         f"= {floor['sim_s_per_wall_s']:.0f} simulated s per wall s (one call per step); "
         f"{floor['steps_per_s_nstep']:,.0f} steps/s = {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s "
@@ -383,6 +387,8 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
                          f"= {r['render_fps'] / b['render_fps']:.2f}x and "
                          f"{r['render_encode_fps'] / b['render_encode_fps']:.2f}x")
             say(line + (" [target >= 60 at 640x360]" if w == 640 else ""))
+            say(f"   render process  : on {r['cpus']} of {cores} CPUs (not pinned), LP_NUM_THREADS="
+                f"{RENDER_VARIANTS['after']['env']['LP_NUM_THREADS']} as in a render worker")
             cpu = " + ".join(f"{k} {r[f'{k}_cpu_ms_per_frame']:.1f}" for k in ("physics", "render", "encode"))
             say(f"   CPU per frame   : {cpu} ms" + (
                 "; before: " + " + ".join(f"{k} {got['before'][f'{k}_cpu_ms_per_frame']:.1f}"

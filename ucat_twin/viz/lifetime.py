@@ -21,7 +21,8 @@ import os
 import signal
 import sys
 
-__all__ = ["PR_SET_PDEATHSIG", "set_parent_death_signal", "die_with_parent"]
+__all__ = ["PR_SET_PDEATHSIG", "set_parent_death_signal", "die_with_parent", "own_process", "disown_process",
+           "own_file", "disown_file", "exit_now", "blocked_signals", "STOP_SIGNALS"]
 
 PR_SET_PDEATHSIG = 1
 """prctl option number (linux/prctl.h)."""
@@ -54,3 +55,80 @@ def die_with_parent(parent_pid: int, sig: int = signal.SIGTERM) -> bool:
     if os.getppid() != int(parent_pid):
         os._exit(128 + int(sig))
     return ok
+
+
+# ---------------------------------------------------------------------------- leaving at once
+# What a process must undo if it is told to stop at any moment: the child processes it owns
+# (ffmpeg) and the temporary files it is writing. A render worker's stop-signal handler calls
+# exit_now(): it kills and reaps the children, deletes the files and leaves with os._exit, at
+# once, wherever the main thread was (no Python unwinding, so nothing can be half-done in a
+# finaliser, and no wait for a safe point while OpenGL or an import is busy).
+_owned_pids: set[int] = set()
+_owned_files: set[str] = set()
+
+
+def own_process(pid: int) -> None:
+    """Register a child process that :func:`exit_now` must kill."""
+    _owned_pids.add(int(pid))
+
+
+def disown_process(pid: int) -> None:
+    _owned_pids.discard(int(pid))
+
+
+def own_file(path) -> None:
+    """Register a temporary file that :func:`exit_now` must delete."""
+    _owned_files.add(os.fspath(path))
+
+
+def disown_file(path) -> None:
+    _owned_files.discard(os.fspath(path))
+
+
+def exit_now(code: int) -> None:
+    """Kill and reap every owned child, delete every owned file, then ``os._exit(code)``."""
+    for pid in list(_owned_pids):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    for pid in list(_owned_pids):
+        try:
+            os.waitpid(pid, 0)  # gone before its file is deleted: it can no longer write it
+        except OSError:
+            pass
+    for path in list(_owned_files):
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+    try:
+        sys.stderr.flush()
+    except Exception:  # noqa: BLE001 - leaving anyway
+        pass
+    os._exit(int(code))
+
+
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+class blocked_signals:
+    """``with blocked_signals():`` holds SIGINT, SIGTERM and SIGHUP back for the block (in this
+    thread); one that arrived meanwhile is handled when the block ends."""
+
+    _old = None
+
+    def __enter__(self):
+        if hasattr(signal, "pthread_sigmask"):
+            self._old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        return self
+
+    def release(self) -> None:
+        """End the block now (idempotent); a held-back signal's handler runs here."""
+        old, self._old = self._old, None
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+    def __exit__(self, *exc):
+        self.release()
+        return False

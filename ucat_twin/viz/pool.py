@@ -11,9 +11,11 @@ Process life (issue 12):
   parent's process sentinel (the pipe that closes when the parent dies) that sends the worker
   SIGTERM. Its ffmpeg dies with it (:mod:`ucat_twin.viz.video`). A worker stopped so deletes its
   temporary MP4 and writes no run folder; a SIGKILLed parent leaves no process and no file.
-* SIGTERM/SIGHUP/SIGINT in a worker only set a flag; the worker stops at its next control tick
-  (or the next step of its start), so the stop never lands inside a finaliser or a half-built
-  writer, and it unwinds cleanly: ffmpeg killed and waited for, the temporary MP4 deleted.
+* SIGTERM/SIGHUP/SIGINT in a worker (or its parent's death) make it leave at once, from wherever
+  it was (:func:`ucat_twin.viz.lifetime.exit_now`, no Python unwinding that a finaliser could
+  swallow): its ffmpeg killed and reaped, then its temporary MP4 deleted. Signals are held back
+  while ffmpeg starts (so it is always registered) and while the run folder is written (so it is
+  written whole or not at all).
 * Ctrl-C, SIGTERM or SIGHUP to the parent stops every worker (SIGTERM, then SIGKILL after
   STOP_TIMEOUT s) and re-raises; a worker that had to be killed has its temporary MP4 deleted by
   the parent (the worker reports its name when it creates it).
@@ -23,7 +25,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import queue as queue_mod
 import signal
 import sys
 import threading
@@ -32,6 +33,7 @@ from typing import Any, Sequence
 
 from ucat_twin.core.errors import ConfigError, UcatError
 from ucat_twin.viz.gl import OFFSCREEN_BACKEND
+from ucat_twin.viz.lifetime import blocked_signals, die_with_parent, disown_file, exit_now, own_file
 from ucat_twin.viz.options import RenderOptions
 
 __all__ = ["render_many", "worker_environment", "STOP_TIMEOUT"]
@@ -50,22 +52,10 @@ def worker_environment() -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------------- the worker
-_stop_signal: int | None = None
-
-
-class Stopped(SystemExit):
-    """Raised in a worker at a safe point after a stop signal (or its parent's death)."""
-
-
 def _on_stop_signal(signum, frame):  # pragma: no cover - runs in the worker
-    global _stop_signal
-    if _stop_signal is None:
-        _stop_signal = signum
-
-
-def _check_stop() -> None:
-    if _stop_signal is not None:
-        raise Stopped(128 + _stop_signal)
+    """SIGTERM, SIGHUP, SIGINT (or the parent's death) in a worker: leave at once, undoing what is
+    in progress (ffmpeg killed and reaped, the temporary MP4 deleted; lifetime.exit_now)."""
+    exit_now(128 + signum)
 
 
 def _watch_parent(sentinel) -> None:  # pragma: no cover - runs in the worker
@@ -76,15 +66,28 @@ def _watch_parent(sentinel) -> None:  # pragma: no cover - runs in the worker
     os.kill(os.getpid(), signal.SIGTERM)
 
 
+class _Channel:
+    """The worker's end of its own pipe to the parent. One pipe per worker, written by the
+    worker's main thread only: no lock shared between processes and no feeder thread, so a worker
+    that leaves at once (or is killed) can never leave a lock held that another worker waits on."""
+
+    def __init__(self, conn):
+        self.conn = conn
+
+    def put(self, msg) -> None:
+        try:
+            self.conn.send(msg)
+        except (BrokenPipeError, EOFError, OSError):  # the parent is gone: the watchdog stops us
+            pass
+
+
 class _QueueProgress:
-    """A tqdm-like ``update`` that forwards tick counts to the parent in batches; every call is
-    also the worker's safe point to stop at."""
+    """A tqdm-like ``update`` that forwards tick counts to the parent in batches."""
 
     def __init__(self, q, index: int, batch: int = 50):
         self.q, self.index, self.batch, self.pending = q, index, batch, 0
 
     def update(self, n: int = 1) -> None:
-        _check_stop()
         self.pending += n
         if self.pending >= self.batch:
             self.flush()
@@ -96,43 +99,44 @@ class _QueueProgress:
 
 
 def _child(index: int, parent_pid: int, env: dict, scenario, video: str, options: RenderOptions,
-           runs_dir: str | None, q) -> None:  # pragma: no cover - runs in the worker (tested end to end)
+           runs_dir: str | None, conn) -> None:  # pragma: no cover - runs in the worker (tested end to end)
     """One render in a worker process; sends ("temp", index, path) when its temporary MP4 exists
-    and ("done", index, dict) at the end."""
+    and ("done", index, dict) at the end, on its own pipe ``conn``."""
     for sig in _STOP_SIGNALS:
         signal.signal(sig, _on_stop_signal)
-    from ucat_twin.viz.lifetime import die_with_parent
-
     die_with_parent(parent_pid, signal.SIGTERM)
     parent = mp.parent_process()
     if parent is not None:
         threading.Thread(target=_watch_parent, args=(parent.sentinel,), name="parent-watchdog", daemon=True).start()
     os.environ.update(env)  # before MuJoCo is imported in this process (the GL backend is chosen then)
+    q = _Channel(conn)
     progress = _QueueProgress(q, index)
     out: dict[str, Any] = {"ok": False, "video": str(video), "metrics": {}}
+    temps: list[str] = []
+
+    def on_temp(path) -> None:
+        own_file(path)  # exit_now deletes it
+        temps.append(str(path))
+        q.put(("temp", index, str(path)))
+
     try:
-        _check_stop()
         from ucat_twin.viz.video import render_scenario
 
-        _check_stop()
-        res = render_scenario(scenario, video, options, progress=progress,
-                              on_temp=lambda p: q.put(("temp", index, str(p))))
+        res = render_scenario(scenario, video, options, progress=progress, on_temp=on_temp)
+        for t in temps:
+            disown_file(t)  # renamed into place
         progress.flush()
-        _check_stop()
         if runs_dir is not None:
             from ucat_twin.sim.runfolder import write_run
 
-            write_run(res.run, Path(runs_dir) / scenario.name)
+            with blocked_signals():  # the run folder is written whole (a stop waits for it)
+                write_run(res.run, Path(runs_dir) / scenario.name)
         out.update(metrics=res.run.metrics, frames=res.frames, render_seconds=res.render_seconds,
                    encode_seconds=res.encode_seconds, wall_seconds=res.wall_seconds, ok=res.ok)
         if not res.ok:
             out["error"] = f"simulation failed: {res.run.error}"
     except (UcatError, ValueError, OSError, RuntimeError) as err:
-        if _stop_signal is not None:
-            raise Stopped(128 + _stop_signal) from None
         out["error"] = f"{type(err).__name__}: {err}"
-    except KeyboardInterrupt:
-        raise Stopped(130) from None
     q.put(("done", index, out))
 
 
@@ -179,10 +183,10 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
     env = worker_environment()
 
     ctx = mp.get_context("spawn")
-    q = ctx.Queue()
     results: list[dict | None] = [None] * len(scenarios)
     temps: dict[int, list[str]] = {}
     running: dict[int, Any] = {}
+    conns: dict[int, Any] = {}  # index -> the parent's (reading) end of that worker's pipe
     pending = list(range(len(scenarios)))
     total = sum(int(sc.n_ticks) for sc in scenarios)
     disable = None if progress is None else (not progress)
@@ -199,12 +203,18 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
             results[i] = payload
 
     def drain(timeout: float) -> None:
-        try:
-            handle(q.get(timeout=timeout))
-            while True:
-                handle(q.get_nowait())
-        except queue_mod.Empty:
-            pass
+        from multiprocessing.connection import wait
+
+        if not conns:
+            return
+        for c in wait(list(conns.values()), timeout=timeout):
+            i = next(k for k, v in conns.items() if v is c)
+            try:
+                while c.poll():
+                    handle(c.recv())
+            except (EOFError, OSError):  # the worker ended (its end of the pipe is closed)
+                c.close()
+                del conns[i]
 
     def remove_temps(i: int) -> None:
         for t in temps.pop(i, ()):
@@ -217,7 +227,8 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
 
     # A stop signal to the parent: remember it, then do what the handler in force does (the CLI's
     # raises Terminated, Python's SIGINT handler KeyboardInterrupt); should that exception be lost
-    # (a signal inside a finaliser), the loop below raises it again at its next turn.
+    # (a signal inside a finaliser prints "Exception ignored" and goes on), the loop below raises
+    # it again at its next turn.
     stopped: list[int] = []
     previous: dict[int, Any] = {}
 
@@ -248,9 +259,14 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
                 reraise()
             while pending and len(running) < processes:
                 i = pending.pop(0)
+                reader, writer = ctx.Pipe(duplex=False)
                 p = ctx.Process(target=_child, name=f"ucat-render-{scenarios[i].name}",
-                                args=(i, os.getpid(), env, scenarios[i], str(targets[i]), resolved[i], runs, q))
-                p.start()
+                                args=(i, os.getpid(), env, scenarios[i], str(targets[i]), resolved[i], runs, writer))
+                conns[i] = reader
+                try:
+                    p.start()
+                finally:
+                    writer.close()  # the worker holds the only writing end: EOF when it ends
                 running[i] = p
             drain(0.2)
             for i, p in list(running.items()):
@@ -258,18 +274,25 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
                     p.join(timeout=30 if results[i] is not None else 1)
                     if results[i] is None:
                         drain(0.5)
+                    if i in conns:
+                        drain(0.0)
                     if results[i] is None:
                         results[i] = {"ok": False, "video": str(targets[i]), "metrics": {},
                                       "error": f"render process for {scenarios[i].name} exited with code {p.exitcode}"}
                     if p.exitcode != 0:
                         remove_temps(i)
                     temps.pop(i, None)
+                    c = conns.pop(i, None)
+                    if c is not None:
+                        c.close()
                     del running[i]
         drain(0.0)
     except BaseException:
+        for sig in previous:  # a second signal must not cut the clean-up short
+            signal.signal(sig, lambda signum, frame: stopped.append(signum))
         for p in running.values():
             if p.is_alive():
-                p.terminate()  # SIGTERM: the worker stops at its next tick and deletes its temporary MP4
+                p.terminate()  # SIGTERM: the worker leaves at once, its ffmpeg and temporary MP4 gone
         for i, p in running.items():
             p.join(timeout=STOP_TIMEOUT)
             if p.is_alive():
@@ -277,7 +300,7 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
                 p.join(timeout=5)
         try:
             drain(0.0)
-        except BaseException:  # noqa: BLE001 - a broken queue must not hide the interrupt
+        except BaseException:  # noqa: BLE001 - a broken pipe must not hide the interrupt
             pass
         for i in list(running):
             remove_temps(i)  # only a killed worker can have left one
@@ -286,6 +309,7 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
         for sig, prev in previous.items():
             signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
         bar.close()
-        q.close()
+        for c in conns.values():
+            c.close()
     return [r if r is not None else {"ok": False, "video": str(t), "metrics": {}, "error": "not rendered"}
             for r, t in zip(results, targets)]

@@ -14,6 +14,7 @@ The command line is the one imageio-ffmpeg used (rawvideo rgb24 in, libx264 yuv4
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -27,13 +28,19 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError, OutputError
 from ucat_twin.core.io import atomic_path
-from ucat_twin.viz.lifetime import _prctl, set_parent_death_signal
+from ucat_twin.viz.lifetime import (
+    STOP_SIGNALS,
+    _prctl,
+    blocked_signals,
+    disown_process,
+    own_process,
+    set_parent_death_signal,
+)
 from ucat_twin.viz.options import RenderOptions, frame_count
 
 __all__ = ["FFmpegWriter", "open_writer", "VideoRecorder", "RenderResult", "render_scenario"]
 
-_BLOCKED = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP} if hasattr(signal, "SIGHUP") else {signal.SIGINT,
-                                                                                             signal.SIGTERM}
+_BLOCKED = set(STOP_SIGNALS)
 
 
 def _ffmpeg_preexec() -> None:  # pragma: no cover - runs in the forked child before exec
@@ -70,6 +77,7 @@ class FFmpegWriter:
         try:
             self._p = subprocess.Popen(self.cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                        stderr=self._err, preexec_fn=_ffmpeg_preexec)
+            own_process(self._p.pid)  # lifetime.exit_now kills it should this process have to leave at once
         finally:
             try:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a pending signal's handler runs now
@@ -100,6 +108,7 @@ class FFmpegWriter:
         except OSError:
             pass
         p.wait()
+        disown_process(p.pid)
         return self._message()
 
     def _message(self) -> str:
@@ -126,7 +135,9 @@ class FFmpegWriter:
         except BaseException:
             p.kill()
             p.wait()
+            disown_process(p.pid)
             raise
+        disown_process(p.pid)
         message = self._message()
         if p.returncode != 0:
             raise OSError(f"ffmpeg failed writing {self.path} (exit {p.returncode}: {message or 'no message'})")
@@ -146,6 +157,7 @@ class FFmpegWriter:
         except (OSError, ValueError):
             pass
         p.wait()
+        disown_process(p.pid)
         self._message()
 
     def __del__(self):  # a writer dropped without close(): never leave ffmpeg running
@@ -219,6 +231,23 @@ class RenderResult:
         return self.run.error is None
 
 
+@contextlib.contextmanager
+def _announced_atomic_path(path: Path, on_temp):
+    """:func:`ucat_twin.core.io.atomic_path` whose temporary name reaches ``on_temp`` before any
+    stop signal can be handled: signals are held back from before the file exists until it is
+    announced (a signal that arrived meanwhile is handled inside the block, so the file is
+    deleted either way)."""
+    block = blocked_signals().__enter__()
+    try:
+        with atomic_path(path) as tmp:
+            if on_temp is not None:
+                on_temp(tmp)
+            block.release()
+            yield tmp
+    finally:
+        block.release()
+
+
 def render_scenario(scenario, video: str | os.PathLike, options: RenderOptions | None = None, *,
                     progress=None, sim=None, on_temp: Callable[[Path], None] | None = None) -> RenderResult:
     """Run ``scenario`` and write its MP4 to ``video`` (atomically: a temporary name beside it,
@@ -238,9 +267,7 @@ def render_scenario(scenario, video: str | os.PathLike, options: RenderOptions |
     step(0)
     t_start = time.perf_counter()
     try:
-        with atomic_path(video) as tmp:
-            if on_temp is not None:
-                on_temp(tmp)
+        with _announced_atomic_path(video, on_temp) as tmp:
             writer = open_writer(tmp, opts)
             try:
                 rec = VideoRecorder(sim, writer, opts)
