@@ -22,7 +22,7 @@ import signal
 import sys
 
 __all__ = ["PR_SET_PDEATHSIG", "set_parent_death_signal", "die_with_parent", "own_process", "disown_process",
-           "own_file", "disown_file", "exit_now", "blocked_signals", "STOP_SIGNALS"]
+           "own_file", "disown_file", "exit_now", "stop_handler", "critical_section", "STOP_SIGNALS"]
 
 PR_SET_PDEATHSIG = 1
 """prctl option number (linux/prctl.h)."""
@@ -111,23 +111,48 @@ def exit_now(code: int) -> None:
 
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
+_critical = 0
+_pending: int | None = None
 
-class blocked_signals:
-    """``with blocked_signals():`` holds SIGINT, SIGTERM and SIGHUP back for the block (in this
-    thread); one that arrived meanwhile is handled when the block ends."""
 
-    _old = None
+def stop_handler(signum, frame) -> None:
+    """A stop-signal handler for a process that must leave at once: :func:`exit_now` with
+    128 + signum, or, inside a :class:`critical_section`, as soon as the section ends."""
+    global _pending
+    if _critical:
+        if _pending is None:
+            _pending = 128 + int(signum)
+        return
+    exit_now(128 + int(signum))
+
+
+class critical_section:
+    """``with critical_section():`` defers :func:`stop_handler` to the end of the block (nestable;
+    :meth:`release` ends it early, once). For what must not be cut: starting a child and
+    registering it, creating a temporary file and registering it, writing a run folder.
+
+    A Python-level deferral, not a signal mask: CPython runs every signal handler in the main
+    thread, but the kernel may deliver a process-directed signal to any thread that does not
+    block it, so blocking signals in the main thread alone would not keep the handler out.
+    Where :func:`stop_handler` is not installed, signals behave as usual."""
+
+    def __init__(self):
+        self._held = False
 
     def __enter__(self):
-        if hasattr(signal, "pthread_sigmask"):
-            self._old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        global _critical
+        _critical += 1
+        self._held = True
         return self
 
     def release(self) -> None:
-        """End the block now (idempotent); a held-back signal's handler runs here."""
-        old, self._old = self._old, None
-        if old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        global _critical
+        if not self._held:
+            return
+        self._held = False
+        _critical -= 1
+        if _critical == 0 and _pending is not None:
+            exit_now(_pending)
 
     def __exit__(self, *exc):
         self.release()

@@ -13,9 +13,9 @@ Process life (issue 12):
   temporary MP4 and writes no run folder; a SIGKILLed parent leaves no process and no file.
 * SIGTERM/SIGHUP/SIGINT in a worker (or its parent's death) make it leave at once, from wherever
   it was (:func:`ucat_twin.viz.lifetime.exit_now`, no Python unwinding that a finaliser could
-  swallow): its ffmpeg killed and reaped, then its temporary MP4 deleted. Signals are held back
-  while ffmpeg starts (so it is always registered) and while the run folder is written (so it is
-  written whole or not at all).
+  swallow): its ffmpeg killed and reaped, then its temporary MP4 deleted. A stop waits for the
+  end of a critical section (lifetime.critical_section): while ffmpeg starts and is registered,
+  while the temporary file is created and announced, while the run folder is written (whole).
 * Ctrl-C, SIGTERM or SIGHUP to the parent stops every worker (SIGTERM, then SIGKILL after
   STOP_TIMEOUT s) and re-raises; a worker that had to be killed has its temporary MP4 deleted by
   the parent (the worker reports its name when it creates it).
@@ -33,7 +33,7 @@ from typing import Any, Sequence
 
 from ucat_twin.core.errors import ConfigError, UcatError
 from ucat_twin.viz.gl import OFFSCREEN_BACKEND
-from ucat_twin.viz.lifetime import blocked_signals, die_with_parent, disown_file, exit_now, own_file
+from ucat_twin.viz.lifetime import critical_section, die_with_parent, disown_file, own_file, stop_handler
 from ucat_twin.viz.options import RenderOptions
 
 __all__ = ["render_many", "worker_environment", "STOP_TIMEOUT"]
@@ -52,12 +52,6 @@ def worker_environment() -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------------- the worker
-def _on_stop_signal(signum, frame):  # pragma: no cover - runs in the worker
-    """SIGTERM, SIGHUP, SIGINT (or the parent's death) in a worker: leave at once, undoing what is
-    in progress (ffmpeg killed and reaped, the temporary MP4 deleted; lifetime.exit_now)."""
-    exit_now(128 + signum)
-
-
 def _watch_parent(sentinel) -> None:  # pragma: no cover - runs in the worker
     """Watchdog thread: when the parent's sentinel becomes ready (the parent died), stop."""
     from multiprocessing.connection import wait
@@ -103,7 +97,7 @@ def _child(index: int, parent_pid: int, env: dict, scenario, video: str, options
     """One render in a worker process; sends ("temp", index, path) when its temporary MP4 exists
     and ("done", index, dict) at the end, on its own pipe ``conn``."""
     for sig in _STOP_SIGNALS:
-        signal.signal(sig, _on_stop_signal)
+        signal.signal(sig, stop_handler)  # leave at once: lifetime.exit_now
     die_with_parent(parent_pid, signal.SIGTERM)
     parent = mp.parent_process()
     if parent is not None:
@@ -129,7 +123,7 @@ def _child(index: int, parent_pid: int, env: dict, scenario, video: str, options
         if runs_dir is not None:
             from ucat_twin.sim.runfolder import write_run
 
-            with blocked_signals():  # the run folder is written whole (a stop waits for it)
+            with critical_section():  # the run folder is written whole (a stop waits for it)
                 write_run(res.run, Path(runs_dir) / scenario.name)
         out.update(metrics=res.run.metrics, frames=res.frames, render_seconds=res.render_seconds,
                    encode_seconds=res.encode_seconds, wall_seconds=res.wall_seconds, ok=res.ok)

@@ -28,25 +28,14 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError, OutputError
 from ucat_twin.core.io import atomic_path
-from ucat_twin.viz.lifetime import (
-    STOP_SIGNALS,
-    _prctl,
-    blocked_signals,
-    disown_process,
-    own_process,
-    set_parent_death_signal,
-)
+from ucat_twin.viz.lifetime import _prctl, critical_section, disown_process, own_process, set_parent_death_signal
 from ucat_twin.viz.options import RenderOptions, frame_count
 
 __all__ = ["FFmpegWriter", "open_writer", "VideoRecorder", "RenderResult", "render_scenario"]
 
-_BLOCKED = set(STOP_SIGNALS)
-
-
 def _ffmpeg_preexec() -> None:  # pragma: no cover - runs in the forked child before exec
     os.setpgrp()
     set_parent_death_signal(signal.SIGKILL)
-    signal.pthread_sigmask(signal.SIG_SETMASK, set())  # the parent blocked signals around the fork
 
 
 class FFmpegWriter:
@@ -71,19 +60,12 @@ class FFmpegWriter:
         self._p: subprocess.Popen | None = None
         self._err = tempfile.TemporaryFile()  # ffmpeg's messages (a file: a full pipe cannot block it)
         _prctl()  # load the C library now, not in the forked child
-        # Block the stop signals while ffmpeg starts, so that a Ctrl-C or SIGTERM cannot arrive
-        # between the fork and the moment this object holds the process (and could stop it).
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, _BLOCKED)
-        try:
+        # A stop (lifetime.stop_handler) waits until ffmpeg is started and registered, so that
+        # exit_now always knows the process it must kill before the temporary file is deleted.
+        with critical_section():
             self._p = subprocess.Popen(self.cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                        stderr=self._err, preexec_fn=_ffmpeg_preexec)
-            own_process(self._p.pid)  # lifetime.exit_now kills it should this process have to leave at once
-        finally:
-            try:
-                signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a pending signal's handler runs now
-            except BaseException:
-                self.abort()
-                raise
+            own_process(self._p.pid)
 
     def append_data(self, frame: np.ndarray) -> None:
         if self._p is None:
@@ -233,19 +215,17 @@ class RenderResult:
 
 @contextlib.contextmanager
 def _announced_atomic_path(path: Path, on_temp):
-    """:func:`ucat_twin.core.io.atomic_path` whose temporary name reaches ``on_temp`` before any
-    stop signal can be handled: signals are held back from before the file exists until it is
-    announced (a signal that arrived meanwhile is handled inside the block, so the file is
-    deleted either way)."""
-    block = blocked_signals().__enter__()
+    """:func:`ucat_twin.core.io.atomic_path` whose temporary name reaches ``on_temp`` before a
+    stop (lifetime.stop_handler) can act: from before the file exists until it is announced."""
+    section = critical_section().__enter__()
     try:
         with atomic_path(path) as tmp:
             if on_temp is not None:
                 on_temp(tmp)
-            block.release()
+            section.release()
             yield tmp
     finally:
-        block.release()
+        section.release()
 
 
 def render_scenario(scenario, video: str | os.PathLike, options: RenderOptions | None = None, *,
