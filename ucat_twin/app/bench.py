@@ -344,13 +344,13 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
     except (AttributeError, OSError):  # pragma: no cover - not Linux
         cores = os.cpu_count() or 1
     say(f"machine: {machine_description()}")
-    floor = _measure_in_child("floor", {"seconds": 1.0 if quick else 3.0}, pin=True)
+    floor = _measure_in_child("floor", {"seconds": 0.5 if quick else 3.0}, pin=True)
     say(f"process: each figure in its own process; physics figures {floor.get('pin', 'not pinned')}")
     say(f"1. physics floor   : {floor['steps_per_s']:,.0f} mj_step/s at dt = {floor['timestep_s'] * 1e3:g} ms "
         f"= {floor['sim_s_per_wall_s']:.0f} simulated s per wall s (one call per step); "
         f"{floor['steps_per_s_nstep']:,.0f} steps/s = {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s "
         f"with nstep={floor['substeps_per_tick']} per call")
-    loop = _measure_in_child("loop", {"duration": 10.0 if quick else 30.0}, pin=True)
+    loop = _measure_in_child("loop", {"duration": 5.0 if quick else 30.0}, pin=True)
     frac = loop["sim_s_per_wall_s"] / floor["sim_s_per_wall_s"]
     frac_n = loop["sim_s_per_wall_s"] / floor["sim_s_per_wall_s_nstep"]
     say(f"2. full loop       : {loop['sim_s_per_wall_s']:.1f} simulated s per wall s ({loop['scenario']}, "
@@ -370,7 +370,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         for variant in ("before", "after"):
             try:
                 got[variant] = _measure_in_child(
-                    "render", {"width": w, "height": h, "frames": 60 if quick else 150, "variant": variant},
+                    "render", {"width": w, "height": h, "frames": 30 if quick else 150, "variant": variant},
                     env={**gl_env, **RENDER_VARIANTS[variant]["env"]})
             except Exception as err:  # a machine without EGL still gets the other figures
                 say(f"4. render {w}x{h} ({variant}): unavailable ({err})")
