@@ -171,12 +171,18 @@ def test_a_sigkilled_render_parent_leaves_no_process_and_no_file(tmp_path):
 
         assert _wait_for(encoding, 120), "the render never started encoding"
         family = _descendants(p.pid)
-        assert len(family) >= 2  # the worker (and its resource tracker, if any) and ffmpeg
+        # the processes that write: the worker and its ffmpeg; besides them multiprocessing's
+        # resource tracker (it writes nothing and exits when the worker's end of its pipe closes)
+        writers = {c for c in family if "resource_tracker" not in _cmdline(c)}
+        assert len(writers) >= 2 and any("ffmpeg" in _cmdline(c) for c in writers)
         time.sleep(0.3)
         p.kill()
         p.wait(timeout=10)
-        gone = _wait_for(lambda: not any(_alive(c) for c in family), 5.0)
-        assert gone, [(c, _cmdline(c)) for c in family if _alive(c)]
+        gone = _wait_for(lambda: not any(_alive(c) for c in writers), 5.0)
+        assert gone, [(c, _cmdline(c)) for c in writers if _alive(c)]
+        # the tracker follows once it is scheduled (seconds at a load average of 14 on 2 cores)
+        rest = _wait_for(lambda: not any(_alive(c) for c in family), 30.0)
+        assert rest, [(c, _cmdline(c)) for c in family if _alive(c)]
     finally:
         if p.poll() is None:
             p.kill()
