@@ -32,3 +32,4 @@ __all__ = ["CAMERAS", "CHASE_CAMERA", "FAULT_KINDS", "RENDER_SIZE_MAX", "RENDER_
 #: paper's pool with walls and a marker floor; "open_water", no wall or floor within reach.
 SCENE_KINDS: tuple[str, ...] = ("pool", "open_water")
 __all__ += ["SCENE_KINDS"]
+__all__ += ["RENDER_FPS_MAX", "RENDER_FPS_MIN"]
