@@ -164,18 +164,23 @@ def test_a_sigkilled_render_parent_leaves_no_process_and_no_file(tmp_path):
                           "--width", "160", "--height", "90", "--out", str(target)],
                          cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     family: set[int] = set()
+    names: dict[int, str] = {}
     try:
-        # wait until the worker's ffmpeg runs (frames are being encoded), then kill the parent
+        # wait until the worker's ffmpeg runs (frames are being encoded), then kill the parent;
+        # every process seen below the parent on the way counts (a /proc read can miss one)
         def encoding() -> bool:
-            return any("ffmpeg" in _cmdline(c) for c in _descendants(p.pid))
+            for c in _descendants(p.pid):
+                family.add(c)
+                names[c] = _cmdline(c) or names.get(c, "")
+            return any("ffmpeg" in names[c] for c in family if _alive(c))
 
         assert _wait_for(encoding, 120), "the render never started encoding"
-        family = _descendants(p.pid)
+        time.sleep(0.3)
+        encoding()
         # the processes that write: the worker and its ffmpeg; besides them multiprocessing's
         # resource tracker (it writes nothing and exits when the worker's end of its pipe closes)
-        writers = {c for c in family if "resource_tracker" not in _cmdline(c)}
-        assert len(writers) >= 2 and any("ffmpeg" in _cmdline(c) for c in writers)
-        time.sleep(0.3)
+        writers = {c for c in family if "resource_tracker" not in names[c]}
+        assert any("ffmpeg" in names[c] for c in writers) and any("spawn_main" in names[c] for c in writers), names
         p.kill()
         p.wait(timeout=10)
         gone = _wait_for(lambda: not any(_alive(c) for c in writers), 5.0)
