@@ -160,15 +160,14 @@ def _size(name, lo=RENDER_SIZE_MIN, hi=RENDER_SIZE_MAX):
 
 
 def _fps(text):
-    from ucat_twin.sim.scenario import FPS_RANGE
+    from ucat_twin.core.constants import RENDER_FPS_MAX, RENDER_FPS_MIN
 
-    lo, hi = FPS_RANGE
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--fps must be an integer, got {text!r}") from None
-    if not lo <= v <= hi:
-        raise argparse.ArgumentTypeError(f"--fps must be in [{lo}, {hi}], got {text!r}")
+    if not RENDER_FPS_MIN <= v <= RENDER_FPS_MAX:
+        raise argparse.ArgumentTypeError(f"--fps must be in [{RENDER_FPS_MIN}, {RENDER_FPS_MAX}], got {text!r}")
     return v
 
 
@@ -491,6 +490,9 @@ def _main(argv: list[str] | None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return EXIT_BAD_INPUT
+    from ucat_twin.viz.gl import backend_for_command
+
+    backend_for_command(args.command)  # MUJOCO_GL, once, before anything imports MuJoCo
     try:
         return int(args.func(args) or 0)
     except (BadInput, ConfigError) as err:
