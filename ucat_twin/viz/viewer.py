@@ -7,25 +7,25 @@ the viewer's user scene: the reference ellipse of Eqs. 46-47 (at the depth of Eq
 filtered reference eta_d (Eq. 45), the robot's trail and a red shell over each failed fin; a text
 overlay gives the scenario, controller, time, fault state and allocation in use.
 
-Keys (see :data:`KEY_HELP`): 1-4 fail FR, RR, RL, FL on the spot through
-:meth:`Simulation.fail_fin` (the same call the fault schedule makes, so the plugin switches to the
-fault-tolerant allocation of Table 2), 0 heals every fin (:meth:`Simulation.heal`), space pauses.
+Keys (see :data:`KEY_HELP`): 1-4 fail FR, RR, RL, FL on the spot through :func:`apply_key` and
+:meth:`Simulation.fail` (the same call the fault schedule makes: the controller is asked first and
+may refuse, e.g. a third fin, and only then the twin's fin fails, so the two always agree), 0 heals
+every fin (:meth:`Simulation.heal`), space pauses.
 MuJoCo calls the key callback on the viewer's thread; the callback only queues the key, and the
 loop thread applies it under ``viewer.lock()`` between two ticks.
 
-The viewer needs a display (``DISPLAY``) and OpenGL through GLFW. For a test or a headless check,
+The viewer needs a display (``DISPLAY``) and OpenGL through GLFW, the platform's default backend:
+this module does not set ``MUJOCO_GL``; ``ucat-twin view`` leaves it as the user set it (see
+:mod:`ucat_twin.viz.gl`). For a test or a headless check,
 set ``UCAT_TWIN_VIEWER_STATE=FILE`` (or pass ``state_path``): on exit the viewer writes a small JSON
 of its final state there (time, faults, allocation in use, the keys it applied).
 """
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "glfw")
-
 import collections
 import math
+import os
 import queue
 import sys
 import time
@@ -36,7 +36,7 @@ import numpy as np
 from ucat_twin.core.errors import PhysicsError, UcatError
 from ucat_twin.core.frames import vec_to_mj
 
-__all__ = ["KEY_HELP", "KEY_ACTIONS", "STATE_ENV", "view", "ViewerLoop"]
+__all__ = ["KEY_HELP", "KEY_ACTIONS", "STATE_ENV", "apply_key", "view", "ViewerLoop"]
 
 KEY_ACTIONS: dict[str, tuple[str, str | None]] = {
     "1": ("fail", "FR"),
@@ -73,11 +73,36 @@ MAX_LAG = 0.25
 goes slower than real time rather than try to catch up in a burst)."""
 
 
+def apply_key(sim, key: str) -> tuple[str | None, str | None, str]:
+    """Apply one viewer key to the Simulation ``sim``: (action, fin, message); action None for a
+    key without one. A fail key builds one FaultSpec and hands it to :meth:`Simulation.fail`,
+    which asks the controller before it changes the twin; "pause" is left to the caller."""
+    from ucat_twin.control.controller import FaultRefused
+    from ucat_twin.core.types import FaultSpec
+
+    action = KEY_ACTIONS.get(key)
+    if action is None:
+        return None, None, ""
+    kind, fin = action
+    if kind == "fail":
+        if fin in sim.twin.faults:
+            return kind, fin, f"{fin} is already failed"
+        try:
+            sim.fail(FaultSpec(fin, "dead"))
+        except FaultRefused as err:  # e.g. a third fin: neither the controller nor the twin changed
+            return kind, fin, f"{fin} not failed: {err}"
+        return kind, fin, f"{fin} dead"
+    if kind == "heal":
+        sim.heal()
+        return kind, fin, "all fins healed"
+    return kind, fin, ""
+
+
 class ViewerLoop:
     """The loop of :func:`view`, separated from the window for clarity: keys, pacing, drawing."""
 
     def __init__(self, sim, handle, *, max_time: float | None = None, realtime: float = 1.0, out=sys.stdout):
-        from ucat_twin.viz import render
+        from ucat_twin.viz import overlays
 
         self.sim = sim
         self.handle = handle
@@ -90,12 +115,12 @@ class ViewerLoop:
         self.error: PhysicsError | None = None
         model = sim.twin.model
         self._hull = int(sim.twin.hull_body_id)
-        self._fin_geoms = render.fin_geom_ids(model, tuple(sim.twin.fin_body_ids))
-        self._ellipse = render.reference_path_mj(sim)
-        self.clock = render.FaultClock(sim.t)
+        self._fin_geoms = overlays.fin_geom_ids(model, tuple(sim.twin.fin_body_ids))
+        self._ellipse = overlays.reference_path_mj(sim)
+        self.clock = overlays.FaultClock(sim.t)
         self._trail: collections.deque[np.ndarray] = collections.deque(maxlen=301)
         self._next_trail = -math.inf
-        self._render = render
+        self._overlays = overlays
         self.lag_resets = 0
 
     # -- keys (viewer thread) ------------------------------------------------------------------
@@ -112,29 +137,16 @@ class ViewerLoop:
             except queue.Empty:
                 return applied
             key = chr(code) if 0 <= code < 0x110000 else ""
-            action = KEY_ACTIONS.get(key)
-            if action is None:
+            if key not in KEY_ACTIONS:
                 continue
-            kind, fin = action
             t = float(self.sim.t)
             with self.handle.lock():
-                if kind == "fail":
-                    if fin in self.sim.twin.faults:
-                        msg = f"{fin} is already failed"
-                    else:
-                        try:
-                            self.sim.fail_fin(fin, "dead")
-                            msg = f"{fin} dead"
-                        except (UcatError, ValueError) as err:  # e.g. a third fin: the plugin refuses
-                            msg = f"{fin} not failed: {err}"
-                elif kind == "heal":
-                    self.sim.heal()
-                    msg = "all fins healed"
-                else:
+                kind, fin, msg = apply_key(self.sim, key)
+                if kind == "pause":
                     self.paused = not self.paused
                     msg = "paused" if self.paused else "resumed"
             self.events.append({"key": key, "t": t, "action": kind, "fin": fin, "result": msg,
-                                "allocation_faulty": list(self.sim.plugin.allocation_faulty)})
+                                "allocation_faulty": list(self.sim.controller.allocation_faulty)})
             print(f"viewer: key {key!r} at t = {t:.2f} s: {msg}", file=self.out, flush=True)
             applied = True
 
@@ -149,49 +161,29 @@ class ViewerLoop:
     def _draw(self) -> None:
         import mujoco
 
-        r = self._render
+        ov = self._overlays
         scn = self.handle.user_scn
         if scn is None:
             return
         scn.ngeom = 0
-        eye = np.eye(3).ravel()
-
-        def add():
-            if scn.ngeom >= scn.maxgeom:
-                return None
-            g = scn.geoms[scn.ngeom]
-            scn.ngeom += 1
-            return g
-
-        def line(a, b, rgba, width):
-            g = add()
-            if g is not None:
-                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye,
-                                    np.asarray(rgba, dtype=np.float32))
-                mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
-
         pts = self._ellipse
         for i in range(len(pts) - 1):
-            line(pts[i], pts[i + 1], r.REFERENCE_RGBA, 2.0)
+            ov.add_line(scn, pts[i], pts[i + 1], ov.REFERENCE_RGBA, 2.0)
         trail = list(self._trail) + [np.array(self.sim.twin.data.xpos[self._hull], dtype=float)]
         for i in range(len(trail) - 1):
-            line(trail[i], trail[i + 1], r.TRAIL_RGBA, 3.0)
-        eta_d = getattr(getattr(self.sim.plugin.info, "ref", None), "eta_d", None)
-        if eta_d is not None and np.all(np.isfinite(eta_d)):
-            g = add()
-            if g is not None:
-                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.025, 0.0, 0.0]),
-                                    vec_to_mj(np.asarray(eta_d[:3], dtype=float)), eye,
-                                    np.asarray(r.REFERENCE_RGBA, dtype=np.float32))
+            ov.add_line(scn, trail[i], trail[i + 1], ov.TRAIL_RGBA, 3.0)
+        eta_d = ov.eta_d_of(self.sim)
+        if eta_d is not None:
+            ov.add_sphere(scn, vec_to_mj(eta_d[:3]), ov.REFERENCE_MARKER_RADIUS, ov.REFERENCE_RGBA)
         model, data = self.sim.twin.model, self.sim.twin.data
         for fin, kind in self.sim.twin.faults.items():
-            rgba = np.asarray(r.FAULT_RGBA.get(kind, r.FAULT_RGBA["dead"])[:3] + (FAULT_SHELL_RGBA[3],),
+            rgba = np.asarray(ov.FAULT_RGBA.get(kind, ov.FAULT_RGBA["dead"])[:3] + (FAULT_SHELL_RGBA[3],),
                               dtype=np.float32)
             for gid in self._fin_geoms.get(fin, ()):
                 aabb = np.asarray(model.geom_aabb[gid], dtype=float)  # centre (3), half sizes (3), geom frame
                 xmat = np.asarray(data.geom_xmat[gid], dtype=float).reshape(3, 3)
                 pos = np.asarray(data.geom_xpos[gid], dtype=float) + xmat @ aabb[:3]
-                g = add()
+                g = ov.add_geom(scn)
                 if g is not None:
                     mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_BOX, aabb[3:] * FAULT_SHELL_SCALE + 0.002,
                                         pos, xmat.ravel(), rgba)
@@ -199,7 +191,7 @@ class ViewerLoop:
     def _texts(self) -> None:
         import mujoco
 
-        lines = self._render.caption_lines(self.sim, self.clock)
+        lines = self._overlays.caption_lines(self.sim, self.clock)
         left = "\n".join(text for text, _ in lines)
         state = "PAUSED" if self.paused else ("finished" if self.sim.done else "running")
         if self.error is not None:
