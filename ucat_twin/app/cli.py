@@ -416,8 +416,8 @@ def cmd_bench(args) -> int:
 def cmd_sensitivity(args) -> int:
     from ucat_twin.app import sensitivity
 
-    out = check_writable_dir(args.out)
-    return sensitivity.run_cli(out, jobs=max(1, args.jobs), set_name=args.parameters, duration=args.duration,
+    check_writable_dir(args.out)
+    return sensitivity.run_cli(args.out, jobs=max(1, args.jobs), set_name=args.parameters, duration=args.duration,
                                only=args.only)
 
 
