@@ -48,3 +48,21 @@ def test_bad_options_are_refused(tmp_path):
         sens.run_cli(tmp_path, only=["thrust"])
     with pytest.raises(ConfigError, match="--jobs"):
         sens.run_cli(tmp_path, jobs=0)
+
+
+def test_cli_writes_the_study_into_out(tmp_path, capsys):
+    """`ucat-twin sensitivity --out DIR` end to end: three plants (nominal, one value at both ends)
+    x the ten paper runs, 0.5 s each; the study lands in DIR, complete, with a flip row per finding."""
+    import json
+
+    from ucat_twin.app.cli import main
+
+    out = tmp_path / "sens"
+    rc = main(["sensitivity", "--out", str(out), "--jobs", "1", "--duration", "0.5", "--only", "blade_cn"])
+    assert rc == 0, capsys.readouterr().err
+    study = json.loads((out / "sensitivity.json").read_text())
+    assert study["complete"] is True
+    assert set(study["plants"]) == {"nominal", "blade_cn:low", "blade_cn:high"}
+    assert all(p["n_runs"] == 10 for p in study["plants"].values())
+    assert [r["id"] for r in study["flips"]] == list(sens.FINDING_IDS)
+    assert (out / "sensitivity.md").is_file()
