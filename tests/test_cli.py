@@ -112,3 +112,42 @@ def test_report_of_a_finished_run_writes_into_out(tmp_path, capsys):
     assert main(["report", str(tmp_path / "runs" / "nominal_smc"), "--out", str(out)]) == 0
     written = [line.removeprefix("wrote ") for line in capsys.readouterr().out.splitlines() if line.startswith("wrote ")]
     assert written and all(Path(w).parent == out and Path(w).is_file() for w in written)
+
+
+def test_a_closed_stdout_pipe_ends_quietly():
+    """`ucat-twin list | head -1`: the reader goes away; no BrokenPipeError traceback, exit 0.
+    The child writes its listing many times (a closed pipe is only seen past the pipe buffer)."""
+    code = ("import sys\n"
+            "import ucat_twin.app.cli as c\n"
+            "one = c.cmd_list\n"
+            "def many(args):\n"
+            "    for _ in range(2000):\n"
+            "        one(args)\n"
+            "    return 0\n"
+            "c.cmd_list = many\n"
+            "sys.exit(c.main(['list']))\n")
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first = p.stdout.readline()
+    p.stdout.close()  # the reader goes away
+    err = p.stderr.read().decode()
+    p.wait(timeout=120)
+    assert first
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert p.returncode == 0, err
+
+
+def test_an_ignored_sighup_stays_ignored_nohup():
+    """A command started under nohup (SIGHUP ignored) keeps SIGHUP ignored while it runs."""
+    code = ("import signal, sys\n"
+            "signal.signal(signal.SIGHUP, signal.SIG_IGN)\n"
+            "import ucat_twin.app.cli as c\n"
+            "seen = {}\n"
+            "def probe(args):\n"
+            "    seen['hup'] = signal.getsignal(signal.SIGHUP)\n"
+            "    seen['term'] = signal.getsignal(signal.SIGTERM)\n"
+            "    return 0\n"
+            "c.cmd_list = probe\n"
+            "rc = c.main(['list'])\n"
+            "print(seen['hup'] is signal.SIG_IGN, seen['term'] is c._raise_terminated, rc)\n")
+    p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.stdout.split() == ["True", "True", "0"], p.stderr

@@ -478,7 +478,12 @@ def _install_signal_handlers() -> dict:
 
     if threading.current_thread() is not threading.main_thread():
         return {}  # signal handlers can only be set in the main thread
-    return {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) is signal.SIG_IGN:
+            continue  # ignored on purpose (nohup's SIGHUP): stays ignored
+        previous[sig] = signal.signal(sig, _raise_terminated)
+    return previous
 
 
 def _restore_signal_handlers(previous: dict) -> None:
@@ -513,6 +518,16 @@ def main(argv: list[str] | None = None) -> int:
         sys.unraisablehook = hook
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit cannot raise BrokenPipeError again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
 def _main(argv: list[str] | None) -> int:
     from ucat_twin.core.errors import ConfigError, OutputError, PhysicsError, UcatError
 
@@ -529,6 +544,9 @@ def _main(argv: list[str] | None) -> int:
     except (BadInput, ConfigError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the reader of stdout went away (`ucat-twin list | head`): nothing to say
+        _silence_stdout()
+        return EXIT_OK
     except OutputError as err:  # a failure of the world: full disk, no permission
         print(f"error: {err}", file=sys.stderr)
         return EXIT_FAILURE
