@@ -192,6 +192,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
     p.set_defaults(func=cmd_report)
 
+    p = sub.add_parser("campaign", help="run a campaign: many varied runs on all cores or a Dask cluster",
+                       description="Run a campaign file (scenarios/campaigns/*.toml): its samples run on a Dask "
+                       "LocalCluster (one worker process per core) or on an existing scheduler; each sample's "
+                       "parameters and metrics go into OUT/campaign.sqlite. Started again with the same --out, "
+                       "only the missing samples run.",
+                       epilog="examples:\n  ucat-twin campaign fault_time --out runs/campaigns/fault_time --report\n"
+                       "  ucat-twin campaign current --samples 8          # a quick look first\n"
+                       "  ucat-twin campaign my.toml --scheduler tcp://host:8786 --export csv",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("campaign", metavar="FILE", help="a campaign file, or a name in scenarios/campaigns/")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/campaigns/NAME)")
+    p.add_argument("--samples", type=_nonneg_int("--samples"), default=None,
+                   help="run this many design points instead of the file's (a quick look)")
+    p.add_argument("--workers", type=_nonneg_int("--workers"), default=None,
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786 (instead of a local cluster)")
+    p.add_argument("--export", choices=("csv",), default=None, help="also write OUT/campaign.csv (tidy)")
+    p.add_argument("--report", action="store_true", help="also write the robustness maps and summary.md")
+    p.set_defaults(func=cmd_campaign)
+
     p = sub.add_parser("bench", help="benchmark: physics floor, full loop, controller, renderer, memory",
                        description="Measure the twin against its physics floor and print the figures "
                        "(ratios measured in one run).",
@@ -307,6 +328,12 @@ def cmd_report(args) -> int:
     for w in report.make_report(list(args.runs), out):
         print(f"wrote {w}")
     return EXIT_OK
+
+
+def cmd_campaign(args) -> int:
+    from ucat_twin.campaign import cli as campaign_cli
+
+    return campaign_cli.run(args)
 
 
 def cmd_bench(args) -> int:

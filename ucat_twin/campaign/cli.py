@@ -1,0 +1,61 @@
+"""``ucat-twin campaign``: the command's body (the parser lives in ucat_twin.app.cli).
+
+Bad input (campaign file, a sample that is not a valid scenario, options) raises ConfigError,
+which the CLI prints as one line with exit code 2, before anything is written.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ucat_twin.core.errors import ConfigError
+
+DEFAULT_OUT = Path("runs") / "campaigns"
+EXIT_OK, EXIT_FAILURE = 0, 1
+
+
+def run(args, out=sys.stdout) -> int:
+    from ucat_twin.campaign.driver import run_campaign
+    from ucat_twin.campaign.spec import load_campaign, resolve_campaign_path
+    from ucat_twin.campaign.store import CSV_FILE, Store
+
+    if args.samples is not None and args.samples < 1:
+        raise ConfigError(f"--samples: must be >= 1 (got {args.samples})")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers: must be >= 1 (got {args.workers})")
+    if args.workers is not None and args.scheduler is not None:
+        raise ConfigError("--workers: only for the local cluster, not with --scheduler")
+    if args.scheduler is not None and not str(args.scheduler).strip():
+        raise ConfigError("--scheduler: empty address (allowed e.g. tcp://host:8786)")
+    camp = load_campaign(resolve_campaign_path(args.campaign))
+    folder = Path(args.out) if args.out is not None else DEFAULT_OUT / camp.name
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"--out {str(folder)!r}: not a folder")
+    res = run_campaign(camp, folder, samples=args.samples, workers=args.workers, scheduler=args.scheduler)
+    st = Store.read(folder)
+    try:
+        keys = {t.key for t in camp.tasks(args.samples)}
+        rows = [r for r in st.rows() if r["key"] in keys]
+        n_done = sum(r["state"] == "done" for r in rows)
+        n_div = sum(r["state"] == "done" and not r["complete"] for r in rows)
+        n_err = sum(r["state"] == "error" for r in rows)
+        print(f"{camp.name}: {res.planned} samples: {n_done} done ({n_div} stopped on divergence), {n_err} errors; "
+              + (f"this run: {res.ran} samples in {res.wall_s:.1f} s wall = {res.throughput:.1f} simulated s per "
+                 f"wall s on {res.workers} workers" if res.ran else "nothing left to run") + f" -> {st.path}", file=out)
+        for r in rows:
+            if r["state"] == "error":
+                print(f"error: sample {r['sample_index']} ({r['base']}): {r['error']}", file=sys.stderr)
+        if args.export == "csv":
+            print(f"wrote {st.export_csv(folder / CSV_FILE)}", file=out)
+        if args.report:
+            from ucat_twin.campaign.maps import make_campaign_report
+
+            for w in make_campaign_report(camp, folder, samples=args.samples):
+                print(f"wrote {w}", file=out)
+    finally:
+        st.close()
+    return EXIT_OK if n_err == 0 else EXIT_FAILURE
+
+
+__all__ = ["DEFAULT_OUT", "run"]

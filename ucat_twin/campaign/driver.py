@@ -1,0 +1,150 @@
+"""The campaign driver: the samples still missing from the store, sent to Dask in chunks.
+
+One code path: a ``distributed.Client``, either on an embedded ``LocalCluster`` (default: one
+worker process per core, ``processes=True``, ``threads_per_worker=1``) or on an existing
+scheduler (``scheduler="tcp://host:8786"``, e.g. a lab cluster or a SLURM allocation through
+dask-jobqueue; its workers need ucat_twin installed). A task is a chunk of samples, run by
+:func:`ucat_twin.campaign.runner.run_samples`; each finished chunk is written to the store in
+one transaction as it arrives, so that an interrupted campaign keeps what it finished and a
+second run with the same output folder runs only the missing samples. A chunk whose task fails
+(a worker lost more often than Dask's retries allow, an exception outside the runner) is
+recorded as state ``error`` for each of its samples, with the error text, and the campaign goes
+on.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ucat_twin.campaign.runner import STATE_DONE, STATE_ERROR, code_version, run_samples
+from ucat_twin.campaign.store import Store
+
+
+@dataclass
+class CampaignRun:
+    """What one invocation of the driver did."""
+
+    planned: int
+    """samples in the design (after --samples)."""
+    already_done: int
+    ran: int
+    """samples sent to the workers by this invocation."""
+    done: int
+    """of those, finished (state done; includes runs that diverged)."""
+    errors: int
+    simulated_s: float
+    wall_s: float
+    store: Path
+    workers: int
+
+    @property
+    def throughput(self) -> float:
+        """simulated seconds per wall second of this invocation (the whole driver wall time)."""
+        return self.simulated_s / self.wall_s if self.wall_s > 0 else float("nan")
+
+
+def default_chunk(n: int, workers: int) -> int:
+    """Samples per task: about eight tasks per worker (balance), at most 16 samples (progress)."""
+    return max(1, min(16, math.ceil(n / max(1, 8 * workers))))
+
+
+@contextlib.contextmanager
+def open_client(workers: int | None = None, scheduler: str | None = None):
+    """A distributed.Client on a new LocalCluster (``workers`` processes, default one per core)
+    or on the scheduler at ``scheduler``. Yields (client, number of workers, description)."""
+    from distributed import Client, LocalCluster
+
+    for name in ("distributed", "distributed.worker", "distributed.scheduler", "distributed.nanny"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+    if scheduler is not None:
+        client = Client(scheduler, timeout=30)
+        try:
+            n = len(client.scheduler_info().get("workers", {}))
+            yield client, max(1, n), f"scheduler {scheduler} ({n} workers)"
+        finally:
+            client.close()
+        return
+    n = workers if workers else (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                                 else (os.cpu_count() or 1))
+    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client, n, f"LocalCluster ({n} worker processes)"
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: int | None = None,
+                 scheduler: str | None = None, chunk: int | None = None, progress: bool | None = None,
+                 log=sys.stderr) -> CampaignRun:
+    """Run the samples of ``campaign`` that ``out``'s store does not hold yet (see module doc)."""
+    from tqdm import tqdm
+
+    tasks = campaign.tasks(samples)  # validated before the store is touched
+    t0 = time.perf_counter()
+    store = Store.open(Path(out), campaign)
+    try:
+        done = store.done_keys()
+        missing = [t for t in tasks if t.key not in done]
+        run = CampaignRun(planned=len(tasks), already_done=len(tasks) - len(missing), ran=0, done=0, errors=0,
+                          simulated_s=0.0, wall_s=0.0, store=store.path, workers=0)
+        if not missing:
+            run.wall_s = time.perf_counter() - t0
+            return run
+        with open_client(workers, scheduler) as (client, n_workers, where):
+            run.workers = n_workers
+            store.begin_invocation(code_version(), len(missing), where)
+            size = chunk or default_chunk(len(missing), n_workers)
+            chunks = [missing[i:i + size] for i in range(0, len(missing), size)]
+            from distributed import as_completed
+
+            futures = client.map(run_samples, chunks, pure=False)
+            by_future = dict(zip((f.key for f in futures), chunks))
+            bar = tqdm(total=len(missing), unit="sample", desc=campaign.name, disable=progress is False,
+                       file=log, dynamic_ncols=True, smoothing=0.1)
+            try:
+                for fut in as_completed(futures):
+                    part = by_future[fut.key]
+                    try:
+                        rows = fut.result()
+                    except Exception as exc:  # the chunk's task failed as a whole
+                        text = " ".join(f"{type(exc).__name__}: {exc}".split())[:2000]
+                        rows = [{"key": t.key, "index": t.index, "state": STATE_ERROR, "metrics": None,
+                                 "error": text, "simulated_s": 0.0, "wall_s": None, "code_version": None}
+                                for t in part]
+                    store.write(part, rows, campaign.file_hash)
+                    fut.release()
+                    run.ran += len(rows)
+                    run.done += sum(r["state"] == STATE_DONE for r in rows)
+                    run.errors += sum(r["state"] == STATE_ERROR for r in rows)
+                    run.simulated_s += sum(r.get("simulated_s") or 0.0 for r in rows)
+                    elapsed = time.perf_counter() - t0
+                    bar.set_postfix_str(f"{run.simulated_s / elapsed:.0f} sim s/wall s, {run.errors} errors",
+                                        refresh=False)
+                    bar.update(len(rows))
+            except BaseException:
+                client.cancel(futures)
+                raise
+            finally:
+                bar.close()
+                run.wall_s = time.perf_counter() - t0
+                with contextlib.suppress(Exception):
+                    store.end_invocation(n_workers, run.ran, run.simulated_s, run.wall_s)
+        run.wall_s = time.perf_counter() - t0
+        return run
+    finally:
+        store.close()
+
+
+__all__ = ["CampaignRun", "default_chunk", "open_client", "run_campaign"]

@@ -1,0 +1,591 @@
+"""Campaign files: a TOML file (data only) naming base scenarios and the axes to vary.
+
+A campaign is parsed with :mod:`tomllib`; nothing in it is evaluated. It is validated field by
+field, and every problem raises :class:`CampaignError` (a ConfigError, so the CLI exits 2) with
+the scenario loader's one-line form::
+
+    <file>: <field>: <problem> (got <value>; allowed <allowed>)
+
+Format (README, "Campaigns")::
+
+    name = "fault_time"                 # default: the file's stem
+    description = "one line"
+    base = ["nominal_pid", "nominal_smc"]   # scenario names (scenarios/NAME.toml), paths
+                                        # relative to this file (*.toml), or "paper" (the ten)
+    duration = 104.72                   # s, optional: overrides every base's duration
+    sampling = "grid"                   # grid | sobol | lhs
+    samples = 64                        # sobol / lhs only: design points drawn
+    seed = 0                            # seed of the quasi-random design (same file -> same samples)
+
+    [axes.fault_fin]                    # one table per axis, names from AXES below
+    values = ["FR", "RR", "RL", "FL"]
+    [axes.fault_time]
+    range = [0.0, 100.0]                # uniform over [lo, hi] (lo < hi)
+    steps = 11                          # grid only: linspace(lo, hi, steps)
+
+The design is a list of points (axis -> value): the full grid (the product of every axis's
+values, in file order), or ``samples`` points of a scrambled Sobol sequence or a Latin hypercube
+(:mod:`scipy.stats.qmc`, seeded by ``seed``) mapped onto each axis (a ``range`` uniformly, a
+``values`` list by equal shares). Every point is crossed with every base scenario: the campaign
+has points x bases samples. Each sample scenario is the base's dict (:meth:`Scenario.to_dict`)
+with the point's overrides, validated again by :func:`ucat_twin.sim.scenario.scenario_from_dict`,
+so that a sample that is not a valid scenario is refused with the scenario loader's message.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import numbers
+import os
+import re
+import reprlib
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ucat_twin.core.constants import FAULT_KINDS
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.params import FIN_NAMES, WaterParams
+from ucat_twin.sim.scenario import (
+    PAPER_SCENARIOS,
+    SCENARIO_DIR,
+    SEED_MAX,
+    Scenario,
+    load_scenario,
+    scenario_from_dict,
+)
+
+CAMPAIGN_DIR = SCENARIO_DIR / "campaigns"
+"""The folder of the shipped campaign files (repository root / scenarios / campaigns)."""
+
+SAMPLINGS = ("grid", "sobol", "lhs")
+MAX_SAMPLES = 1_000_000
+"""largest number of samples (points x bases) of one campaign (a guard against typos)."""
+MAX_STEPS = 10_000
+"""largest ``steps`` of one grid axis."""
+MAX_FILE_BYTES = 1 << 20
+NO_FAULT = "none"
+"""the fault_fin value that means "no fault" (the other fault axes are then ignored)."""
+
+_WATER = WaterParams()
+_TOP_KEYS = ("name", "description", "base", "duration", "sampling", "samples", "seed", "axes")
+_AXIS_KEYS = ("values", "range", "steps")
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
+
+
+class CampaignError(ConfigError):
+    """A campaign file that cannot be used: names the file, the field, the value, what is allowed."""
+
+
+# --------------------------------------------------------------------------- the axes
+
+
+@dataclass(frozen=True)
+class AxisDef:
+    """What an axis varies and which values it allows."""
+
+    name: str
+    kind: str
+    """float | int | choice."""
+    unit: str
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[str, ...] = ()
+
+    def allowed(self) -> str:
+        if self.kind == "choice":
+            return " | ".join(self.choices)
+        lo = "(" if self.lo_open else "["
+        hi = ")" if self.hi_open else "]"
+        what = "an integer" if self.kind == "int" else "a number"
+        unit = f" {self.unit}" if self.unit not in ("", "-") else ""
+        return f"{what} in {lo}{self.lo:g}, {self.hi:g}{hi}{unit}"
+
+    def inside(self, x: float) -> bool:
+        if x < self.lo or (self.lo_open and x == self.lo):
+            return False
+        if x > self.hi or (self.hi_open and x == self.hi):
+            return False
+        return True
+
+
+_AXIS_LIST = (
+    AxisDef("fault_fin", "choice", "", "the failing fin ('none': no fault; the other fault axes are "
+            "then ignored). The fault axes replace the base's [[faults]] list with one fault.",
+            choices=FIN_NAMES + (NO_FAULT,)),
+    AxisDef("fault_kind", "choice", "", "the fault's kind (default: the base's first fault's, else dead)",
+            choices=FAULT_KINDS),
+    AxisDef("fault_time", "float", "s", "when the fault occurs, before the end of the run",
+            0.0, 3600.0, hi_open=True),
+    AxisDef("fault_effectiveness", "float", "-", "remaining thrust fraction of a partial fault "
+            "(ignored for other kinds)", 0.0, 1.0, lo_open=True, hi_open=True),
+    AxisDef("current_speed", "float", "m/s", "horizontal water speed (the base's vertical "
+            "component is kept)", 0.0, 1.0),
+    AxisDef("current_direction_deg", "float", "deg", "direction the water flows toward, clockwise "
+            "from north (earth NED: 0 = north, 90 = east)", 0.0, 360.0),
+    AxisDef("position_noise", "float", "m", "sensor noise on x and y of each position fix", 0.0, 1.0),
+    AxisDef("depth_noise", "float", "m", "sensor noise on the depth", 0.0, 1.0),
+    AxisDef("attitude_noise", "float", "rad", "sensor noise on phi, theta, psi", 0.0, math.pi),
+    AxisDef("rate_noise", "float", "rad/s", "sensor noise on p, q, r", 0.0, 10.0),
+    AxisDef("fin_angle_noise", "float", "rad", "sensor noise on the fin hinge angles", 0.0, math.pi),
+    AxisDef("initial_x", "float", "m", "initial north position (the rest of the pose from the base, "
+            "or the pool's recommended start)", -_WATER.pool_x, _WATER.pool_x),
+    AxisDef("initial_y", "float", "m", "initial east position", -_WATER.pool_y, _WATER.pool_y),
+    AxisDef("initial_z", "float", "m", "initial depth", 0.0, _WATER.depth),
+    AxisDef("initial_psi", "float", "rad", "initial heading", -math.pi, math.pi),
+    AxisDef("seed", "int", "", "the run's seed (sensor noise draws)", 0, SEED_MAX),
+)
+AXES: dict[str, AxisDef] = {a.name: a for a in _AXIS_LIST}
+"""Every axis a campaign may vary, by name."""
+_FAULT_AXES = ("fault_fin", "fault_kind", "fault_time", "fault_effectiveness")
+_NOISE_AXES = ("position_noise", "depth_noise", "attitude_noise", "rate_noise", "fin_angle_noise")
+_INITIAL_AXES = {"initial_x": 0, "initial_y": 1, "initial_z": 2, "initial_psi": 5}
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis of a campaign: a list of ``values`` or a uniform ``range`` (with ``steps`` on a grid)."""
+
+    name: str
+    values: tuple | None = None
+    range: tuple[float, float] | None = None
+    steps: int | None = None
+
+    @property
+    def definition(self) -> AxisDef:
+        return AXES[self.name]
+
+    def grid_values(self) -> tuple:
+        if self.values is not None:
+            return self.values
+        lo, hi = self.range
+        if self.definition.kind == "int":
+            return tuple(range(int(lo), int(hi) + 1))
+        return tuple(float(v) for v in np.linspace(lo, hi, self.steps))
+
+    def from_unit(self, u: float):
+        """The axis value at the design coordinate u in [0, 1)."""
+        if self.values is not None:
+            return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
+        lo, hi = self.range
+        if self.definition.kind == "int":
+            return int(min(int(lo) + math.floor(u * (int(hi) - int(lo) + 1)), int(hi)))
+        return float(lo + u * (hi - lo))
+
+
+# --------------------------------------------------------------------------- messages
+
+_repr = reprlib.Repr()
+_repr.maxstring = 60
+_repr.maxother = 60
+_repr.maxlist = 7
+_repr.maxlevel = 3
+
+
+def _show(value: Any) -> str:
+    try:
+        text = _repr.repr(value)
+    except Exception:
+        text = f"<unprintable {type(value).__name__}>"
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
+
+
+def _error(file: str, fld: str, problem: str, got: Any = None, allowed: str | None = None,
+           show_got: bool = True) -> CampaignError:
+    parts = []
+    if show_got:
+        parts.append(f"got {_show(got)}")
+    if allowed:
+        parts.append(f"allowed {allowed}")
+    msg = f"{file}: {fld}: {problem}" + (f" ({'; '.join(parts)})" if parts else "")
+    err = CampaignError(msg.replace("\n", " "))
+    err.file, err.field, err.value = file, fld, got
+    return err
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+# --------------------------------------------------------------------------- the campaign
+
+
+@dataclass(frozen=True)
+class SampleTask:
+    """One sample: plain data, picklable, the unit that :func:`ucat_twin.campaign.runner.run_samples`
+    runs. ``scenario`` is the validated sample scenario as a dict (Scenario.to_dict)."""
+
+    index: int
+    """position in the design: point index x number of bases + base index."""
+    key: str
+    """sha256 of the sample scenario's canonical JSON: the sample's identity in the store."""
+    base: str
+    point: dict
+    scenario: dict
+    controller: str
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign file."""
+
+    name: str
+    description: str
+    source: Path
+    file_hash: str
+    """sha256 of the campaign file's bytes."""
+    bases: tuple[Scenario, ...]
+    duration: float | None
+    sampling: str
+    samples: int | None
+    seed: int
+    axes: tuple[Axis, ...]
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes)
+
+    @property
+    def base_names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.bases)
+
+    def n_points(self, samples: int | None = None) -> int:
+        return len(self.design(samples))
+
+    def design(self, samples: int | None = None) -> list[dict]:
+        """The design points (axis -> value), deterministic: the same file gives the same points.
+
+        ``samples`` (CLI ``--samples``) overrides the file's sample count; on a grid it takes that
+        many points evenly spread over the grid's order (a quick look before the full grid)."""
+        if self.sampling == "grid":
+            grid = [dict(zip(self.axis_names, combo))
+                    for combo in itertools.product(*(a.grid_values() for a in self.axes))]
+            if samples is not None and samples < len(grid):
+                idx = np.unique(np.round(np.linspace(0, len(grid) - 1, samples)).astype(int))
+                grid = [grid[i] for i in idx]
+            return grid
+        n = self.samples if samples is None else samples
+        d = len(self.axes)
+        from scipy.stats import qmc
+
+        if self.sampling == "sobol":
+            eng = qmc.Sobol(d, scramble=True, rng=np.random.default_rng(self.seed))
+            # the first n points of a Sobol sequence do not depend on how many are drawn after them
+            u = eng.random_base2(max(0, math.ceil(math.log2(n))))[:n]
+        else:
+            u = qmc.LatinHypercube(d, rng=np.random.default_rng(self.seed)).random(n)
+        return [{a.name: a.from_unit(float(u[i, j])) for j, a in enumerate(self.axes)} for i in range(n)]
+
+    def tasks(self, samples: int | None = None) -> list[SampleTask]:
+        """Every sample of the design as a validated SampleTask (points x bases, in that order;
+        samples that give the same scenario are kept once). Raises ScenarioError (the scenario
+        loader's message, naming the sample) for a sample that is not a valid scenario."""
+        out: list[SampleTask] = []
+        seen: set[str] = set()
+        points = self.design(samples)
+        if len(points) * len(self.bases) > MAX_SAMPLES:
+            raise _error(str(self.source), "samples", "too many samples (points x bases)",
+                         len(points) * len(self.bases), f"at most {MAX_SAMPLES}")
+        nb = len(self.bases)
+        for p, point in enumerate(points):
+            for b, base in enumerate(self.bases):
+                index = p * nb + b
+                data = apply_point(base, point, self.duration)
+                shown = ", ".join(f"{k} = {_show(v)}" for k, v in point.items())
+                label = f"{self.source} sample {index} (base {base.name}{'; ' + shown if shown else ''})"
+                sc = scenario_from_dict(data, source=label)
+                d = sc.to_dict()
+                key = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+                if key in seen:
+                    continue
+                seen.add(key)
+                out.append(SampleTask(index=index, key=key, base=base.name, point=dict(point), scenario=d,
+                                      controller=sc.controller.type))
+        return out
+
+
+def apply_point(base: Scenario, point: dict, duration: float | None = None) -> dict:
+    """The base scenario's dict with a design point's overrides (not yet validated)."""
+    data = base.to_dict()
+    if duration is not None:
+        data["duration"] = duration
+    if any(k in point for k in _FAULT_AXES):
+        first = base.faults[0] if base.faults else None
+        fin = point.get("fault_fin", first.fin if first else None)
+        if fin == NO_FAULT or fin is None:
+            data["faults"] = []
+        else:
+            kind = point.get("fault_kind", first.kind if first else "dead")
+            f: dict[str, Any] = {"fin": fin, "kind": kind,
+                                 "time": float(point.get("fault_time", first.time if first else 0.0))}
+            if kind == "partial":
+                eff = point.get("fault_effectiveness", first.effectiveness if first else None)
+                if eff is not None:
+                    f["effectiveness"] = float(eff)
+            data["faults"] = [f]
+    if "current_speed" in point or "current_direction_deg" in point:
+        n, e, dn = base.water.current
+        speed = float(point.get("current_speed", math.hypot(n, e)))
+        direction = (math.radians(point["current_direction_deg"]) if "current_direction_deg" in point
+                     else math.atan2(e, n))
+        data["water"] = dict(data["water"], current=[speed * math.cos(direction), speed * math.sin(direction), dn])
+    for k in _NOISE_AXES:
+        if k in point:
+            data["sensors"] = dict(data["sensors"], **{k: float(point[k])})
+    if any(k in point for k in _INITIAL_AXES):
+        from ucat_twin.plant.scene import POOL_START_NED
+
+        eta = list(base.initial.eta) if base.initial.eta is not None else [float(v) for v in POOL_START_NED]
+        for k, i in _INITIAL_AXES.items():
+            if k in point:
+                eta[i] = float(point[k])
+        data["initial"] = {"eta": eta}
+    if "seed" in point:
+        data["seed"] = int(point["seed"])
+    return data
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def resolve_campaign_path(arg: str | os.PathLike) -> Path:
+    """A campaign argument: a path, or the name of a file in scenarios/campaigns/."""
+    p = Path(arg)
+    if p.suffix == ".toml" or p.exists() or os.sep in str(arg):
+        return p
+    cand = CAMPAIGN_DIR / f"{arg}.toml"
+    return cand if cand.exists() else p
+
+
+def _resolve_base(file: str, folder: Path, entry: Any, fld: str) -> Path:
+    allowed = "a scenario name (scenarios/NAME.toml), a path to a .toml file relative to the campaign, or 'paper'"
+    if not isinstance(entry, str) or not entry.strip():
+        raise _error(file, fld, "wrong type, expected a scenario name or path", entry, allowed)
+    if entry.endswith(".toml") or "/" in entry or os.sep in entry:
+        path = folder / entry
+    else:
+        path = SCENARIO_DIR / f"{entry}.toml"
+    if not path.is_file():
+        raise _error(file, fld, f"base scenario not found at {path}", entry, allowed)
+    return path
+
+
+def load_campaign(path: str | os.PathLike) -> Campaign:
+    """Load and validate a campaign file (and its base scenarios and every sample scenario);
+    raises CampaignError or ScenarioError (both ConfigError) with one line."""
+    p = Path(path)
+    file = str(path)
+    try:
+        if not p.is_file():
+            raise _error(file, "file", "campaign file not found" if not p.exists() else "not a regular file",
+                         file, "an existing .toml file (or a name in scenarios/campaigns/)")
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise _error(file, "file", f"cannot read ({exc.strerror or exc})", file, "a readable .toml file") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise _error(file, "file", "file too large", f"{len(raw)} bytes", f"at most {MAX_FILE_BYTES} bytes")
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _error(file, "file", "file is not UTF-8 text", show_got=False) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise _error(file, "file", f"TOML syntax error: {exc}", show_got=False) from None
+    file_hash = hashlib.sha256(raw).hexdigest()
+    folder = p.resolve().parent
+
+    for key in data:
+        if key not in _TOP_KEYS:
+            raise _error(file, str(key), "unknown key", key, ", ".join(_TOP_KEYS))
+
+    name_allowed = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
+    name = data.get("name", p.stem)
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise _error(file, "name", "not a valid campaign name", name, name_allowed)
+    description = data.get("description", "")
+    if not isinstance(description, str) or "\n" in description or len(description) > 500:
+        raise _error(file, "description", "must be one line of at most 500 characters", description,
+                     "one line of text")
+
+    # base scenarios -----------------------------------------------------------------------------
+    if "base" not in data:
+        raise _error(file, "base", "missing required key", "nothing",
+                     "a scenario name or path, a list of them, or 'paper'")
+    base = data["base"]
+    if base == "paper":
+        entries = [(n, f"base ('paper': {n})") for n in PAPER_SCENARIOS]
+    elif isinstance(base, str):
+        entries = [(base, "base")]
+    elif isinstance(base, list):
+        if not base:
+            raise _error(file, "base", "empty list", base, "at least one scenario")
+        entries = [(b, f"base[{i}]") for i, b in enumerate(base)]
+    else:
+        raise _error(file, "base", "wrong type", base, "a scenario name or path, a list of them, or 'paper'")
+    bases = []
+    for entry, fld in entries:
+        sc = load_scenario(_resolve_base(file, folder, entry, fld))
+        if any(b.name == sc.name for b in bases):
+            raise _error(file, fld, "duplicate base scenario", sc.name, "each base once")
+        bases.append(sc)
+
+    duration = None
+    if "duration" in data:
+        duration = data["duration"]
+        if not _is_number(duration) or not 0 < float(duration) <= 3600.0:
+            raise _error(file, "duration", "not a duration", duration, "a number in (0, 3600] s")
+        duration = float(duration)
+
+    sampling = data.get("sampling", "grid")
+    if sampling not in SAMPLINGS:
+        raise _error(file, "sampling", "unknown sampling", sampling, " | ".join(SAMPLINGS))
+    samples = None
+    if sampling == "grid":
+        if "samples" in data:
+            raise _error(file, "samples", "only for sampling = 'sobol' or 'lhs' (a grid's size is the "
+                         "product of its axes)", data["samples"], "no samples key with sampling = 'grid'")
+    else:
+        if "samples" not in data:
+            raise _error(file, "samples", f"required by sampling = {sampling!r}", "nothing",
+                         f"an integer in [1, {MAX_SAMPLES}]")
+        samples = data["samples"]
+        if not _is_int(samples) or not 1 <= samples <= MAX_SAMPLES:
+            raise _error(file, "samples", "not a sample count", samples, f"an integer in [1, {MAX_SAMPLES}]")
+    seed = data.get("seed", 0)
+    if not _is_int(seed) or not 0 <= seed <= SEED_MAX:
+        raise _error(file, "seed", "not a seed", seed, f"an integer in [0, {SEED_MAX}]")
+
+    # axes ---------------------------------------------------------------------------------------
+    axes_tab = data.get("axes", {})
+    if not isinstance(axes_tab, dict):
+        raise _error(file, "axes", "wrong type, expected a table of [axes.NAME] tables", axes_tab,
+                     ", ".join(AXES))
+    axes = []
+    for aname, table in axes_tab.items():
+        if aname not in AXES:
+            import difflib
+
+            hit = difflib.get_close_matches(str(aname), list(AXES), n=1, cutoff=0.6)
+            hint = f"; did you mean {hit[0]!r}?" if hit else ""
+            raise _error(file, f"axes.{aname}", "unknown axis" + hint, aname, ", ".join(AXES))
+        axes.append(_axis(file, aname, table, sampling))
+    if sampling != "grid" and not axes:
+        raise _error(file, "axes", f"sampling = {sampling!r} needs at least one axis", {}, ", ".join(AXES))
+
+    # cross-field checks -------------------------------------------------------------------------
+    names = {a.name for a in axes}
+    for a in axes:
+        if a.name == "fault_time":
+            for b in bases:
+                dur = duration if duration is not None else b.duration
+                hi = max(a.values) if a.values is not None else a.range[1]
+                if not hi < dur:
+                    fld = f"axes.fault_time.{'values' if a.values is not None else 'range'}"
+                    raise _error(file, fld, f"fault time outside the run of {b.name} (duration {dur:g} s)",
+                                 hi, f"times in [0, {dur:g}) s")
+        if a.name in _FAULT_AXES and "fault_fin" not in names:
+            for b in bases:
+                if not b.faults:
+                    raise _error(file, f"axes.{a.name}", f"base scenario {b.name} has no fault to vary and "
+                                 "the campaign has no fault_fin axis", b.name,
+                                 "a fault_fin axis, or base scenarios with a fault")
+    camp = Campaign(name=name, description=description, source=p, file_hash=file_hash, bases=tuple(bases),
+                    duration=duration, sampling=sampling, samples=samples, seed=int(seed), axes=tuple(axes))
+    camp.tasks()  # every sample validated as a scenario before anything is written
+    return camp
+
+
+def _axis(file: str, aname: str, table: Any, sampling: str) -> Axis:
+    ad = AXES[aname]
+    pre = f"axes.{aname}"
+    if not isinstance(table, dict):
+        raise _error(file, pre, "wrong type, expected a table with values or range", table,
+                     "values = [...] or range = [lo, hi]")
+    for k in table:
+        if k not in _AXIS_KEYS:
+            raise _error(file, f"{pre}.{k}", "unknown key", k, ", ".join(_AXIS_KEYS))
+    if ("values" in table) == ("range" in table):
+        raise _error(file, pre, "give exactly one of values and range", sorted(table),
+                     "values = [...] or range = [lo, hi]")
+    if "values" in table:
+        vals = table["values"]
+        if "steps" in table:
+            raise _error(file, f"{pre}.steps", "only with range", table["steps"], "steps with range = [lo, hi]")
+        if not isinstance(vals, list):
+            raise _error(file, f"{pre}.values", "wrong type, expected a list", vals, ad.allowed())
+        if not vals:
+            raise _error(file, f"{pre}.values", "empty list of values", vals, "at least one value, each " + ad.allowed())
+        out = []
+        for i, v in enumerate(vals):
+            out.append(_value(file, f"{pre}.values[{i}]", ad, v))
+        if len(set(out)) != len(out):
+            raise _error(file, f"{pre}.values", "duplicate values", vals, "distinct values")
+        return Axis(aname, values=tuple(out))
+    if ad.kind == "choice":
+        raise _error(file, f"{pre}.range", "a choice axis takes values, not a range", table["range"],
+                     f"values = [...] from {ad.allowed()}")
+    rng = table["range"]
+    if not isinstance(rng, list) or len(rng) != 2 or not all(_is_number(v) for v in rng):
+        raise _error(file, f"{pre}.range", "expected [lo, hi], two finite numbers", rng, ad.allowed())
+    lo, hi = (_value(file, f"{pre}.range[{i}]", ad, v) for i, v in enumerate(rng))
+    if not lo < hi:
+        raise _error(file, f"{pre}.range", "empty range (lo must be below hi)", rng, "[lo, hi] with lo < hi")
+    steps = None
+    if sampling == "grid":
+        if ad.kind == "int":
+            if "steps" in table:
+                raise _error(file, f"{pre}.steps", "an integer range on a grid takes every integer in it",
+                             table["steps"], "no steps for an integer axis")
+            if hi - lo + 1 > MAX_STEPS:
+                raise _error(file, f"{pre}.range", "too many integers for a grid", rng,
+                             f"at most {MAX_STEPS} integers")
+        else:
+            if "steps" not in table:
+                raise _error(file, f"{pre}.steps", "required by range with sampling = 'grid'", "nothing",
+                             f"an integer in [2, {MAX_STEPS}]")
+            steps = table["steps"]
+            if not _is_int(steps) or not 2 <= steps <= MAX_STEPS:
+                raise _error(file, f"{pre}.steps", "not a step count", steps, f"an integer in [2, {MAX_STEPS}]")
+    elif "steps" in table:
+        raise _error(file, f"{pre}.steps", f"only with sampling = 'grid' (sampling is {sampling!r})",
+                     table["steps"], "no steps with sobol or lhs")
+    return Axis(aname, range=(lo, hi), steps=steps)
+
+
+def _value(file: str, fld: str, ad: AxisDef, v: Any):
+    if ad.kind == "choice":
+        if not isinstance(v, str) or v not in ad.choices:
+            raise _error(file, fld, f"not a valid {ad.name} value", v, ad.allowed())
+        return v
+    if ad.kind == "int":
+        if not _is_int(v):
+            raise _error(file, fld, "wrong type, expected an integer", v, ad.allowed())
+        if not ad.inside(v):
+            raise _error(file, fld, "outside the axis's allowed values", v, ad.allowed())
+        return int(v)
+    if not _is_number(v):
+        raise _error(file, fld, "wrong type, expected a finite number", v, ad.allowed())
+    if not ad.inside(float(v)):
+        raise _error(file, fld, "outside the axis's allowed values", v, ad.allowed())
+    return float(v)
+
+
+def point_json(point: dict) -> str:
+    """The canonical JSON of a design point (sorted keys)."""
+    return json.dumps(point, sort_keys=True)
+
+
+__all__ = ["AXES", "Axis", "AxisDef", "CAMPAIGN_DIR", "Campaign", "CampaignError", "NO_FAULT", "SAMPLINGS",
+           "SampleTask", "apply_point", "load_campaign", "point_json", "resolve_campaign_path"]
