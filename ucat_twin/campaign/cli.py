@@ -15,7 +15,8 @@ DEFAULT_OUT = Path("runs") / "campaigns"
 EXIT_OK, EXIT_FAILURE = 0, 1
 
 
-def run(args, out=sys.stdout) -> int:
+def run(args, out=None) -> int:
+    out = sys.stdout if out is None else out
     from ucat_twin.campaign.driver import run_campaign
     from ucat_twin.campaign.spec import load_campaign, resolve_campaign_path
     from ucat_twin.campaign.store import CSV_FILE, Store

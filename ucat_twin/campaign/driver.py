@@ -87,10 +87,11 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
 
 def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: int | None = None,
                  scheduler: str | None = None, chunk: int | None = None, progress: bool | None = None,
-                 log=sys.stderr) -> CampaignRun:
+                 log=None) -> CampaignRun:
     """Run the samples of ``campaign`` that ``out``'s store does not hold yet (see module doc)."""
     from tqdm import tqdm
 
+    log = sys.stderr if log is None else log
     tasks = campaign.tasks(samples)  # validated before the store is touched
     t0 = time.perf_counter()
     store = Store.open(Path(out), campaign)
