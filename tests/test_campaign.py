@@ -316,3 +316,19 @@ def test_shipped_campaigns_load():
     for p in sorted((SCENARIO_DIR / "campaigns").glob("*.toml")):
         camp = load_campaign(p)
         assert camp.tasks(), p
+
+
+def test_an_existing_scheduler_gets_the_same_tasks(tmp_path):
+    from distributed import LocalCluster
+
+    camp = load_campaign(_write(tmp_path, 'base = ["nominal_smc"]\nduration = 1.0\n[axes.seed]\nvalues = [1, 2]\n'))
+    with LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
+        res = run_campaign(camp, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False)
+    assert res.ran == 2 and res.done == 2 and res.workers == 1
+    st = Store.read(tmp_path / "out")
+    inv = st.invocations()
+    rows = st.rows()
+    st.close()
+    assert cluster.scheduler_address in inv[0]["cluster"]
+    # the seed reaches the run (no noise here, so the numbers agree; the scenario differs)
+    assert sorted(json.loads(r["scenario_json"])["seed"] for r in rows) == [1, 2]

@@ -266,3 +266,26 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
     say(f"5. peak memory     : {mem['self_mib']:.0f} MiB resident (this process), "
         f"{mem['children_mib']:.0f} MiB (largest child)")
     return 0
+
+
+def campaign_main(laps: int = 1000, workers: int | None = None, out=None) -> int:
+    """``ucat-twin bench --campaign``: a ``laps``-lap campaign on all cores (ucat_twin.campaign)
+    against the bare mj_step floor times the cores (target >= 0.8)."""
+    from ucat_twin.campaign.bench import measure_campaign
+
+    out = sys.stdout if out is None else out
+
+    def say(text=""):
+        print(text, file=out, flush=True)
+
+    say(f"machine: {machine_description()}")
+    floor = measure_floor(2.0)
+    r = measure_campaign(laps, workers)
+    ideal = floor["sim_s_per_wall_s_nstep"] * r["workers"]
+    say(f"campaign          : {r['laps']} one-lap runs on {r['workers']} worker processes in {r['wall_s']:.0f} s wall "
+        f"= {r['sim_s_per_wall_s']:.1f} simulated s per wall s ({r['core_s_per_lap']:.2f} core-s per lap, "
+        f"{r['errors']} errors)")
+    say(f"   vs floor x cores: mj_step floor {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s (nstep) x "
+        f"{r['workers']} = {ideal:.0f}: ratio {r['sim_s_per_wall_s'] / ideal:.3f} [target >= 0.8; the per-sample "
+        f"Simulation loop until issue 10's lockstep engine]")
+    return 0

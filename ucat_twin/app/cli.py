@@ -219,6 +219,10 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example: ucat-twin bench --quick")
     p.add_argument("--quick", action="store_true", help="shorter measurements, no main-job timing")
     p.add_argument("--main-job", action="store_true", help="also time the whole ten-scenario main job")
+    p.add_argument("--campaign", action="store_true",
+                   help="campaign throughput on all cores against the mj_step floor x cores (instead)")
+    p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
+                   help="one-lap runs in the --campaign measurement (default 1000)")
     p.set_defaults(func=cmd_bench)
     return ap
 
@@ -339,6 +343,10 @@ def cmd_campaign(args) -> int:
 def cmd_bench(args) -> int:
     from ucat_twin.app import bench
 
+    if getattr(args, "campaign", False):
+        if args.campaign_laps < 1:
+            raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
+        return bench.campaign_main(laps=args.campaign_laps)
     return bench.main(quick=args.quick, main_job=args.main_job)
 
 

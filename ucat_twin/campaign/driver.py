@@ -73,7 +73,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
         return
     n = workers if workers else (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                                  else (os.cpu_count() or 1))
-    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address=None,
+    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     try:
         client = Client(cluster)

@@ -300,7 +300,10 @@ def summary_markdown(campaign, rows, store, table, missing_points, figures) -> s
     if campaign.description:
         lines += [campaign.description, ""]
     versions = sorted({r["code_version"] for r in rows if r["code_version"]})
-    lines += [f"- file: `{campaign.source}` (sha256 {campaign.file_hash[:12]}), code {', '.join(versions) or '-'}",
+    src = Path(campaign.source).resolve()
+    repo = Path(__file__).resolve().parents[2]
+    shown = src.relative_to(repo) if src.is_relative_to(repo) else src
+    lines += [f"- file: `{shown}` (sha256 {campaign.file_hash[:12]}), code {', '.join(versions) or '-'}",
               f"- design: {campaign.sampling}, axes {', '.join(campaign.axis_names) or 'none'}; bases "
               f"{', '.join(campaign.base_names)}",
               f"- samples: {n} in this report (the full design has {planned}); {len(done)} done, of which "

@@ -341,7 +341,9 @@ def apply_point(base: Scenario, point: dict, duration: float | None = None) -> d
         speed = float(point.get("current_speed", math.hypot(n, e)))
         direction = (math.radians(point["current_direction_deg"]) if "current_direction_deg" in point
                      else math.atan2(e, n))
-        data["water"] = dict(data["water"], current=[speed * math.cos(direction), speed * math.sin(direction), dn])
+        # + 0.0 turns -0.0 into 0.0: still water from every direction is one scenario
+        data["water"] = dict(data["water"], current=[speed * math.cos(direction) + 0.0,
+                                                     speed * math.sin(direction) + 0.0, dn])
     for k in _NOISE_AXES:
         if k in point:
             data["sensors"] = dict(data["sensors"], **{k: float(point[k])})
