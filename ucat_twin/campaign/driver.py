@@ -51,8 +51,10 @@ class CampaignRun:
 
 
 def default_chunk(n: int, workers: int) -> int:
-    """Samples per task: about eight tasks per worker (balance), at most 16 samples (progress)."""
-    return max(1, min(16, math.ceil(n / max(1, 8 * workers))))
+    """Samples per task: about eight tasks per worker (balance), at most 4 samples, a few seconds of
+    work per task today (progress, and little lost with a lost worker; Dask's overhead per task is
+    milliseconds). A lockstep engine would want larger chunks: one batch per task."""
+    return max(1, min(4, math.ceil(n / max(1, 8 * workers))))
 
 
 @contextlib.contextmanager
