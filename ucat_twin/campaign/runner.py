@@ -3,8 +3,8 @@
 Everything else in the campaign (the design, the store, the Dask driver, the maps) sees only
 this function: a list of :class:`~ucat_twin.campaign.spec.SampleTask` in, one row (a plain dict)
 per task out, in the same order. Today it builds each sample's scenario and runs it through
-:class:`ucat_twin.sim.loop.Simulation`, one sample after the other, keeping the metrics
-(``RunResult.metrics``) and dropping the log. The lockstep engine of issue 10 will replace this
+:class:`ucat_twin.sim.loop.Simulation` (with the pool scene, as ``ucat-twin run``), one sample after
+the other, keeping the metrics (``RunResult.metrics``) and dropping the log. The lockstep engine of issue 10 will replace this
 body (one batch of twins stepped together per call) without changing its callers.
 
 A sample never raises: a run that diverges is a result (``complete`` False in its metrics,
