@@ -121,6 +121,8 @@ BAD = [
     ("[axes.fault_effectiveness]\nrange = [0.5, 1.5]\nsteps = 2\n[axes.fault_fin]\nvalues = ['FR']\n",
      "axes.fault_effectiveness.range[1]: outside the axis's allowed values"),
     ("[axes.current_speed]\nrange = [0.0, 0.1]\n", "axes.current_speed.steps: required by range"),
+    ("[axes.fault_fin]\nvalues = ['FR']\n[axes.fault_effectiveness]\nvalues = [0.5]\n",
+     "axes.fault_effectiveness: no sample has a partial fault"),
     ("[axes.fault_fin]\nvalues = ['FR']\n[axes.fault_kind]\nvalues = ['partial']\n",
      "faults[0].effectiveness: required by kind = 'partial'"),  # refused by the scenario loader
 ]

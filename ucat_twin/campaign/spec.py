@@ -503,6 +503,13 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
                     raise _error(file, f"axes.{a.name}", f"base scenario {b.name} has no fault to vary and "
                                  "the campaign has no fault_fin axis", b.name,
                                  "a fault_fin axis, or base scenarios with a fault")
+    if "fault_effectiveness" in names:
+        kinds = next((a.values for a in axes if a.name == "fault_kind"), None)
+        partial = ("partial" in kinds) if kinds is not None else any(b.faults and b.faults[0].kind == "partial"
+                                                                     for b in bases)
+        if not partial:
+            raise _error(file, "axes.fault_effectiveness", "no sample has a partial fault to apply it to",
+                         "fault_effectiveness", "a fault_kind axis with 'partial', or partial base faults")
     camp = Campaign(name=name, description=description, source=p, file_hash=file_hash, bases=tuple(bases),
                     duration=duration, sampling=sampling, samples=samples, seed=int(seed), axes=tuple(axes))
     camp.tasks()  # every sample validated as a scenario before anything is written
