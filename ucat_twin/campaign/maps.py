@@ -55,7 +55,7 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
 def paper_findings(metrics_by_name: dict[str, dict]) -> list[dict]:
     """The paper's five findings on one set of runs keyed by scenario name: the report layer's
     ``findings_from_metrics`` (one implementation for single runs and campaigns)."""
-    from ucat_twin.report.report import findings_from_metrics
+    from ucat_twin.report import findings_from_metrics
 
     return findings_from_metrics(metrics_by_name)
 
