@@ -224,6 +224,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
                    help="one-lap runs in the --campaign measurement (default 1000)")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
+                       description="Run the ten paper runs on the derived plant at its nominal values and "
+                       "with each uncertain value at the low and high end of its range; write "
+                       "OUT/sensitivity.md (which parameters flip which finding) and OUT/sensitivity.json.",
+                       epilog="example: ucat-twin sensitivity --jobs 2")
+    p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
+    p.add_argument("--jobs", type=_nonneg_int("--jobs"), default=2, help="processes (default 2)")
+    p.add_argument("--parameters", choices=("derived", "lab_sim"), default="derived", help="plant set")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="simulated s per run (default: one lap)")
+    p.add_argument("--only", nargs="+", default=None, metavar="VALUE", help="only these uncertain values")
+    p.set_defaults(func=cmd_sensitivity)
     return ap
 
 
@@ -231,10 +244,17 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_list(args) -> int:
     from ucat_twin.sim.scenario import list_scenarios
 
+    from ucat_twin.core.errors import ConfigError
+    from ucat_twin.sim.scenario import load_scenario
+
     rows = list_scenarios()
     width = max((len(name) for _, name, _ in rows), default=4)
-    for _path, name, desc in rows:
-        print(f"{name:<{width}}  {desc}")
+    for path, name, desc in rows:
+        try:
+            plant = load_scenario(path).model.parameters  # the plant parameter set
+        except ConfigError:
+            plant = "?"
+        print(f"{name:<{width}}  [{plant}]  {desc}")
     return EXIT_OK
 
 
@@ -246,7 +266,8 @@ def _summary_line(name: str, m: dict) -> str:
 
     status = "ok" if m.get("complete") else f"INCOMPLETE ({m.get('error', '')})"
     return (f"{name}: rms x {f(r.get('x'))} m, y {f(r.get('y'))} m, z {f(r.get('z'))} m, psi {f(r.get('psi'))} rad, "
-            f"position {f(m.get('rms_position'))} m, saturated {100 * (m.get('saturation_fraction') or 0):.0f}% [{status}]")
+            f"position {f(m.get('rms_position'))} m, saturated {100 * (m.get('saturation_fraction') or 0):.0f}%, "
+            f"plant {m.get('parameters', '?')} [{status}]")
 
 
 def cmd_run(args) -> int:
@@ -348,6 +369,14 @@ def cmd_bench(args) -> int:
             raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
         return bench.campaign_main(laps=args.campaign_laps)
     return bench.main(quick=args.quick, main_job=args.main_job)
+
+
+def cmd_sensitivity(args) -> int:
+    from ucat_twin.app import sensitivity
+
+    out = check_writable_dir(args.out)
+    return sensitivity.run_cli(out, jobs=max(1, args.jobs), set_name=args.parameters, duration=args.duration,
+                               only=args.only)
 
 
 class Terminated(KeyboardInterrupt):

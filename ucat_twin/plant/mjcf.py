@@ -9,7 +9,8 @@ Geometry (Fossen body frame, x forward, y starboard, z down; fin order FR, RR, R
   ``a_i`` takes ``h_i`` to ``d_i(phi)``, so the hinge angle *is* the fin angle of Eq. 4 (positive
   pushes down, z being down);
 * its hinge point is ``(sx_i mount_x, -sy_i mount_y, mount_z)``: FR at (+0.226, +0.096, 0), i.e.
-  front and starboard (Lab sim);
+  front and starboard (Lab sim, the ``lab_sim`` set; the ``derived`` set puts it at (0.26, 0.15, 0),
+  so that the effective roll and pitch arms are Eq. 5's M_Phi and M_theta);
 * the blade (span along ``a_i``, chord along ``-h_i``) points away from the thrust, like a flapping
   tail, its centroid ``r_c`` from the axis (Table 1).
 
@@ -60,6 +61,8 @@ SLIDE_JOINTS = ("surge", "sway", "heave")
 COB_BODY = "cob"
 HULL_FLUID_GEOM = "hull_fluid"
 COB_FLUID_GEOM = "cob_fluid"
+RIG_WELD = "rig"
+"""Weld of the hull to the anchor in a rig model (build_model(rig=True))."""
 
 
 def fin_body_name(name: str) -> str:
@@ -139,13 +142,6 @@ def fin_wrench_matrix(params: FinParams = FinParams()) -> np.ndarray:
         b[:3, i], b[3:, i] = dh, np.cross(r, dh)
         b[:3, 4 + i], b[3:, 4 + i] = dv, np.cross(r, dv)
     return b
-
-
-def fin_wrench(force: np.ndarray, zero_direction: np.ndarray, params: FinParams = FinParams()) -> np.ndarray:
-    """Body wrench (6,) of fin forces f_i along d_i(phi_i) at the hinge points (twin's Eq. 5)."""
-    f = np.asarray(force, dtype=float)
-    z = np.asarray(zero_direction, dtype=float)
-    return fin_wrench_matrix(params) @ np.concatenate([f * np.cos(z), f * np.sin(z)])
 
 
 @dataclass(frozen=True)
@@ -409,10 +405,23 @@ def build_model(
     sim: SimParams = SimParams(),
     scene: bool | str = False,
     model_path: str | Path | None = None,
+    rig: bool = False,
 ) -> mujoco.MjModel:
     """Compile the robot (and a scene: the pool when ``scene`` is True, or the kind it names, see
-    ucat_twin.plant.scene.add_scene) from the parameters, fluid overrides applied."""
+    ucat_twin.plant.scene.add_scene) from the parameters, fluid overrides applied.
+    ``rig``: the hull welded to the anchor by a nearly hard weld (a load cell: the thrust and towing
+    rigs of :mod:`ucat_twin.plant.rig`, ``Twin(clamped=True)``)."""
     spec = build_spec(hull, fin, water, sim, model_path)
+    if rig:
+        spec.add_equality(
+            name=RIG_WELD,
+            type=mujoco.mjtEq.mjEQ_WELD,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            name1=HULL_BODY,
+            name2=ANCHOR_BODY,
+            solref=[2.0 * sim.timestep, 1.0],
+            solimp=[0.9999, 0.9999, 0.001, 0.5, 2.0],  # nearly hard: a stiff load cell
+        )
     if scene:
         from ucat_twin.plant.scene import add_scene  # the scene (True = the pool); imported only when used
 
@@ -439,7 +448,6 @@ __all__ = [
     "mount_point",
     "fin_frame",
     "fin_wrench_matrix",
-    "fin_wrench",
     "MomentArms",
     "effective_moment_arms",
     "blade_inertia",
