@@ -2,7 +2,8 @@
 
 Everything else in the campaign (the design, the store, the Dask driver, the maps) sees only
 this function: a list of :class:`~ucat_twin.campaign.spec.SampleTask` in, one row (a plain dict)
-per task out, in the same order. Today it builds each sample's scenario and runs it through
+per task out, in the same order. Today it builds each sample's scenario (and, for plant axes, its
+parameter set with the sample's uncertain values, ``core.paramsets.vary``) and runs it through
 :class:`ucat_twin.sim.loop.Simulation` (with the pool scene, as ``ucat-twin run``), one sample after
 the other, keeping the metrics (``RunResult.metrics``) and dropping the log. The lockstep engine of issue 10 will replace this
 body (one batch of twins stepped together per call) without changing its callers.
@@ -52,14 +53,20 @@ def _one_line(text: str) -> str:
 
 def run_sample(task) -> dict:
     """Run one sample; its row (never raises except for KeyboardInterrupt/SystemExit)."""
-    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.loop import Simulation, build_twin
     from ucat_twin.sim.scenario import scenario_from_dict
 
     t0 = time.perf_counter()
     row = {"key": task.key, "index": task.index, "code_version": code_version()}
     try:
         sc = scenario_from_dict(task.scenario, source=f"sample {task.index}")
-        result = Simulation(sc).run()
+        plant = getattr(task, "plant", None)
+        if plant:  # the scenario's parameter set with the sample's uncertain values
+            from ucat_twin.core.paramsets import vary
+
+            result = Simulation(sc, twin=build_twin(sc, parameters=vary(sc.model.parameters, **plant))).run()
+        else:
+            result = Simulation(sc).run()
         m = result.metrics
         row.update(state=STATE_DONE, metrics=m, error=None if result.complete else _one_line(result.error),
                    simulated_s=float(m.get("duration_s") or 0.0))

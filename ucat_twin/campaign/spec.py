@@ -34,6 +34,7 @@ so that a sample that is not a valid scenario is refused with the scenario loade
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -52,6 +53,7 @@ import numpy as np
 from ucat_twin.core.constants import FAULT_KINDS
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import FIN_NAMES, WaterParams
+from ucat_twin.core.paramsets import parameter_set, vary
 from ucat_twin.sim.scenario import (
     PAPER_SCENARIOS,
     SCENARIO_DIR,
@@ -70,6 +72,8 @@ MAX_SAMPLES = 1_000_000
 MAX_STEPS = 10_000
 """largest ``steps`` of one grid axis."""
 MAX_FILE_BYTES = 1 << 20
+PLANT_PREFIX = "plant."
+"""plant axes are named plant.<uncertain value> ([axes.plant.drag_surge] in a file)."""
 NO_FAULT = "none"
 """the fault_fin value that means "no fault" (the other fault axes are then ignored)."""
 
@@ -159,10 +163,12 @@ class Axis:
     values: tuple | None = None
     range: tuple[float, float] | None = None
     steps: int | None = None
+    adef: AxisDef | None = None
+    """the definition of a plant axis (from the parameter set); None: AXES[name]."""
 
     @property
     def definition(self) -> AxisDef:
-        return AXES[self.name]
+        return self.adef if self.adef is not None else AXES[self.name]
 
     def grid_values(self) -> tuple:
         if self.values is not None:
@@ -236,6 +242,9 @@ class SampleTask:
     point: dict
     scenario: dict
     controller: str
+    plant: dict = dataclasses.field(default_factory=dict)
+    """uncertain plant values (physical units) given to ``core.paramsets.vary`` on the scenario's
+    ``[model] parameters`` set; empty: the set's nominal values."""
 
 
 @dataclass(frozen=True)
@@ -308,12 +317,19 @@ class Campaign:
                 label = f"{self.source} sample {index} (base {base.name}{'; ' + shown if shown else ''})"
                 sc = scenario_from_dict(data, source=label)
                 d = sc.to_dict()
-                key = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+                plant = plant_values(point)
+                if plant:
+                    try:
+                        vary(sc.model.parameters, **plant)  # the parameter set's own range checks
+                    except ValueError as exc:
+                        raise _error(label, "plant", str(exc), plant, "values inside the set's ranges") from None
+                ident = d if not plant else {"scenario": d, "plant": plant}
+                key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
                 if key in seen:
                     continue
                 seen.add(key)
                 out.append(SampleTask(index=index, key=key, base=base.name, point=dict(point), scenario=d,
-                                      controller=sc.controller.type))
+                                      controller=sc.controller.type, plant=plant))
         return out
 
 
@@ -357,7 +373,15 @@ def apply_point(base: Scenario, point: dict, duration: float | None = None) -> d
         data["initial"] = {"eta": eta}
     if "seed" in point:
         data["seed"] = int(point["seed"])
+    if PLANT_PREFIX + "net_buoyancy" in point:  # a scenario field: the twin takes it from [water]
+        data["water"] = dict(data["water"], net_buoyancy=float(point[PLANT_PREFIX + "net_buoyancy"]))
     return data
+
+
+def plant_values(point: dict) -> dict:
+    """The uncertain plant values of a point that go to ``vary`` (net_buoyancy goes to [water])."""
+    return {k[len(PLANT_PREFIX):]: float(v) for k, v in point.items()
+            if k.startswith(PLANT_PREFIX) and k != PLANT_PREFIX + "net_buoyancy"}
 
 
 # --------------------------------------------------------------------------- loading
@@ -476,12 +500,15 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
                      ", ".join(AXES))
     axes = []
     for aname, table in axes_tab.items():
+        if aname == "plant":
+            axes.extend(_plant_axes(file, table, sampling, bases))
+            continue
         if aname not in AXES:
             import difflib
 
             hit = difflib.get_close_matches(str(aname), list(AXES), n=1, cutoff=0.6)
             hint = f"; did you mean {hit[0]!r}?" if hit else ""
-            raise _error(file, f"axes.{aname}", "unknown axis" + hint, aname, ", ".join(AXES))
+            raise _error(file, f"axes.{aname}", "unknown axis" + hint, aname, ", ".join(AXES) + ", plant.NAME")
         axes.append(_axis(file, aname, table, sampling))
     if sampling != "grid" and not axes:
         raise _error(file, "axes", f"sampling = {sampling!r} needs at least one axis", {}, ", ".join(AXES))
@@ -516,9 +543,43 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
     return camp
 
 
-def _axis(file: str, aname: str, table: Any, sampling: str) -> Axis:
-    ad = AXES[aname]
-    pre = f"axes.{aname}"
+def _plant_axes(file: str, table: Any, sampling: str, bases) -> list[Axis]:
+    """[axes.plant.NAME] tables: one axis per uncertain value of the bases' parameter set."""
+    sets = sorted({b.model.parameters for b in bases})
+    if len(sets) != 1:
+        raise _error(file, "axes.plant", "the base scenarios use different parameter sets", sets,
+                     "bases with one [model] parameters set when the plant is varied")
+    pset = parameter_set(sets[0])
+    if not isinstance(table, dict) or not table:
+        raise _error(file, "axes.plant", "expected [axes.plant.NAME] tables", table, ", ".join(pset.uncertain))
+    out = []
+    for k, sub in table.items():
+        if k not in pset.uncertain:
+            raise _error(file, f"axes.plant.{k}", f"unknown uncertain value of parameter set {pset.name!r}", k,
+                         ", ".join(pset.uncertain))
+        u = pset.uncertain[k]
+        ad = AxisDef(PLANT_PREFIX + k, "float", u.unit, u.reason, u.low, u.high)
+        if isinstance(sub, dict) and "scale" in sub:
+            if "range" in sub or "values" in sub:
+                raise _error(file, f"axes.plant.{k}", "give one of values, range and scale", sorted(sub),
+                             "values = [...], range = [lo, hi] or 'documented', or scale = [lo, hi]")
+            sc = sub["scale"]
+            if not isinstance(sc, list) or len(sc) != 2 or not all(_is_number(v) and v > 0 for v in sc):
+                raise _error(file, f"axes.plant.{k}.scale", "expected [lo, hi], two positive factors of the "
+                             "nominal", sc, f"factors of the nominal {u.nominal:.6g} {u.unit} within "
+                             f"[{u.low / u.nominal:.4g}, {u.high / u.nominal:.4g}]")
+            sub = dict(sub, range=[float(sc[0]) * u.nominal, float(sc[1]) * u.nominal])
+            del sub["scale"]
+        elif isinstance(sub, dict) and sub.get("range") == "documented":
+            sub = dict(sub, range=[u.low, u.high])
+        out.append(_axis(file, PLANT_PREFIX + k, sub, sampling, ad, f"axes.plant.{k}"))
+    return out
+
+
+def _axis(file: str, aname: str, table: Any, sampling: str, ad: AxisDef | None = None,
+          pre: str | None = None) -> Axis:
+    ad = ad if ad is not None else AXES[aname]
+    pre = pre or f"axes.{aname}"
     if not isinstance(table, dict):
         raise _error(file, pre, "wrong type, expected a table with values or range", table,
                      "values = [...] or range = [lo, hi]")
@@ -541,7 +602,7 @@ def _axis(file: str, aname: str, table: Any, sampling: str) -> Axis:
             out.append(_value(file, f"{pre}.values[{i}]", ad, v))
         if len(set(out)) != len(out):
             raise _error(file, f"{pre}.values", "duplicate values", vals, "distinct values")
-        return Axis(aname, values=tuple(out))
+        return Axis(aname, values=tuple(out), adef=None if aname in AXES else ad)
     if ad.kind == "choice":
         raise _error(file, f"{pre}.range", "a choice axis takes values, not a range", table["range"],
                      f"values = [...] from {ad.allowed()}")
@@ -570,7 +631,7 @@ def _axis(file: str, aname: str, table: Any, sampling: str) -> Axis:
     elif "steps" in table:
         raise _error(file, f"{pre}.steps", f"only with sampling = 'grid' (sampling is {sampling!r})",
                      table["steps"], "no steps with sobol or lhs")
-    return Axis(aname, range=(lo, hi), steps=steps)
+    return Axis(aname, range=(lo, hi), steps=steps, adef=None if aname in AXES else ad)
 
 
 def _value(file: str, fld: str, ad: AxisDef, v: Any):

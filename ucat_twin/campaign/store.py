@@ -37,6 +37,11 @@ METRIC_COLUMNS = ("complete", "rms_x", "rms_y", "rms_z", "rms_psi", "rms_positio
 """tidy metric columns (m, rad, -, s) copied out of metrics_json."""
 
 
+def column(axis: str) -> str:
+    """The tidy column of an axis: p_<axis>, dots as underscores (p_plant_drag_surge)."""
+    return "p_" + axis.replace(".", "_")
+
+
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
@@ -126,7 +131,7 @@ class Store:
             c.execute("CREATE TABLE IF NOT EXISTS invocations (id INTEGER PRIMARY KEY AUTOINCREMENT, "
                       "started_at TEXT, code_version TEXT, planned INTEGER, cluster TEXT, workers INTEGER, ended_at TEXT, "
                       "ran INTEGER, simulated_s REAL, wall_s REAL)")
-            p_cols = "".join(f", p_{a} {'TEXT' if a in ('fault_fin', 'fault_kind') else 'REAL'}"
+            p_cols = "".join(f", {column(a)} {'TEXT' if a in ('fault_fin', 'fault_kind') else 'REAL'}"
                              for a in campaign.axis_names)
             c.execute(
                 "CREATE TABLE IF NOT EXISTS samples (key TEXT PRIMARY KEY, sample_index INTEGER NOT NULL, "
@@ -165,7 +170,7 @@ class Store:
     def write(self, tasks, rows, campaign_hash: str) -> int:
         """Record finished samples (one transaction). A done row already there is kept as it is;
         an error row is replaced. Returns how many rows were written."""
-        cols = (["key", "sample_index", "base", "controller", "params_json"] + [f"p_{a}" for a in self.axes]
+        cols = (["key", "sample_index", "base", "controller", "params_json"] + [column(a) for a in self.axes]
                 + ["scenario_json", "state", "error", "metrics_json", *METRIC_COLUMNS, "simulated_s", "wall_s",
                    "code_version", "campaign_hash", "invocation", "finished_at"])
         sql = (f"INSERT INTO samples ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))}) "
@@ -216,7 +221,7 @@ class Store:
 
     def export_csv(self, path: Path) -> Path:
         """A tidy CSV (one row per sample, one column per parameter and metric), written atomically."""
-        cols = (["sample_index", "key", "base", "controller"] + [f"p_{a}" for a in self.axes]
+        cols = (["sample_index", "key", "base", "controller"] + [column(a) for a in self.axes]
                 + ["state", *METRIC_COLUMNS, "simulated_s", "wall_s", "error", "code_version", "campaign_hash",
                    "invocation", "finished_at"])
         cur = self.conn.execute(f"SELECT {', '.join(cols)} FROM samples ORDER BY sample_index, key")
