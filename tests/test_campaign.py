@@ -121,6 +121,9 @@ BAD = [
     ("[axes.fault_effectiveness]\nrange = [0.5, 1.5]\nsteps = 2\n[axes.fault_fin]\nvalues = ['FR']\n",
      "axes.fault_effectiveness.range[1]: outside the axis's allowed values"),
     ("[axes.current_speed]\nrange = [0.0, 0.1]\n", "axes.current_speed.steps: required by range"),
+    ("[axes.plant.added_mass_surf]\nrange = 'documented'\n", "axes.plant.added_mass_surf: unknown uncertain value"),
+    ("[axes.plant.drag_surge]\nscale = [0.2, 1.0]\nsteps = 2\n",
+     "axes.plant.drag_surge.range[0]: outside the axis's allowed values"),
     ("[axes.fault_fin]\nvalues = ['FR']\n[axes.fault_effectiveness]\nvalues = [0.5]\n",
      "axes.fault_effectiveness: no sample has a partial fault"),
     ("[axes.fault_fin]\nvalues = ['FR']\n[axes.fault_kind]\nvalues = ['partial']\n",
@@ -334,3 +337,33 @@ def test_an_existing_scheduler_gets_the_same_tasks(tmp_path):
     assert cluster.scheduler_address in inv[0]["cluster"]
     # the seed reaches the run (no noise here, so the numbers agree; the scenario differs)
     assert sorted(json.loads(r["scenario_json"])["seed"] for r in rows) == [1, 2]
+
+
+def test_plant_axes_vary_the_parameter_set_within_its_ranges(tmp_path):
+    from ucat_twin.core.paramsets import parameter_set, vary
+    from ucat_twin.sim.loop import build_twin
+
+    camp = load_campaign(_write(tmp_path, """
+        base = ["nominal_smc"]
+        duration = 1.0
+        [axes.plant.drag_surge]
+        scale = [0.5, 2.0]
+        steps = 2
+        [axes.plant.net_buoyancy]
+        range = "documented"
+        steps = 2
+        """))
+    u = parameter_set("derived").uncertain
+    tasks = camp.tasks()
+    assert len(tasks) == 4 and len({t.key for t in tasks}) == 4
+    assert {t.plant["drag_surge"] for t in tasks} == {0.5 * u["drag_surge"].nominal, 2.0 * u["drag_surge"].nominal}
+    # net buoyancy is a scenario field: it goes to [water], not to the parameter set
+    assert {t.scenario["water"]["net_buoyancy"] for t in tasks} == {u["net_buoyancy"].low, u["net_buoyancy"].high}
+    assert all("net_buoyancy" not in t.plant for t in tasks)
+    t = tasks[-1]
+    row = run_sample(t)
+    sc = scenario_from_dict(t.scenario)
+    alone = Simulation(sc, twin=build_twin(sc, parameters=vary("derived", **t.plant))).run().metrics
+    nominal = Simulation(sc).run().metrics
+    assert _jsonable(row["metrics"]) == _jsonable(alone)
+    assert row["metrics"]["rms_position"] != nominal["rms_position"]  # the varied plant is not the nominal one
