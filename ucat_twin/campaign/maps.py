@@ -278,7 +278,8 @@ def findings_map(table: list[dict], path: Path, title: str) -> Path:
     ax.set_yticks(y)
     ax.set_yticklabels([f"{t['id']}\n({t['holds']}/{t['evaluated']})" for t in table], fontsize=7)
     ax.set_xlim(0, 1)
-    ax.set_xlabel("fraction of design points in which the finding holds (bar: Wilson 95% interval)", fontsize=8)
+    ax.set_xlabel("fraction of design points in which the finding holds (whiskers: Wilson 95% interval)",
+                  fontsize=8)
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)
 
@@ -321,8 +322,11 @@ def summary_markdown(campaign, rows, store, table, missing_points, figures) -> s
         rs = [r for r in done if r["base"] == b]
         vals = [(_value(r), r) for r in rs if math.isfinite(_value(r))]
         arr = np.array([v for v, _ in vals]) if vals else np.array([np.nan])
-        worst = max(vals, key=lambda t: t[0])[1]["params"] if vals else {}
+        worst_row = max(vals, key=lambda t: t[0])[1] if vals else None
+        worst = worst_row["params"] if worst_row else {}
         wtxt = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in worst.items())
+        if len(worst) > 4:  # many axes (a plant): the row's index in the CSV
+            wtxt = f"sample {worst_row['sample_index']}"
         lines.append(f"| {b} | {len(rs)} | {sum(not r['complete'] for r in rs)} | {_fmt(float(np.median(arr)))} | "
                      f"{_fmt(float(np.percentile(arr, 90)))} | {_fmt(float(np.max(arr)))} | {wtxt or '-'} |")
     if table:
