@@ -211,6 +211,10 @@ def test_csv_export_and_report(grid_run):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     md = (out / SUMMARY_MD).read_text()
     assert "12 done, of which 0 stopped" in md and "| nominal_smc | 6 |" in md
+    # ucat-twin report on the campaign folder draws the same report elsewhere
+    again = path.parent / "again"
+    assert main(["report", str(out), "--out", str(again)]) == 0
+    assert (again / SUMMARY_MD).read_text() == md and (again / FAULT_TIME_PNG).is_file()
 
 
 def test_resume_after_the_driver_is_killed_runs_each_sample_once(tmp_path):

@@ -344,8 +344,14 @@ def cmd_view(args) -> int:
 
 
 def cmd_report(args) -> int:
+    from ucat_twin.campaign.store import DB_FILE
     from ucat_twin.report import make_report
 
+    if len(args.runs) == 1 and (args.runs[0] / DB_FILE).is_file():  # a campaign folder
+        from ucat_twin.campaign import cli as campaign_cli
+
+        out = None if args.out == RENDERS_DIR else check_writable_dir(args.out)
+        return campaign_cli.report_folder(args.runs[0], out)
     for d in args.runs:
         if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs metrics.json and log.csv)")

@@ -59,4 +59,26 @@ def run(args, out=None) -> int:
     return EXIT_OK if n_err == 0 else EXIT_FAILURE
 
 
-__all__ = ["DEFAULT_OUT", "run"]
+def report_folder(folder: Path, out_dir: Path | None = None, out=None) -> int:
+    """``ucat-twin report CAMPAIGN_DIR``: the campaign report of a campaign folder (into the folder,
+    or ``out_dir``), from the campaign file named in its store, which must be unchanged."""
+    from ucat_twin.campaign.maps import make_campaign_report
+    from ucat_twin.campaign.spec import load_campaign
+    from ucat_twin.campaign.store import Store
+
+    out = sys.stdout if out is None else out
+    st = Store.read(Path(folder))
+    try:
+        meta = st.meta()
+    finally:
+        st.close()
+    camp = load_campaign(meta["source"])
+    if camp.file_hash != meta.get("file_hash"):
+        raise ConfigError(f"{folder}: its campaign file {meta['source']} has changed since the campaign ran "
+                          f"(file hash {meta.get('file_hash', '?')[:12]}, now {camp.file_hash[:12]})")
+    for w in make_campaign_report(camp, Path(folder), out_dir=out_dir):
+        print(f"wrote {w}", file=out)
+    return EXIT_OK
+
+
+__all__ = ["DEFAULT_OUT", "report_folder", "run"]

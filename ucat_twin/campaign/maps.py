@@ -345,12 +345,14 @@ def summary_markdown(campaign, rows, store, table, missing_points, figures) -> s
     return "\n".join(lines) + "\n"
 
 
-def make_campaign_report(campaign, folder: Path, samples: int | None = None) -> list[Path]:
-    """Write the maps that the campaign's axes allow and summary.md into ``folder``."""
+def make_campaign_report(campaign, folder: Path, samples: int | None = None,
+                         out_dir: Path | None = None) -> list[Path]:
+    """Write the maps that the campaign's axes allow and summary.md, from the store in ``folder``,
+    into ``out_dir`` (default ``folder``)."""
     from ucat_twin.campaign.store import Store
 
-    folder = Path(folder)
-    store = Store.read(folder)
+    store = Store.read(Path(folder))
+    folder = Path(out_dir) if out_dir is not None else Path(folder)
     try:
         rows = design_rows(campaign, store, samples)
         names = set(campaign.axis_names)
