@@ -1,4 +1,4 @@
-"""Closed loop: the twin driven by the controller plugin through the allocation (issue 4), and the
+"""Closed loop: the twin driven by the fault-tolerant controller through the allocation (issue 4), and the
 run-level reliability of issue 6 (determinism, divergence stops the run and keeps the log)."""
 
 import json
@@ -64,8 +64,12 @@ def test_every_scenario_stays_finite_in_the_pool_and_under_water(name):
     assert np.all(np.abs(eta[:, 1]) < HALF_Y), f"y left the pool: {eta[:, 1].min():.2f}..{eta[:, 1].max():.2f}"
     assert np.all(eta[:, 2] > 0.0), f"surfaced: min depth {eta[:, 2].min():.3f} m"
     assert np.all(eta[:, 2] < _W.depth), "hit the floor"
-    # never capsizes: roll and pitch are uncontrolled, held by the BG restoring moment (Sec. 4.1)
-    assert np.max(np.abs(eta[:, 3:5])) < math.radians(60)
+    # never capsizes: roll and pitch are uncontrolled, held by the BG restoring moment (Sec. 4.1).
+    # The lab_sim plant stays within 60 deg. On the default derived plant (a third of the pitch
+    # inertia, the paper's longer arms) the saturated SMC tilts the robot up to 72 deg with FR dead
+    # (README, Results): the invariant checked there is that it is never turned over.
+    limit = 60 if res.metrics.get("parameters") == "lab_sim" else 90
+    assert np.max(np.abs(eta[:, 3:5])) < math.radians(limit)
 
 
 def test_fault_mid_run_switches_the_allocation_at_its_time():
@@ -150,3 +154,28 @@ def test_fin_names_in_the_log_follow_the_paper_order():
     res = _run("nominal_smc", 0.5)
     cols = res.log.columns
     assert [c[-2:] for c in cols if c.startswith("thrust_")] == list(FIN_NAMES)
+
+
+@pytest.mark.parametrize("period", [0.002, 0.02, 0.1])
+@pytest.mark.parametrize("mode", ["known", "detector"])
+def test_every_allowed_control_period_runs(period, mode):
+    """Issue 11: [sim] control_period = 0.02 failed (the filters kept the paper's 0.01 s). Every
+    period of the allowed range runs, and every Euler step (law, guidance, command filters,
+    detector) takes the scenario's period."""
+    from ucat_twin.sim.scenario import scenario_from_dict
+
+    sc = scenario_from_dict({"name": f"cp{period}", "duration": 3.0, "sim": {"control_period": period},
+                             "faults": [{"fin": "FR", "kind": "dead", "time": 1.0}],
+                             "fault_handling": {"mode": mode}})
+    sim = Simulation(sc, scene=False)
+    ctl = sim.controller
+    assert ctl.filter_params.dt == ctl.controller.dt == ctl.guidance.dt == ctl.detector.dt == period
+    res = sim.run()
+    assert res.complete, res.error
+    t = res.log["t"]
+    assert len(t) == round(3.0 / period)
+    np.testing.assert_allclose(np.diff(t), period, rtol=1e-9)
+    assert np.all(np.isfinite(res.log["eta"]))
+    assert 0.0 < res.log["eta"][-1, 2] < 1.3
+    if mode == "known":
+        assert ctl.allocation_faulty == ("FR",) and res.metrics["detected"]["FR"] == pytest.approx(1.0, abs=period)

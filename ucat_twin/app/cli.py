@@ -1,7 +1,10 @@
 """The ``ucat-twin`` command line (also ``python -m ucat_twin``).
 
-Exit codes: 0 success, 1 simulation or rendering failure, 2 bad input (scenario, option, path).
-Bad input prints one line naming the file, field, value and what is allowed, never a traceback.
+Exit codes: 0 success; 1 a failure of the simulation or of the world (the run diverged, a full
+disk, no permission); 2 bad input (scenario, option, path, model file); 128 + N after signal N
+(130 SIGINT, 143 SIGTERM, 129 SIGHUP). Every error is one line naming what failed (file, field,
+value and what is allowed; or the path and the cause), never a traceback. All input of every
+scenario of a command, down to its compiled model, is checked before anything is written.
 """
 
 from __future__ import annotations
@@ -11,7 +14,8 @@ import os
 import sys
 from pathlib import Path
 
-from ucat_twin.sim.runfolder import RUNS_SUBDIR, is_run_folder
+from ucat_twin.core.constants import CAMERAS, RENDER_SIZE_MAX, RENDER_SIZE_MIN
+from ucat_twin.sim.runfolder import LOG_FILE, METRICS_FILE, RUNS_SUBDIR, is_run_folder
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -29,47 +33,91 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+def _shown(arg: str, limit: int = 80) -> str:
+    """A command-line argument for a message: repr, shortened when very long."""
+    text = repr(arg)
+    return text if len(text) <= limit else f"{text[:limit - 5]}...' ({len(arg)} characters)"
+
+
 def resolve_scenario_path(arg: str) -> Path:
     """A scenario argument: a path to a TOML file, or a name of a file in scenarios/."""
     from ucat_twin.sim.scenario import SCENARIO_DIR
 
     p = Path(arg)
-    if p.suffix == ".toml" or p.exists() or os.sep in arg:
-        return p
-    cand = SCENARIO_DIR / f"{arg}.toml"
-    if cand.exists():
-        return cand
+    try:
+        if p.suffix == ".toml" or p.exists() or os.sep in arg:
+            return p
+        cand = SCENARIO_DIR / f"{arg}.toml"
+        if cand.exists():
+            return cand
+    except (OSError, ValueError) as err:  # e.g. ENAMETOOLONG, an embedded NUL
+        cause = getattr(err, "strerror", None) or str(err)
+        raise BadInput(f"scenario {_shown(arg)}: not a usable path ({cause})") from None
     names = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
     import difflib
 
     close = difflib.get_close_matches(arg, names, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
-    raise BadInput(f"scenario {arg!r}: no such file or scenario name{hint} (see 'ucat-twin list')")
+    raise BadInput(f"scenario {_shown(arg)}: no such file or scenario name{hint} (see 'ucat-twin list')")
 
 
 def load_scenarios(args_list, duration=None, seed=None):
+    """Every scenario of the command, validated; two with one name (their outputs would
+    overwrite each other) are refused."""
     from ucat_twin.sim.scenario import load_scenario
 
     out = []
+    by_name: dict[str, str] = {}
     for a in args_list:
         sc = load_scenario(resolve_scenario_path(a))
         if duration is not None or seed is not None:
             sc = sc.with_overrides(duration=duration, seed=seed)
+        if sc.name in by_name:
+            raise BadInput(f"scenarios {_shown(by_name[sc.name])} and {_shown(a)} both have the name "
+                           f"{sc.name!r}: their outputs would overwrite each other (set a distinct name)")
+        by_name[sc.name] = a
         out.append(sc)
     return out
 
 
-def check_writable_dir(path: Path, what: str = "--out") -> Path:
-    """Create ``path`` if needed and check it can be written; BadInput otherwise."""
+def prepare_scenarios(scenarios, *, keep: bool):
+    """Build every scenario's Simulation (robot model, pool, controller) before anything is
+    written, so a broken ``[model] path`` of any of them stops the command first (one line,
+    exit 2). ``keep``: return the Simulations (run uses them); else only the scenarios with
+    their own model are built (render's workers build their own)."""
+    from ucat_twin.sim.modelfile import prepare
+
+    sims = []
+    for sc in scenarios:
+        if keep:
+            sims.append(prepare(sc))
+        elif sc.model.path is not None:
+            prepare(sc)
+    return sims
+
+
+def check_writable_dir(path: Path, what: str = "--out") -> list[Path]:
+    """Create ``path`` if needed and check it can be written; returns the folders it created
+    (to remove again if nothing is written). BadInput (exit 2) for a path that cannot be a
+    folder, OutputError (exit 1) when the world refuses (no permission, read-only, full)."""
+    import errno
+
+    from ucat_twin.core.errors import OutputError
+    from ucat_twin.core.io import make_dirs
+
     try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise BadInput(f"{what} {str(path)!r}: cannot create folder ({err.strerror})") from None
+        created = make_dirs(path)
+    except OutputError as err:
+        if err.errno in (errno.ENOTDIR, errno.EEXIST, errno.ENAMETOOLONG, errno.EINVAL):
+            raise BadInput(f"{what} {str(path)!r}: cannot create folder ({os.strerror(err.errno)})") from None
+        raise
     if not path.is_dir():
         raise BadInput(f"{what} {str(path)!r}: not a folder")
     if not os.access(path, os.W_OK | os.X_OK):
-        raise BadInput(f"{what} {str(path)!r}: folder is not writable")
-    return path
+        err = OutputError(f"{path}: cannot write (folder is not writable: {os.strerror(errno.EACCES)})")
+        err.errno, err.path = errno.EACCES, str(path)
+        raise err
+    return created
 
 
 def _positive_float(name):
@@ -98,7 +146,7 @@ def _nonneg_int(name):
     return conv
 
 
-def _size(name, lo=16, hi=3840):
+def _size(name, lo=RENDER_SIZE_MIN, hi=RENDER_SIZE_MAX):
     def conv(text):
         try:
             v = int(text)
@@ -112,12 +160,14 @@ def _size(name, lo=16, hi=3840):
 
 
 def _fps(text):
+    from ucat_twin.core.constants import RENDER_FPS_MAX, RENDER_FPS_MIN
+
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--fps must be an integer, got {text!r}") from None
-    if not 1 <= v <= 120:
-        raise argparse.ArgumentTypeError(f"--fps must be in [1, 120], got {text!r}")
+    if not RENDER_FPS_MIN <= v <= RENDER_FPS_MAX:
+        raise argparse.ArgumentTypeError(f"--fps must be in [{RENDER_FPS_MIN}, {RENDER_FPS_MAX}], got {text!r}")
     return v
 
 
@@ -130,7 +180,7 @@ def _add_render_options(p):
     p.add_argument("--width", type=_size("--width"), help="frame width, px (default 960)")
     p.add_argument("--height", type=_size("--height"), help="frame height, px (default 540)")
     p.add_argument("--fps", type=_fps, help="frames per second (default 30)")
-    p.add_argument("--camera", choices=("chase", "top"), help="camera (default chase)")
+    p.add_argument("--camera", choices=CAMERAS, help=f"camera (default {CAMERAS[0]})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -147,9 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="List the scenario files in scenarios/.", epilog="example: ucat-twin list")
     p.set_defaults(func=cmd_list)
 
-    p = sub.add_parser("run", help="run scenarios headless; write metrics.json and log.csv",
-                       description="Run scenarios headless. Each run writes DIR/NAME/metrics.json and "
-                       "DIR/NAME/log.csv and prints a one-line RMS summary.",
+    p = sub.add_parser("run", help=f"run scenarios headless; write {METRICS_FILE} and {LOG_FILE}",
+                       description=f"Run scenarios headless. Each run writes DIR/NAME/{METRICS_FILE} and "
+                       f"DIR/NAME/{LOG_FILE} and prints a one-line RMS summary.",
                        epilog="example: ucat-twin run nominal_smc fr_smc --out runs/ --duration 30")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="a scenario file or name (see list)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="output folder (default runs/)")
@@ -158,8 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", help="render scenarios to MP4 offscreen (EGL)",
                        description="Render scenarios to H.264 MP4 offscreen through EGL, one process per "
-                       "scenario on all cores, with one progress bar. Each run's metrics.json and log.csv "
-                       "are written beside the videos (in OUT/runs/NAME/).",
+                       f"scenario on all cores, with one progress bar. Each run's {METRICS_FILE} and {LOG_FILE} "
+                       f"are written beside the videos (in OUT/{RUNS_SUBDIR}/NAME/).",
                        epilog="examples:\n  ucat-twin render fr_smc --out renders/fr_smc.mp4\n"
                        "  ucat-twin render --all --report      # the main job: all MP4s + figures in renders/",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -175,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("view", help="interactive passive viewer (workstations)",
                        description="Run a scenario in real time in MuJoCo's passive viewer under the "
-                       "controller plugin. Keys: 1-4 fail FR, RR, RL, FL on the spot (the allocation "
+                       "fault-tolerant controller. Keys: 1-4 fail FR, RR, RL, FL on the spot (the allocation "
                        "switches to the fault-tolerant one), 0 heals all fins, space pauses.",
                        epilog="example: ucat-twin view nominal_smc")
     p.add_argument("scenario", metavar="SCENARIO")
@@ -186,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="paper-style figures and the RMS table from finished runs",
                        description="Make the paper-style figures (Figs. 6-11) and the RMS table from "
-                       "finished run folders (each holding metrics.json and log.csv).",
+                       f"finished run folders (each holding {METRICS_FILE} and {LOG_FILE}).",
                        epilog="example: ucat-twin report runs/* --out renders/")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
     p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
@@ -241,19 +291,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # -- commands ---------------------------------------------------------------------------------
+def printable(text: str) -> str:
+    """``text`` with every control or separator character escaped (never raw to a terminal)."""
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in str(text))
+
+
 def cmd_list(args) -> int:
     from ucat_twin.sim.scenario import list_scenarios
 
     from ucat_twin.core.errors import ConfigError
     from ucat_twin.sim.scenario import load_scenario
 
-    rows = list_scenarios()
-    width = max((len(name) for _, name, _ in rows), default=4)
-    for path, name, desc in rows:
+    rows = []
+    for path, name, desc in list_scenarios():
         try:
             plant = load_scenario(path).model.parameters  # the plant parameter set
         except ConfigError:
             plant = "?"
+        rows.append((printable(name), plant, printable(desc)))
+    width = max((len(name) for name, _, _ in rows), default=4)
+    for name, plant, desc in rows:
         print(f"{name:<{width}}  [{plant}]  {desc}")
     return EXIT_OK
 
@@ -271,28 +328,40 @@ def _summary_line(name: str, m: dict) -> str:
 
 
 def cmd_run(args) -> int:
-    from tqdm import tqdm
-
-    from ucat_twin.sim.loop import Simulation
-    from ucat_twin.sim.runfolder import write_run
+    from ucat_twin.core.io import remove_empty_dirs
 
     scenarios = load_scenarios(args.scenarios, args.duration, args.seed)
-    out = check_writable_dir(args.out)
+    sims = prepare_scenarios(scenarios, keep=True)  # all input validated before anything is written
+    out = args.out
+    created = check_writable_dir(out)
     rc = EXIT_OK
-    for sc in scenarios:
-        sim = Simulation(sc)
-        with tqdm(total=sim.n_ticks, desc=sc.name, unit="tick", leave=False, disable=None,
-                  file=sys.stderr) as bar:
-            result = sim.run(progress=bar)
-        write_run(result, out / sc.name)
-        print(_summary_line(sc.name, result.metrics))
-        if not result.complete:
-            print(f"error: {sc.name}: {result.error}", file=sys.stderr)
-            rc = EXIT_FAILURE
+    try:
+        for sc, sim in zip(scenarios, sims):
+            rc = max(rc, _run_one(sc, sim, out))
+    finally:
+        remove_empty_dirs(created)  # a folder this command made and left empty (interrupted early)
     return rc
 
 
+def _run_one(sc, sim, out: Path) -> int:
+    from tqdm import tqdm
+
+    from ucat_twin.sim.runfolder import write_run
+
+    with tqdm(total=sim.n_ticks, desc=sc.name, unit="tick", leave=False, disable=None,
+              file=sys.stderr) as bar:
+        result = sim.run(progress=_CheckedProgress(bar))
+    check_signals()
+    write_run(result, out / sc.name)
+    print(_summary_line(sc.name, result.metrics))
+    if not result.complete:
+        print(f"error: {sc.name}: {result.error}", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
 def cmd_render(args) -> int:
+    from ucat_twin.core.errors import ConfigError
     from ucat_twin.viz import render
 
     if args.all and args.scenarios:
@@ -307,9 +376,16 @@ def cmd_render(args) -> int:
         names = args.scenarios
     scenarios = load_scenarios(names, args.duration, args.seed)
     out = args.out if args.out is not None else RENDERS_DIR
+    if out.suffix.lower() == ".mp4" and len(scenarios) != 1:
+        raise BadInput(f"--out {str(out)!r}: a .mp4 file needs exactly one scenario, got {len(scenarios)}")
+    options = render.RenderOptions.from_args(args)
+    for sc in scenarios:  # every input checked before any folder is made
+        try:
+            options.resolve(sc)
+        except ConfigError as err:
+            raise BadInput(f"{sc.source or sc.name}: render options: {err}") from None
+    prepare_scenarios(scenarios, keep=False)
     if out.suffix.lower() == ".mp4":
-        if len(scenarios) != 1:
-            raise BadInput(f"--out {str(out)!r}: a .mp4 file needs exactly one scenario, got {len(scenarios)}")
         check_writable_dir(out.parent if str(out.parent) else Path("."))
         targets = [out]
         runs_dir = out.parent / RUNS_SUBDIR
@@ -317,7 +393,6 @@ def cmd_render(args) -> int:
         check_writable_dir(out)
         targets = [out / f"{sc.name}.mp4" for sc in scenarios]
         runs_dir = out / RUNS_SUBDIR
-    options = render.RenderOptions.from_args(args)
     results = render.render_many(scenarios, targets, options, runs_dir=runs_dir, processes=args.jobs)
     rc = EXIT_OK
     for sc, res in zip(scenarios, results):
@@ -340,6 +415,7 @@ def cmd_view(args) -> int:
     from ucat_twin.viz import viewer
 
     (sc,) = load_scenarios([args.scenario], args.duration, args.seed)
+    prepare_scenarios([sc], keep=False)  # a broken [model] path: one line, before any window
     return viewer.view(sc, max_time=args.max_time)
 
 
@@ -354,8 +430,9 @@ def cmd_report(args) -> int:
         return campaign_cli.report_folder(args.runs[0], out)
     for d in args.runs:
         if not is_run_folder(d):
-            raise BadInput(f"report: {str(d)!r} is not a run folder (needs metrics.json and log.csv)")
-    out = check_writable_dir(args.out)
+            raise BadInput(f"report: {str(d)!r} is not a run folder (needs {METRICS_FILE} and {LOG_FILE})")
+    out = args.out
+    check_writable_dir(out)
     for w in make_report(list(args.runs), out):
         print(f"wrote {w}")
     return EXIT_OK
@@ -394,34 +471,112 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
+_RECEIVED: list[int] = []
+"""Signals received while a command runs (SIGTERM/SIGHUP), in order."""
+
+
 def _raise_terminated(signum, frame):
+    _RECEIVED.append(signum)
     raise Terminated(signum)
 
 
-def _install_signal_handlers() -> None:
+def check_signals() -> None:
+    """Raise Terminated again for a signal already received. Python swallows an exception that
+    a signal handler raises while it runs a weakref callback or ``__del__`` (it prints
+    "Exception ignored" and goes on), so the command checks at each control tick and before it
+    writes: a signal is never lost."""
+    if _RECEIVED:
+        raise Terminated(_RECEIVED[0])
+
+
+def _unraisable(hook):
+    """sys.unraisablehook that stays silent for a swallowed Terminated (check_signals raises it
+    again) and leaves every other unraisable exception to ``hook``."""
+
+    def quiet(unraisable):
+        if isinstance(unraisable.exc_value, Terminated):
+            return
+        hook(unraisable)
+
+    return quiet
+
+
+class _CheckedProgress:
+    """A progress bar whose update first checks for a signal received (check_signals)."""
+
+    def __init__(self, bar):
+        self.bar = bar
+
+    def update(self, n: int = 1) -> None:
+        check_signals()
+        self.bar.update(n)
+
+
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP raise Terminated while a command runs; returns the handlers before."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
-        return  # signal handlers can only be set in the main thread
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _raise_terminated)
+        return {}  # signal handlers can only be set in the main thread
+    return {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
+
+
+def _restore_signal_handlers(previous: dict) -> None:
+    """Back to the handlers before :func:`main` (the default: a signal ends the process). A
+    signal after the command, while the interpreter shuts down, must not raise Terminated in an
+    atexit hook (a traceback printed after the work was complete)."""
+    import signal
+
+    for sig, handler in previous.items():
+        try:
+            signal.signal(sig, handler)
+        except KeyboardInterrupt:  # one more signal as the command ends: its work is done
+            signal.signal(sig, handler)
 
 
 def main(argv: list[str] | None = None) -> int:
+    _RECEIVED.clear()
+    hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable(hook)
+    previous = _install_signal_handlers()
+    try:
+        rc = _main(argv)
+        if _RECEIVED and rc < 128:  # a swallowed signal after the last check: still reported
+            print(f"terminated by signal {_RECEIVED[0]}", file=sys.stderr)
+            rc = 128 + _RECEIVED[0]
+        return rc
+    except KeyboardInterrupt as err:  # a signal during parsing or while an error is printed
+        signum = err.signum if isinstance(err, Terminated) else 2
+        return 128 + signum
+    finally:
+        _restore_signal_handlers(previous)
+        sys.unraisablehook = hook
+
+
+def _main(argv: list[str] | None) -> int:
     from ucat_twin.core.errors import ConfigError, OutputError, PhysicsError, UcatError
 
-    _install_signal_handlers()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
         return EXIT_BAD_INPUT
+    from ucat_twin.viz.gl import backend_for_command
+
+    backend_for_command(args.command)  # MUJOCO_GL, once, before anything imports MuJoCo
     try:
         return int(args.func(args) or 0)
-    except (BadInput, ConfigError, OutputError) as err:
+    except (BadInput, ConfigError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OutputError as err:  # a failure of the world: full disk, no permission
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    except OSError as err:  # any other refusal of the system, still one line with path and cause
+        where = f"{err.filename}: " if getattr(err, "filename", None) else ""
+        print(f"error: {where}{err.strerror or err}", file=sys.stderr)
+        return EXIT_FAILURE
     except PhysicsError as err:
         print(f"error: simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILURE
