@@ -426,7 +426,10 @@ def cmd_report(args) -> int:
     if len(args.runs) == 1 and (args.runs[0] / DB_FILE).is_file():  # a campaign folder
         from ucat_twin.campaign import cli as campaign_cli
 
-        out = None if args.out == RENDERS_DIR else check_writable_dir(args.out)
+        out = None
+        if args.out != RENDERS_DIR:
+            check_writable_dir(args.out)
+            out = args.out
         return campaign_cli.report_folder(args.runs[0], out)
     for d in args.runs:
         if not is_run_folder(d):
