@@ -242,12 +242,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
     p.set_defaults(func=cmd_report)
 
+    p = sub.add_parser("campaign", help="run a campaign: many varied runs on all cores or a Dask cluster",
+                       description="Run a campaign file (scenarios/campaigns/*.toml): its samples run on a Dask "
+                       "LocalCluster (one worker process per core) or on an existing scheduler; each sample's "
+                       "parameters and metrics go into OUT/campaign.sqlite. Started again with the same --out, "
+                       "only the missing samples run.",
+                       epilog="examples:\n  ucat-twin campaign fault_time --out runs/campaigns/fault_time --report\n"
+                       "  ucat-twin campaign current --samples 8          # a quick look first\n"
+                       "  ucat-twin campaign my.toml --scheduler tcp://host:8786 --export csv",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("campaign", metavar="FILE", help="a campaign file, or a name in scenarios/campaigns/")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/campaigns/NAME)")
+    p.add_argument("--samples", type=_nonneg_int("--samples"), default=None,
+                   help="run this many design points instead of the file's (a quick look)")
+    p.add_argument("--workers", type=_nonneg_int("--workers"), default=None,
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786 (instead of a local cluster)")
+    p.add_argument("--export", choices=("csv",), default=None, help="also write OUT/campaign.csv (tidy)")
+    p.add_argument("--report", action="store_true", help="also write the robustness maps and summary.md")
+    p.set_defaults(func=cmd_campaign)
+
     p = sub.add_parser("bench", help="benchmark: physics floor, full loop, controller, renderer, memory",
                        description="Measure the twin against its physics floor and print the figures "
                        "(ratios measured in one run).",
                        epilog="example: ucat-twin bench --quick")
     p.add_argument("--quick", action="store_true", help="shorter measurements, no main-job timing")
     p.add_argument("--main-job", action="store_true", help="also time the whole ten-scenario main job")
+    p.add_argument("--campaign", action="store_true",
+                   help="campaign throughput on all cores against the mj_step floor x cores (instead)")
+    p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
+                   help="one-lap runs in the --campaign measurement (default 1000)")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
@@ -395,8 +420,17 @@ def cmd_view(args) -> int:
 
 
 def cmd_report(args) -> int:
+    from ucat_twin.campaign.store import DB_FILE
     from ucat_twin.report import make_report
 
+    if len(args.runs) == 1 and (args.runs[0] / DB_FILE).is_file():  # a campaign folder
+        from ucat_twin.campaign import cli as campaign_cli
+
+        out = None
+        if args.out != RENDERS_DIR:
+            check_writable_dir(args.out)
+            out = args.out
+        return campaign_cli.report_folder(args.runs[0], out)
     for d in args.runs:
         if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs {METRICS_FILE} and {LOG_FILE})")
@@ -407,9 +441,19 @@ def cmd_report(args) -> int:
     return EXIT_OK
 
 
+def cmd_campaign(args) -> int:
+    from ucat_twin.campaign import cli as campaign_cli
+
+    return campaign_cli.run(args)
+
+
 def cmd_bench(args) -> int:
     from ucat_twin.app import bench
 
+    if getattr(args, "campaign", False):
+        if args.campaign_laps < 1:
+            raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
+        return bench.campaign_main(laps=args.campaign_laps)
     return bench.main(quick=args.quick, main_job=args.main_job)
 
 
