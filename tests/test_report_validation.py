@@ -171,13 +171,13 @@ def test_cli_report_on_a_bad_folder_exits_2_with_one_line_and_writes_nothing(tmp
     assert main(["report", str(good), str(bad), "--out", str(out)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("error: run folder ") and "metrics.json: faults:" in err, err
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists(), "the output folder was made before the input was checked"
     bad2 = _run_folder(tmp_path / "runs2", "fr_smc", "smc")
     _edit_log(bad2, "z", 2, "1e308")
     assert main(["report", str(good), str(bad2), "--out", str(out)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "log.csv: column 'z': got 1e+308" in err, err
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists(), "the output folder was made before the input was checked"
 
 
 def test_findings_check_the_fields_they_read():

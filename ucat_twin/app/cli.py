@@ -421,7 +421,7 @@ def cmd_view(args) -> int:
 
 def cmd_report(args) -> int:
     from ucat_twin.campaign.store import DB_FILE
-    from ucat_twin.report import make_report
+    from ucat_twin.report import load_runs, write_report
 
     if len(args.runs) == 1 and (args.runs[0] / DB_FILE).is_file():  # a campaign folder
         from ucat_twin.campaign import cli as campaign_cli
@@ -434,9 +434,9 @@ def cmd_report(args) -> int:
     for d in args.runs:
         if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs {METRICS_FILE} and {LOG_FILE})")
-    out = args.out
-    check_writable_dir(out)
-    for w in make_report(list(args.runs), out):
+    runs = load_runs(args.runs, with_log=True)  # every folder checked before --out is made
+    check_writable_dir(args.out)
+    for w in write_report(runs, args.out):
         print(f"wrote {w}")
     return EXIT_OK
 

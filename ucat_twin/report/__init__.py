@@ -16,12 +16,12 @@ from ucat_twin.report.paper import PAPER_RUNS
 from ucat_twin.report.runs import Run, load_run, load_runs
 
 __all__ = ["FINDING_IDS", "PAPER_RUNS", "Run", "findings_from_metrics", "load_run", "load_runs",
-           "make_report"]
+           "make_report", "write_report"]
 
 
 def __getattr__(name: str):
-    if name == "make_report":
-        from ucat_twin.report.make import make_report
+    if name in ("make_report", "write_report"):
+        from ucat_twin.report import make
 
-        return make_report
+        return getattr(make, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -24,7 +24,7 @@ from typing import Sequence
 from ucat_twin.report.figures import figure_names, write_figure
 from ucat_twin.report.findings import findings_jsonable, findings_markdown, findings_of_runs
 from ucat_twin.report.output import write_text
-from ucat_twin.report.runs import load_runs
+from ucat_twin.report.runs import Run, load_runs
 from ucat_twin.report.tables import table_csv, table_markdown, table_rows
 
 
@@ -34,7 +34,12 @@ def make_report(run_dirs: Sequence[str | Path], out_dir: str | Path) -> list[Pat
     (:func:`~ucat_twin.report.runs.load_runs`): a ConfigError for any of them is raised before
     anything is written. A signal while it writes leaves the files completed before it, and no
     temporary file."""
-    runs = load_runs(run_dirs, with_log=True)
+    return write_report(load_runs(run_dirs, with_log=True), out_dir)
+
+
+def write_report(runs: Sequence[Run], out_dir: str | Path) -> list[Path]:
+    """Write the report of runs already read and checked by :func:`~ucat_twin.report.runs.load_runs`
+    (so that a caller can check its output folder in between, once the input is known to be good)."""
     names = figure_names(runs)
     rows = table_rows(runs)
     found = findings_of_runs(runs)
@@ -50,4 +55,4 @@ def make_report(run_dirs: Sequence[str | Path], out_dir: str | Path) -> list[Pat
     return written
 
 
-__all__ = ["make_report"]
+__all__ = ["make_report", "write_report"]
