@@ -12,6 +12,28 @@ import pytest
 from ucat_twin.core import frames
 from ucat_twin.core.kinematics import rotation
 
+# Free-joint oracles for these tests only (the twin has no free joint; it hangs under an anchor
+# with body-axis slides). Each is composed from the package's one conversion (vec_to_mj/vec_to_ned
+# and quat_to_rotmat), so the tests check that conversion against MuJoCo's own free-joint motion.
+def nu_to_freejoint(nu, quat_mj):
+    """nu = [u, v, w, p, q, r] (Fossen body) -> free-joint qvel (world linear, body angular; MuJoCo)."""
+    nu = np.asarray(nu, dtype=float)
+    r_mj = frames.quat_to_rotmat(quat_mj)
+    return np.concatenate([r_mj @ frames.vec_to_mj(nu[:3]), frames.vec_to_mj(nu[3:6])])
+
+
+def freejoint_to_nu(qvel6_mj, quat_mj):
+    qv = np.asarray(qvel6_mj, dtype=float)
+    r_mj = frames.quat_to_rotmat(quat_mj)
+    return np.concatenate([frames.vec_to_ned(r_mj.T @ qv[:3]), frames.vec_to_ned(qv[3:6])])
+
+
+def mj_world_wrench_to_body(wrench_world_mj, quat_mj):
+    w = np.asarray(wrench_world_mj, dtype=float)
+    r_mj = frames.quat_to_rotmat(quat_mj)
+    return np.concatenate([frames.vec_to_ned(r_mj.T @ w[:3]), frames.vec_to_ned(r_mj.T @ w[3:6])])
+
+
 FREE_BODY = """
 <mujoco>
   <option gravity="0 0 0"/>
@@ -86,14 +108,14 @@ def test_velocity_per_dof(free_body, k):
     place(m, d, eta)
     nu = np.zeros(6)
     nu[k] = 0.5
-    d.qvel[:] = frames.nu_to_freejoint(nu, d.qpos[3:7])
+    d.qvel[:] = nu_to_freejoint(nu, d.qpos[3:7])
     mujoco.mj_forward(m, d)
     # MuJoCo's own reading of the body velocity (object velocity, local frame: [ang, lin])
     v6 = np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, 1, v6, 1)
     nu_mj = np.concatenate([frames.vec_to_ned(v6[3:]), frames.vec_to_ned(v6[:3])])
     np.testing.assert_allclose(nu_mj, nu, atol=1e-12)
-    np.testing.assert_allclose(frames.freejoint_to_nu(d.qvel, d.qpos[3:7]), nu, atol=1e-12)
+    np.testing.assert_allclose(freejoint_to_nu(d.qvel, d.qpos[3:7]), nu, atol=1e-12)
 
 
 def test_euler_rates_match_mujoco_integration(free_body):
@@ -104,7 +126,7 @@ def test_euler_rates_match_mujoco_integration(free_body):
     eta = np.array([0.0, 0.0, 0.5, 0.2, -0.1, 0.4])
     nu = np.array([0.3, -0.1, 0.2, 0.05, -0.08, 0.1])
     place(m, d, eta)
-    d.qvel[:] = frames.nu_to_freejoint(nu, d.qpos[3:7])
+    d.qvel[:] = nu_to_freejoint(nu, d.qpos[3:7])
     dt = 1e-6
     m.opt.timestep = dt
     mujoco.mj_step(m, d)
@@ -130,7 +152,7 @@ def test_body_wrench_per_component(free_body, k):
     inertia = m.body_inertia[1]  # MuJoCo body axes = Fossen body axes up to sign: same diagonal
     expected = w / np.concatenate([[mass] * 3, inertia])
     np.testing.assert_allclose(acc, expected, atol=1e-9)
-    np.testing.assert_allclose(frames.mj_world_wrench_to_body(d.xfrc_applied[1], d.qpos[3:7]), w, atol=1e-12)
+    np.testing.assert_allclose(mj_world_wrench_to_body(d.xfrc_applied[1], d.qpos[3:7]), w, atol=1e-12)
     d.xfrc_applied[1] = 0
 
 
@@ -147,7 +169,7 @@ def test_round_trips_random():
         np.testing.assert_allclose(back[:3], eta[:3], atol=1e-12)
         np.testing.assert_allclose(np.cos(back[3:] - eta[3:]), 1.0, atol=1e-12)
         nu = rng.normal(size=6)
-        np.testing.assert_allclose(frames.freejoint_to_nu(frames.nu_to_freejoint(nu, quat), quat), nu, atol=1e-12)
+        np.testing.assert_allclose(freejoint_to_nu(nu_to_freejoint(nu, quat), quat), nu, atol=1e-12)
 
 
 def test_fast_path_matches_reference_functions():

@@ -93,19 +93,6 @@ def pose_to_ned(pos_mj: np.ndarray, quat_mj: np.ndarray) -> np.ndarray:
     return np.concatenate([vec_to_ned(pos_mj), euler_from_rotation(r_ned)])
 
 
-def freejoint_to_nu(qvel6_mj: np.ndarray, quat_mj: np.ndarray) -> np.ndarray:
-    """Free-joint qvel (world linear, body angular; MuJoCo frames) -> nu = [u, v, w, p, q, r]."""
-    qv = np.asarray(qvel6_mj, dtype=float)
-    r_mj = quat_to_rotmat(quat_mj)
-    v_body_mj = r_mj.T @ qv[:3]
-    return np.concatenate([vec_to_ned(v_body_mj), vec_to_ned(qv[3:6])])
-
-
-def nu_to_freejoint(nu: np.ndarray, quat_mj: np.ndarray) -> np.ndarray:
-    """nu = [u, v, w, p, q, r] (Fossen body) -> free-joint qvel in MuJoCo's layout."""
-    nu = np.asarray(nu, dtype=float)
-    r_mj = quat_to_rotmat(quat_mj)
-    return np.concatenate([r_mj @ vec_to_mj(nu[:3]), vec_to_mj(nu[3:6])])
 
 
 def body_wrench_to_mj_world(wrench_body_ned: np.ndarray, quat_mj: np.ndarray) -> np.ndarray:
@@ -115,12 +102,6 @@ def body_wrench_to_mj_world(wrench_body_ned: np.ndarray, quat_mj: np.ndarray) ->
     r_mj = quat_to_rotmat(quat_mj)
     return np.concatenate([r_mj @ vec_to_mj(w[:3]), r_mj @ vec_to_mj(w[3:6])])
 
-
-def mj_world_wrench_to_body(wrench_world_mj: np.ndarray, quat_mj: np.ndarray) -> np.ndarray:
-    """[force, torque] in MuJoCo's world frame -> body-frame wrench [X, Y, Z, K, M, N] (Fossen)."""
-    w = np.asarray(wrench_world_mj, dtype=float)
-    r_mj = quat_to_rotmat(quat_mj)
-    return np.concatenate([vec_to_ned(r_mj.T @ w[:3]), vec_to_ned(r_mj.T @ w[3:6])])
 
 
 def world_ned_to_mj(v_ned: np.ndarray) -> np.ndarray:
