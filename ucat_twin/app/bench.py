@@ -132,10 +132,10 @@ def measure_loop(duration: float = 20.0, name: str = "nominal_smc") -> dict:
     from ucat_twin.sim.loop import Simulation
 
     sim = Simulation(_scenario(name, duration))
-    step = _Timed(sim.plugin.step)
+    step = _Timed(sim.controller.step)
     advance = _Timed(sim.twin.advance)
     mj = _Timed(mujoco.mj_step)
-    sim.plugin.step = step
+    sim.controller.step = step
     sim.twin.advance = advance
     import ucat_twin.plant.twin as twin_module
 

@@ -126,11 +126,6 @@ class Simulation:
         self.tick_count = 0
         self.controller.reset(self.twin.measure())
 
-    @property
-    def plugin(self):
-        """The controller (old name, kept for readers of ``sim.plugin``)."""
-        return self.controller
-
     # -- fault control, shared by the schedule, the viewer and user code ---------------------
     def fail(self, fault: FaultSpec) -> None:
         """Fail a fin now. The controller is asked first and may refuse (FaultRefused, nothing

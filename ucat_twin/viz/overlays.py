@@ -66,7 +66,7 @@ def reference_path_mj(sim, n: int = ELLIPSE_SEGMENTS) -> np.ndarray:
     or a fresh one reset to the twin's current true pose when the plugin has none."""
     from ucat_twin.control.guidance import Guidance
 
-    guidance = getattr(sim.plugin, "guidance", None)
+    guidance = getattr(sim.controller, "guidance", None)
     if not isinstance(guidance, Guidance) or getattr(guidance, "_origin", None) is None:
         guidance = Guidance(GuidanceParams(), dt=float(getattr(sim, "control_period", 0.01)))
         guidance.reset(sim.twin.true_state().eta)
@@ -143,7 +143,7 @@ def caption_lines(sim, clock: FaultClock | None = None) -> list[tuple[str, tuple
         lines.append(("fault: " + ", ".join(parts), red))
     else:
         lines.append(("all fins healthy", white))
-    used = tuple(getattr(sim.plugin, "allocation_faulty", ()) or ())
+    used = tuple(getattr(sim.controller, "allocation_faulty", ()) or ())
     if used:
         lines.append((f"allocation: fault-tolerant without {', '.join(used)} (Table 2)", amber))
     else:
@@ -153,7 +153,7 @@ def caption_lines(sim, clock: FaultClock | None = None) -> list[tuple[str, tuple
 
 def eta_d_of(sim) -> np.ndarray | None:
     """The controller's current filtered reference eta_d (Eq. 45), NED, or None when it has none."""
-    info = getattr(sim.plugin, "info", None)
+    info = getattr(sim.controller, "info", None)
     ref = getattr(info, "ref", None)
     eta_d = getattr(ref, "eta_d", None)
     if eta_d is None or not np.all(np.isfinite(eta_d)):

@@ -272,7 +272,7 @@ class ViewerLoop:
     def state(self) -> dict:
         """The final state written by :func:`view` to ``state_path``: time, faults, the allocation
         in use (the fins it treats as failed, its method, its per-fin forces) and the keys applied."""
-        alloc = getattr(getattr(self.sim.plugin, "info", None), "allocation", None)
+        alloc = getattr(getattr(self.sim.controller, "info", None), "allocation", None)
         allocation = None
         if alloc is not None:
             allocation = {"method": str(alloc.method), "faulty": list(alloc.faulty),
@@ -283,7 +283,7 @@ class ViewerLoop:
             "t": float(self.sim.t),
             "ticks": int(self.sim.tick_count),
             "faults": dict(self.sim.twin.faults),
-            "allocation_faulty": list(self.sim.plugin.allocation_faulty),
+            "allocation_faulty": list(self.sim.controller.allocation_faulty),
             "paused": self.paused,
             "events": self.events,
             "lag_resets": self.lag_resets,
