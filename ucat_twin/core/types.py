@@ -100,3 +100,24 @@ class FaultSpec:
     def switches_allocation(self) -> bool:
         """True if the controller drops this fin's column (dead or stuck)."""
         return self.kind in SWITCHING_KINDS
+
+
+# --- packed rows for the compiled kernels (ucat_twin.core.layout) ------------------------------
+from ucat_twin.core.layout import Layout  # noqa: E402
+
+MEAS = Layout(("eta", 6), ("nu", 6), ("fin_angle", 4), ("fresh", 1))
+"""A Measurement as the kernels see it (t passed beside it): eta (NED, m, rad), nu (body, m/s,
+rad/s), fin_angle (rad), fresh (1.0 when the position is a new fix)."""
+M_ETA, M_NU, M_FIN, M_FRESH = (MEAS.offset(n) for n in ("eta", "nu", "fin_angle", "fresh"))
+M_SIZE = MEAS.size
+
+
+def measurement_row(meas: "Measurement") -> np.ndarray:
+    """The packed MEAS row of a Measurement."""
+    return MEAS.pack(eta=meas.eta, nu=meas.nu, fin_angle=meas.fin_angle, fresh=1.0 if meas.position_fresh else 0.0)
+
+
+def measurement_from_row(t: float, row: np.ndarray) -> "Measurement":
+    """The Measurement of a packed MEAS row (copies)."""
+    return Measurement(t=float(t), eta=row[M_ETA:M_ETA + 6].copy(), nu=row[M_NU:M_NU + 6].copy(),
+                       fin_angle=row[M_FIN:M_FIN + 4].copy(), position_fresh=bool(row[M_FRESH] != 0.0))
