@@ -27,6 +27,9 @@ conversion uses :mod:`ucat_twin.core.frames` only.
 
 from __future__ import annotations
 
+import copy
+from collections import OrderedDict
+
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -434,7 +437,46 @@ def build_model(
     return model
 
 
+_MODEL_CACHE: "OrderedDict[str, mujoco.MjModel]" = OrderedDict()
+MODEL_CACHE_SIZE = 8
+"""Compiled models kept by :func:`compiled_model` (the pool's textures make one about 8 MB)."""
+
+
+def model_key(*, hull: HullParams = HullParams(), fin: FinParams = FinParams(), water: WaterParams = WaterParams(),
+              sim: SimParams = SimParams(), scene: bool | str = False, model_path: str | Path | None = None,
+              rig: bool = False) -> str:
+    """Everything :func:`build_model` compiles a model from, as a string: two twins with equal
+    keys have bit-identical models (a model file is keyed by its path, size and modification time)."""
+    stamp = None
+    if model_path is not None:
+        try:
+            st = Path(model_path).stat()
+            stamp = (str(Path(model_path).resolve()), st.st_size, st.st_mtime_ns)
+        except OSError:
+            stamp = (str(model_path), None, None)
+    return repr((hull, fin, water, sim.timestep, scene, stamp, rig))
+
+
+def compiled_model(**kwargs) -> mujoco.MjModel:
+    """:func:`build_model` through a small cache of compiled models: a fresh copy of the cached
+    model (``copy.copy`` of an MjModel is a deep copy in C, about 5 ms against 0.4 s to compile
+    the pool), so that callers may change their copy (a dead fin's gains, the current)."""
+    key = model_key(**kwargs)
+    model = _MODEL_CACHE.get(key)
+    if model is None:
+        model = build_model(**kwargs)
+        _MODEL_CACHE[key] = model
+        while len(_MODEL_CACHE) > MODEL_CACHE_SIZE:
+            _MODEL_CACHE.popitem(last=False)
+    else:
+        _MODEL_CACHE.move_to_end(key)
+    return copy.copy(model)
+
+
 __all__ = [
+    "model_key",
+    "compiled_model",
+    "MODEL_CACHE_SIZE",
     "MODELS_DIR",
     "ANCHOR_BODY",
     "HULL_BODY",
