@@ -41,16 +41,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ucat_twin.control.allocation import AllocationPlan, AllocationResult, allocate, allocate_one, plan_allocation
+from ucat_twin.control import allocation as _alloc
+from ucat_twin.control.allocation import AO_SIZE, AO_ZERO, AO_AMP, AO_NEED_LP, AllocationResult, allocate, allocate_kernel, plan_offset, plan_set_row
 from ucat_twin.control.laws import make_controller
-from ucat_twin.control.laws.base import ControlLaw
+from ucat_twin.control.laws.base import LAW_P_SIZE, LAW_S_SIZE, ControlLaw, law_step_kernel
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.control.fault_detector import FaultDetector
-from ucat_twin.control.filters import CommandFilter
-from ucat_twin.control.guidance import Guidance, Reference
+from ucat_twin.control.fault_detector import DET_P_SIZE, DET_S_SIZE, FaultDetector, detector_update_kernel
+from ucat_twin.control.filters import FILTER_P_SIZE, FILTER_S_SIZE, CommandFilter, filter_step_kernel
+from ucat_twin.control.guidance import GUIDANCE_P_SIZE, GUIDANCE_S_SIZE, R_SIZE, Guidance, Reference, guidance_step_kernel
 from ucat_twin.core.constants import FAULT_KINDS, SWITCHING_KINDS
-from ucat_twin.core.types import FaultSpec, FinCommand, Measurement
-from ucat_twin.core.kinematics import wrap_angle_float
+from ucat_twin.core.jit import njit
+from ucat_twin.core.layout import Layout
+from ucat_twin.core.types import M_FIN, M_SIZE, FaultSpec, FinCommand, Measurement, measurement_from_row, measurement_row
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FilterParams, FinParams, WaterParams, fin_index
 
 FAULT_MODES: tuple[str, ...] = ("known", "detector")
@@ -98,6 +100,165 @@ def _check_time(name: str, value, *, positive: bool) -> float:
     return v
 
 
+# --- packed rows of the controller kernel (ucat_twin.core.layout) -------------------------------
+CTRL_P = Layout(("omega", 1), ("mode", 1), ("law_compiled", 1), ("guidance", GUIDANCE_P_SIZE), ("law", LAW_P_SIZE),
+                ("filter", FILTER_P_SIZE), ("detector", DET_P_SIZE), ("plans", _alloc.PLAN_SET_SIZE))
+"""Controller parameters: omega (rad/s, Eq. 4), fault mode (0 known, 1 detector), whether the law
+is compiled (1) or a Python ControlLaw (0), then the rows of guidance, law, command filters,
+detector and the allocation plans of every fault set (control.allocation.plan_set_row)."""
+CP_OMEGA, CP_MODE, CP_LAW_COMPILED = CTRL_P.offset("omega"), CTRL_P.offset("mode"), CTRL_P.offset("law_compiled")
+CP_G, CP_LAW, CP_F, CP_DET, CP_PLANS = (CTRL_P.offset(n) for n in ("guidance", "law", "filter", "detector", "plans"))
+CP_SIZE = CTRL_P.size
+
+CTRL_S = Layout(("last_amp", 4), ("last_zero", 4), ("prev_zero", 4), ("faulty", 4), ("pending", 4), ("detected", 4),
+                ("fired", 4), ("guidance", GUIDANCE_S_SIZE), ("law", LAW_S_SIZE), ("filter", FILTER_S_SIZE),
+                ("detector", DET_S_SIZE))
+"""Controller state: the last command sent (A_f, phi_f: rad), the last allocation's
+zero-directions (rad), the fins the allocation treats as failed (1/0), the time each pending
+switch is due (s, inf: none), the time each fin's allocation switched (s, nan: none), the
+detector's scratch, then the rows of guidance, law, filters, detector."""
+CS_LAST_AMP, CS_LAST_ZERO, CS_PREV_ZERO, CS_FAULTY, CS_PENDING, CS_DETECTED, CS_FIRED = (
+    CTRL_S.offset(n) for n in ("last_amp", "last_zero", "prev_zero", "faulty", "pending", "detected", "fired"))
+CS_G, CS_LAW, CS_F, CS_DET = (CTRL_S.offset(n) for n in ("guidance", "law", "filter", "detector"))
+CS_SIZE = CTRL_S.size
+
+INFO = Layout(("t", 1), ("ref", R_SIZE), ("tau", 6), ("alloc", AO_SIZE), ("amp_cmd", 4), ("zero_cmd", 4),
+              ("amp_f", 4), ("zero_f", 4), ("residual", 4))
+"""One tick's controller outputs (what ControllerInfo shows and the log records): t (s), the
+guidance Reference row, tau (N, N m), the allocation's output row, the allocation's command and
+the filtered command (rad), the hinge residuals (rad)."""
+I_T, I_REF, I_TAU, I_ALLOC = INFO.offset("t"), INFO.offset("ref"), INFO.offset("tau"), INFO.offset("alloc")
+I_AMP_CMD, I_ZERO_CMD, I_AMP_F, I_ZERO_F, I_RESIDUAL = (
+    INFO.offset(n) for n in ("amp_cmd", "zero_cmd", "amp_f", "zero_f", "residual"))
+I_SIZE = INFO.size
+
+ST_OK, ST_LAW, ST_LP, ST_BAD_TAU, ST_TOO_MANY = 0, 1, 2, 3, 4
+"""Status codes of the controller kernels: done; a Python law must compute tau; a saturated
+"constrained" allocation needs its LP (SciPy); the law's demand is not finite; a switch would
+exceed MAX_ALLOCATION_FAULTS."""
+_EPS_T = 1e-9  # s, tolerance on due times (tick times are products of floats)
+_P_G_END, _P_LAW_END, _P_F_END, _P_DET_END = (CP_G + GUIDANCE_P_SIZE, CP_LAW + LAW_P_SIZE, CP_F + FILTER_P_SIZE,
+                                            CP_DET + DET_P_SIZE)
+_S_G_END, _S_LAW_END, _S_F_END, _S_DET_END = (CS_G + GUIDANCE_S_SIZE, CS_LAW + LAW_S_SIZE, CS_F + FILTER_S_SIZE,
+                                            CS_DET + DET_S_SIZE)
+_PLAN_SIZE = _alloc.PLAN_SIZE
+
+
+@njit
+def _wrap(a):
+    """wrap to [-pi, pi), ucat_twin.core.kinematics.wrap_angle_float."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit
+def _n_faulty(cs):
+    n = 0
+    for i in range(4):
+        if cs[CS_FAULTY + i] != 0.0:
+            n += 1
+    return n
+
+
+@njit
+def _switch(cs, i, t):
+    """The allocation treats fin i as failed from time t on (no change if it already does)."""
+    if cs[CS_FAULTY + i] != 0.0:
+        return ST_OK
+    if _n_faulty(cs) >= MAX_ALLOCATION_FAULTS:
+        return ST_TOO_MANY
+    cs[CS_FAULTY + i] = 1.0
+    cs[CS_DETECTED + i] = t
+    return ST_OK
+
+
+@njit
+def controller_begin_kernel(cp, cs, t, meas, info):
+    """Stage 1 of a tick: hinge residuals, due allocation switches (known mode: in order of due
+    time, then fin), the detector (detector mode), guidance (Eqs. 45-49) and, for a compiled
+    law, tau (Eq. 42 / Eq. 44 / open loop). Returns a status code (ST_*)."""
+    info[I_T] = t
+    s_wt = math.sin(cp[CP_OMEGA] * t)
+    for i in range(4):  # residual = wrap(measured angle - Eq. 4 target of the last command)
+        info[I_RESIDUAL + i] = _wrap(meas[M_FIN + i] - (cs[CS_LAST_AMP + i] * s_wt + cs[CS_LAST_ZERO + i]))
+    while True:
+        best, t_best = -1, math.inf
+        for i in range(4):
+            tp = cs[CS_PENDING + i]
+            if tp <= t + _EPS_T and tp < t_best:
+                best, t_best = i, tp
+        if best < 0:
+            break
+        cs[CS_PENDING + best] = math.inf
+        st = _switch(cs, best, t_best)
+        if st != ST_OK:
+            return st
+    if cp[CP_MODE] == 1.0:
+        detector_update_kernel(cp[CP_DET:_P_DET_END], cs[CS_DET:_S_DET_END], t, info[I_RESIDUAL:I_RESIDUAL + 4],
+                               cs[CS_LAST_AMP:CS_LAST_AMP + 4], cs[CS_FIRED:CS_FIRED + 4])
+        for i in range(4):
+            if cs[CS_FIRED + i] != 0.0 and _n_faulty(cs) < MAX_ALLOCATION_FAULTS:
+                _switch(cs, i, t)
+    ref = info[I_REF:I_REF + R_SIZE]
+    guidance_step_kernel(cp[CP_G:_P_G_END], cs[CS_G:_S_G_END], t, meas[0:6], ref)
+    if cp[CP_LAW_COMPILED] == 0.0:
+        return ST_LAW
+    law_step_kernel(cp[CP_LAW:_P_LAW_END], cs[CS_LAW:_S_LAW_END], t, meas, ref, info[I_TAU:I_TAU + 6])
+    return ST_OK
+
+
+@njit
+def controller_allocate_kernel(cp, cs, info):
+    """Stage 2: the allocation (Eqs. 5-32; with failed fins Eqs. 35-39, Table 2) of info's tau
+    with the plan of the current fault set. Returns ST_OK, ST_BAD_TAU or ST_LP."""
+    mask = 0
+    for j in range(6):
+        if not math.isfinite(info[I_TAU + j]):
+            return ST_BAD_TAU
+    for i in range(4):
+        if cs[CS_FAULTY + i] != 0.0:
+            mask += 1 << i
+    off = CP_PLANS + plan_offset(mask)
+    out = info[I_ALLOC:I_ALLOC + AO_SIZE]
+    allocate_kernel(cp[off:off + _PLAN_SIZE], info[I_TAU:I_TAU + 6], cs[CS_PREV_ZERO:CS_PREV_ZERO + 4], True, out)
+    if out[AO_NEED_LP] != 0.0:
+        return ST_LP
+    return ST_OK
+
+
+@njit
+def controller_finish_kernel(cp, cs, info):
+    """Stage 3: the command filters (Eqs. 33-34) of the allocation's command; the filtered
+    command (info's amp_f, zero_f) is what the fins follow (Eq. 4) until the next tick."""
+    for i in range(4):
+        z = info[I_ALLOC + AO_ZERO + i]
+        cs[CS_PREV_ZERO + i] = z
+        info[I_AMP_CMD + i] = info[I_ALLOC + AO_AMP + i]
+        info[I_ZERO_CMD + i] = z
+    filter_step_kernel(cp[CP_F:_P_F_END], cs[CS_F:_S_F_END], info[I_AMP_CMD:I_AMP_CMD + 4],
+                       info[I_ZERO_CMD:I_ZERO_CMD + 4], info[I_AMP_F:I_AMP_F + 4], info[I_ZERO_F:I_ZERO_F + 4])
+    for i in range(4):
+        # Eq. 33 keeps A_f in [0, A_max] exactly; at the dead-beat limit gamma_A dt = 1 (a 0.1 s
+        # period) rounding can leave -1 ulp around 0: clip it.
+        if info[I_AMP_F + i] < 0.0:
+            info[I_AMP_F + i] = 0.0
+        cs[CS_LAST_AMP + i] = info[I_AMP_F + i]
+        cs[CS_LAST_ZERO + i] = info[I_ZERO_F + i]
+
+
+@njit
+def controller_step_kernel(cp, cs, t, meas, info):
+    """One control period of the controller (the three stages); returns a status code (ST_*):
+    ST_OK when the command is in info, else the stage that needs Python."""
+    st = controller_begin_kernel(cp, cs, t, meas, info)
+    if st != ST_OK:
+        return st
+    st = controller_allocate_kernel(cp, cs, info)
+    if st != ST_OK:
+        return st
+    controller_finish_kernel(cp, cs, info)
+    return ST_OK
+
+
 class FaultTolerantController:
     """Guidance + control law + (fault-tolerant) allocation + command filters.
 
@@ -109,6 +270,10 @@ class FaultTolerantController:
     ``control_period`` (default None: FilterParams() at the control period).
     ``fault_mode``: "known" or "detector" (module docstring); ``detection_delay`` (s, known mode);
     ``detector_options``: keyword options of :class:`~ucat_twin.control.fault_detector.FaultDetector`.
+
+    The per-tick arithmetic is :func:`controller_step_kernel` over the rows ``params``
+    (CTRL_P), ``state`` (CTRL_S) and ``info_row`` (INFO); the lockstep engine stacks N
+    controllers' rows (:meth:`adopt`) and runs the same kernel over them.
     """
 
     def __init__(self, controller: str | ControlLaw = "smc", *, controller_options: dict | None = None,
@@ -161,19 +326,85 @@ class FaultTolerantController:
         self.filters = CommandFilter(filter_params, n=4)
         self.detector = FaultDetector(dt=self.control_period, fin=fin, max_faults=MAX_ALLOCATION_FAULTS,
                                       **(detector_options or {}))
-        self.allocation_faulty: tuple[str, ...] = ()
-        """Fins the allocation currently treats as failed (FR, RR, RL, FL order)."""
         self.faults: dict[str, FaultSpec] = {}
         """Faults accepted by :meth:`notify_fault`: fin -> FaultSpec (kept in detector mode too)."""
-        self.detected: dict[str, float] = {}
-        self._pending: dict[str, float] = {}  # fin -> time at which the allocation switches
-        self.info: ControllerInfo | None = None
-        """ControllerInfo of the last :meth:`step` (None before the first)."""
-        self._prev_zero_direction = np.zeros(4)
-        self._last_cmd = FinCommand(np.zeros(4), np.zeros(4))
+        self._plans: dict[tuple[str, ...], object] = {}  # faulty fins -> AllocationPlan (LP path, info)
+
+        compiled = bool(getattr(type(self.controller), "compiled", False))
+        p = CTRL_P.zeros()
+        p[CP_OMEGA] = float(fin.omega)
+        p[CP_MODE] = 1.0 if fault_mode == "detector" else 0.0
+        p[CP_LAW_COMPILED] = 1.0 if compiled else 0.0
+        p[CTRL_P.slice("plans")] = plan_set_row(allocation_method, None, alloc_params, fin, water)
+        s = CTRL_S.zeros()
+        s[CTRL_S.slice("pending")] = math.inf
+        s[CTRL_S.slice("detected")] = math.nan
+        info = INFO.zeros()
+        info[I_T] = math.nan  # no tick yet
+        self.params, self.state, self.info_row = p, s, info
+        self._bind_parts()
         self._ready = False
-        self._plan_key: tuple | None = None
-        self._plan: AllocationPlan | None = None
+
+    # -- rows ------------------------------------------------------------------------------
+    def _bind_parts(self) -> None:
+        """Hand the guidance, law, filters and detector their slices of the controller's rows."""
+        p, s = self.params, self.state
+        self.guidance.adopt(p[CP_G:_P_G_END], s[CS_G:_S_G_END])
+        if getattr(type(self.controller), "compiled", False):
+            self.controller.adopt(p[CP_LAW:_P_LAW_END], s[CS_LAW:_S_LAW_END])
+        self.filters.adopt(p[CP_F:_P_F_END], s[CS_F:_S_F_END])
+        self.detector.adopt(p[CP_DET:_P_DET_END], s[CS_DET:_S_DET_END])
+
+    def adopt(self, params_view: np.ndarray, state_view: np.ndarray, info_view: np.ndarray) -> None:
+        """Use the given views (rows of the engine's (N, size) arrays) as this controller's rows,
+        copying the current values in."""
+        params_view[:] = self.params
+        state_view[:] = self.state
+        info_view[:] = self.info_row
+        self.params, self.state, self.info_row = params_view, state_view, info_view
+        self._bind_parts()
+
+    @property
+    def info(self) -> ControllerInfo | None:
+        """ControllerInfo of the last :meth:`step` (None before the first), read from info_row."""
+        r = self.info_row
+        if not math.isfinite(r[I_T]):
+            return None
+        faulty = self.allocation_faulty
+        a = r[I_ALLOC:I_ALLOC + AO_SIZE]
+        return ControllerInfo(
+            t=float(r[I_T]), ref=Reference.from_row(r[I_REF:I_REF + R_SIZE]), tau=r[I_TAU:I_TAU + 6].copy(),
+            allocation=_alloc.result_from_row(a, faulty, self._plan(faulty).used),
+            amplitude_cmd=r[I_AMP_CMD:I_AMP_CMD + 4].copy(), zero_direction_cmd=r[I_ZERO_CMD:I_ZERO_CMD + 4].copy(),
+            amplitude_f=r[I_AMP_F:I_AMP_F + 4].copy(), zero_direction_f=r[I_ZERO_F:I_ZERO_F + 4].copy(),
+            faulty=faulty, detected=self.detected, residual=r[I_RESIDUAL:I_RESIDUAL + 4].copy(),
+        )
+
+    @property
+    def allocation_faulty(self) -> tuple[str, ...]:
+        """Fins the allocation currently treats as failed (FR, RR, RL, FL order)."""
+        f = self.state[CS_FAULTY:CS_FAULTY + 4]
+        return tuple(n for n, v in zip(FIN_NAMES, f.tolist()) if v != 0.0)
+
+    @property
+    def detected(self) -> dict[str, float]:
+        """fin -> time (s) its allocation switched, in the order they switched."""
+        d = self.state[CS_DETECTED:CS_DETECTED + 4].tolist()
+        order = sorted((t, i) for i, t in enumerate(d) if not math.isnan(t))
+        return {FIN_NAMES[i]: float(t) for t, i in order}
+
+    @property
+    def _pending(self) -> dict[str, float]:
+        p = self.state[CS_PENDING:CS_PENDING + 4].tolist()
+        return {FIN_NAMES[i]: t for i, t in enumerate(p) if t != math.inf}
+
+    def _plan(self, faulty: tuple[str, ...]):
+        plan = self._plans.get(faulty)
+        if plan is None:
+            plan = _alloc.plan_allocation(list(faulty) or None, method=self.allocation_method,
+                                          params=self.alloc_params, fin=self.fin, water=self.water)
+            self._plans[faulty] = plan
+        return plan
 
     # -- life cycle ------------------------------------------------------------------------
     def reset(self, meas: Measurement) -> None:
@@ -182,99 +413,66 @@ class FaultTolerantController:
         self.guidance.reset(meas.eta, t0=meas.t)
         self.controller.reset()
         self.filters.reset()
-        self._prev_zero_direction = np.zeros(4)
-        self._last_cmd = FinCommand(np.zeros(4), np.zeros(4))
+        s = self.state
+        s[CS_PREV_ZERO:CS_PREV_ZERO + 4] = 0.0
+        s[CS_LAST_AMP:CS_LAST_AMP + 4] = 0.0
+        s[CS_LAST_ZERO:CS_LAST_ZERO + 4] = 0.0
+        detected = self.detected
         self.detector.reset()
         for fin in self.allocation_faulty:  # a detection stays a detection
-            if fin in self.detected:
-                self.detector.detected[fin] = self.detected[fin]
-        self.info = None
+            if fin in detected:
+                self.detector.mark_detected(fin, detected[fin])
+        self.info_row[I_T] = math.nan
         self._ready = True
 
     def fin_target(self, t: float, command: FinCommand | None = None) -> np.ndarray:
         """Eq. 4 target angles (4,) rad at time t of ``command`` (default: the last one sent)."""
-        c = self._last_cmd if command is None else command
-        return c.amplitude * np.sin(self.fin.omega * t) + c.zero_direction
+        if command is None:
+            a, z = self.state[CS_LAST_AMP:CS_LAST_AMP + 4], self.state[CS_LAST_ZERO:CS_LAST_ZERO + 4]
+        else:
+            a, z = command.amplitude, command.zero_direction
+        return a * np.sin(self.fin.omega * t) + z
 
     def step(self, t: float, meas: Measurement) -> FinCommand:
         """One control period at simulated time ``t`` (s): the fin command to follow until the next."""
         if not self._ready:
             raise ConfigError("FaultTolerantController.step called before reset(meas)")
+        row = measurement_row(meas)
         t = float(t)
-        # residual = wrap(measured angle - fin_target(t)), on floats (same values, cheaper)
-        s_wt = math.sin(self.fin.omega * t)
-        c = self._last_cmd
-        residual = np.array([
-            wrap_angle_float(f - (a * s_wt + z))
-            for f, a, z in zip(np.asarray(meas.fin_angle, dtype=float).reshape(4).tolist(),
-                               c.amplitude.tolist(), c.zero_direction.tolist())
-        ])
-        self._apply_due(t, residual)
+        status = controller_step_kernel(self.params, self.state, t, row, self.info_row)
+        self.finish_step(status, t, row)
+        r = self.info_row
+        return FinCommand(r[I_AMP_F:I_AMP_F + 4].copy(), r[I_ZERO_F:I_ZERO_F + 4].copy())
 
-        ref = self.guidance.step(t, meas.eta)
-        tau = np.asarray(self.controller.compute(t, meas, ref), dtype=float).reshape(6)
-        if not all(map(math.isfinite, tau.tolist())):
-            allocate(tau)  # raises the allocation's ConfigError naming the bad value
-        # The allocation settings are validated once per fault configuration (the plan); the
-        # demand is a finite (6,) array and the previous directions the last allocation's.
-        alloc = allocate_one(self._allocation_plan(), tau, self._prev_zero_direction)
-        self._prev_zero_direction = alloc.zero_direction
-        a_cmd = alloc.amplitude
-        phi_cmd = self._prev_zero_direction
-        a_f, phi_f = self.filters.step_unchecked(a_cmd, phi_cmd)  # fresh arrays, finite
-        # Eq. 33 keeps A_f in [0, A_max] exactly (control.filters); at the dead-beat limit
-        # gamma_A dt = 1 (a 0.1 s period) rounding can leave -1 ulp around 0: clip it.
-        if a_f.min() < 0.0:
-            np.maximum(a_f, 0.0, out=a_f)
-        cmd = FinCommand(a_f, phi_f)
-        self._last_cmd = cmd
-        self.info = ControllerInfo(
-            t=t, ref=ref, tau=tau, allocation=alloc, amplitude_cmd=a_cmd.copy(), zero_direction_cmd=phi_cmd.copy(),
-            amplitude_f=cmd.amplitude.copy(), zero_direction_f=cmd.zero_direction.copy(),
-            faulty=tuple(alloc.faulty), detected=dict(self.detected), residual=residual,
-        )
-        return cmd
+    def finish_step(self, status: int, t: float, meas_row: np.ndarray) -> None:
+        """Complete a tick that the kernel handed back (status != ST_OK): a Python law's tau, the
+        LP of a saturated "constrained" allocation, or the ConfigError of a bad demand or switch."""
+        p, s, r = self.params, self.state, self.info_row
+        while status != ST_OK:
+            if status == ST_LAW:
+                meas = measurement_from_row(t, meas_row)
+                ref = Reference.from_row(r[I_REF:I_REF + R_SIZE])
+                tau = np.asarray(self.controller.compute(t, meas, ref), dtype=float).reshape(6)
+                r[I_TAU:I_TAU + 6] = tau
+                status = controller_allocate_kernel(p, s, r)
+                if status == ST_OK:
+                    controller_finish_kernel(p, s, r)
+            elif status == ST_LP:
+                faulty = self.allocation_faulty
+                res = _alloc.solve_saturated(self._plan(faulty), r[I_TAU:I_TAU + 6].copy(),
+                                             s[CS_PREV_ZERO:CS_PREV_ZERO + 4].copy())
+                _alloc.result_to_row(res, r[I_ALLOC:I_ALLOC + AO_SIZE])
+                controller_finish_kernel(p, s, r)
+                status = ST_OK
+            elif status == ST_BAD_TAU:
+                allocate(r[I_TAU:I_TAU + 6].copy())  # raises the allocation's ConfigError naming the bad value
+                raise ConfigError(f"the control law's demand {r[I_TAU:I_TAU + 6].tolist()} is not finite")
+            else:  # ST_TOO_MANY
+                raise ConfigError(
+                    f"cannot treat another fin as failed: the allocation already treats "
+                    f"{', '.join(self.allocation_faulty)} as failed and handles at most {MAX_ALLOCATION_FAULTS}")
 
     # -- faults ----------------------------------------------------------------------------
-    def _switch(self, fin: str, t: float) -> None:
-        if fin in self.allocation_faulty:
-            return
-        if len(self.allocation_faulty) >= MAX_ALLOCATION_FAULTS:
-            raise ConfigError(
-                f"cannot treat fin {fin!r} as failed: the allocation already treats "
-                f"{', '.join(self.allocation_faulty)} as failed and handles at most {MAX_ALLOCATION_FAULTS}"
-            )
-        self.allocation_faulty = tuple(n for n in FIN_NAMES if n in self.allocation_faulty or n == fin)
-        self.detected[fin] = float(t)
-
-    def _allocation_plan(self) -> AllocationPlan:
-        """The allocation plan of the current faults and settings (rebuilt when they change)."""
-        k = self._plan_key
-        if (k is None or k[0] != self.allocation_faulty or k[1] != self.allocation_method
-                or k[2] is not self.alloc_params or k[3] is not self.fin or k[4] is not self.water):
-            self._plan = plan_allocation(list(self.allocation_faulty) or None, method=self.allocation_method,
-                                         params=self.alloc_params, fin=self.fin, water=self.water)
-            self._plan_key = (self.allocation_faulty, self.allocation_method, self.alloc_params, self.fin, self.water)
-        return self._plan
-
-    def _apply_due(self, t: float, residual: np.ndarray) -> None:
-        eps = 1e-9
-        if not self._pending and self.fault_mode != "detector":
-            return
-        for fin, t_switch in sorted(self._pending.items(), key=lambda kv: (kv[1], fin_index(kv[0]))):
-            if t_switch <= t + eps:
-                del self._pending[fin]
-                self._switch(fin, t_switch)
-        if self.fault_mode == "detector":
-            for fin in self.detector.update(t, residual, self._last_cmd.amplitude):
-                if len(self.allocation_faulty) < MAX_ALLOCATION_FAULTS:
-                    self._switch(fin, t)
-
-    @property
-    def notified(self) -> dict[str, str]:
-        """The accepted faults as fin -> kind."""
-        return {fin: spec.kind for fin, spec in self.faults.items()}
-
     def refusal(self, fault: FaultSpec) -> str | None:
         """Why :meth:`notify_fault` would refuse ``fault`` (None: it would accept it). A dead or
         stuck fin is refused when, with it, more than MAX_ALLOCATION_FAULTS fins would be lost
@@ -291,6 +489,11 @@ class FaultTolerantController:
                     f"handles at most {MAX_ALLOCATION_FAULTS} failed fins")
         return None
 
+    @property
+    def notified(self) -> dict[str, str]:
+        """The accepted faults as fin -> kind."""
+        return {fin: spec.kind for fin, spec in self.faults.items()}
+
     def notify_fault(self, fault: FaultSpec, t: float) -> None:
         """Tell the controller that ``fault`` (a validated FaultSpec) happened at time ``t`` (s).
 
@@ -304,17 +507,19 @@ class FaultTolerantController:
             raise FaultRefused(reason)
         t = _check_time("t", t, positive=False)
         fin = fault.fin
+        i = fin_index(fin)
         self.faults[fin] = fault
         if self.fault_mode != "known":
             return
+        s = self.state
         if not fault.switches_allocation:  # a partial fault replaces a lost fin: nominal again
-            self._pending.pop(fin, None)
-            if fin in self.allocation_faulty:
-                self.detected.pop(fin, None)
-                self.allocation_faulty = tuple(n for n in self.allocation_faulty if n != fin)
+            s[CS_PENDING + i] = math.inf
+            if s[CS_FAULTY + i] != 0.0:
+                s[CS_DETECTED + i] = math.nan
+                s[CS_FAULTY + i] = 0.0
             return
-        if fin not in self.allocation_faulty and fin not in self._pending:
-            self._pending[fin] = t + self.detection_delay
+        if s[CS_FAULTY + i] == 0.0 and s[CS_PENDING + i] == math.inf:
+            s[CS_PENDING + i] = t + self.detection_delay
 
     def heal(self, fin: str | None = None) -> None:
         """Back to the nominal allocation for ``fin`` (all fins if None); forgets its fault."""
@@ -326,13 +531,17 @@ class FaultTolerantController:
             except ValueError as err:
                 raise ConfigError(str(err)) from None
             names = (fin,)
+        s = self.state
         for n in names:
-            self._pending.pop(n, None)
+            i = fin_index(n)
+            s[CS_PENDING + i] = math.inf
+            s[CS_DETECTED + i] = math.nan
+            s[CS_FAULTY + i] = 0.0
             self.faults.pop(n, None)
-            self.detected.pop(n, None)
             self.detector.clear(n)
-        self.allocation_faulty = tuple(n for n in self.allocation_faulty if n not in names)
 
 
-__all__ = ["FaultTolerantController", "ControllerInfo", "FaultRefused", "FAULT_MODES", "FAULT_KINDS",
+__all__ = ["FaultTolerantController", "controller_step_kernel", "controller_begin_kernel",
+           "controller_allocate_kernel", "controller_finish_kernel", "CTRL_P", "CTRL_S", "INFO", "CP_SIZE", "CS_SIZE", "I_SIZE",
+           "ST_OK", "ST_LAW", "ST_LP", "ST_BAD_TAU", "ST_TOO_MANY", "ControllerInfo", "FaultRefused", "FAULT_MODES", "FAULT_KINDS",
            "SWITCHING_KINDS", "MAX_ALLOCATION_FAULTS"]

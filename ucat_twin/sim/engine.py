@@ -2,50 +2,68 @@
 
 This is the only stepping path. A normal run, a render and the viewer are a batch of one
 (:class:`~ucat_twin.sim.loop.Simulation` wraps an Engine of one); a campaign chunk is a batch of
-many. Per control tick, for every active simulation i::
+many. Per control tick k (time t = k T), for every active simulation i::
 
-    faults due at this tick          Python (rare): Simulation.fail -> controller, then twin rows/gains
-    tick_pre_kernel                  compiled: sensors (Measurement row), controller (guidance ->
-                                     law -> allocation -> command filters), fin set-points, the
-                                     hull's applied wrench, into row i of the MuJoCo arrays
-    [hooks]                          Python, only for a sim whose law is a Python ControlLaw or
-                                     whose "constrained" allocation saturated (an LP in SciPy)
-    physics                          mujoco.batch.Batch.step(nstep) over the active sims (N > 1),
-                                     or mj_step(m, d, nstep) on the twin's own MjData (N = 1)
-    tick_post_kernel                 compiled: divergence check, re-anchoring, lock-in thrust, the
-                                     log row, the running metrics, the log (full or decimated)
+    faults due at this tick       Python (rare): Simulation.fail -> controller, then twin rows/gains
+    tick_pre_kernel               compiled: sensors (Measurement row), controller (guidance ->
+                                  law -> allocation -> command filters), fin set-points and the
+                                  hull's applied wrench written into row i of the MuJoCo arrays
+    hooks                         Python, only for a sim whose law is a Python ControlLaw or
+                                  whose "constrained" allocation saturated (an LP in SciPy)
+    physics                       mujoco.batch.Batch.step(nstep) over the active sims (N > 1),
+                                  or MuJoCo's C mj_step on the twin's own MjData (N = 1)
+    tick_post_kernel              compiled: divergence check, re-anchoring, lock-in thrust, the
+                                  log row, the running metrics, the log (full or decimated)
 
-Everything per tick is arithmetic in compiled kernels over the batch axis (ucat_twin.core.jit);
-the Python objects (Twin, FaultTolerantController, SensorModel ...) configure them and own their
-parameter/state rows, which are views of the engine's (N, size) arrays.
+Every per-tick equation is a compiled kernel (ucat_twin.core.jit) of the module it belongs to;
+the Python objects (Twin, SensorModel, FaultTolerantController and its parts) validate and
+configure them and own parameter/state rows that are views of the engine's (N, size) arrays.
+With N = 1 the whole stretch of ticks up to the next event (a scheduled fault, the end, a
+divergence, a noise-buffer refill, a Python hook) runs inside one compiled kernel that calls
+MuJoCo's C ``mj_step`` (ucat_twin.plant.mjc): no Python per tick.
 
-Per-sim values: scenario (faults and their times, current, seed, initial pose, sensors,
-controller, durations), and the plant's ParameterSet. Sims of one engine share one compiled
-model, so they must agree on everything the model is compiled from (the plant's parameters,
-net buoyancy, time step, scene, model file): :func:`model_key` says what that is, and the
-campaign runner groups samples by it. Per-sim model fields (a dead fin's servo gains, the
-current through ``opt.wind``) are MuJoCo's expanded fields.
+Per-sim values: the scenario (faults and their times, current, seed, initial pose, sensors,
+controller, duration) and the plant's ParameterSet. Sims of one engine share one compiled
+model, so they must agree on everything the model is compiled from (:func:`engine_key`); the
+campaign runner groups samples by it. Per-sim model fields (a dead fin's servo gains, the current
+through ``opt.wind``) are MuJoCo's expanded fields. Sims must share the control period and the
+time step (lockstep); durations may differ (a finished sim leaves the batch).
 
-Divergence, faults and signals stay per sim: a diverging sim stops alone (its PhysicsError, time
-and quantity kept) and the others finish; a fault changes one sim's controller and twin.
-Lockstep needs one control period and time step for all sims (checked).
+Divergence, faults and signals stay per sim: a diverging sim stops alone (its PhysicsError with
+time and quantity kept) and the others finish; a fault changes one sim's controller and twin.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from ucat_twin.control.controller import (CP_SIZE, CS_FAULTY, CS_SIZE, I_ALLOC, I_AMP_F, I_REF, I_SIZE, I_TAU,
+                                          I_ZERO_F, ST_OK, controller_step_kernel)
+from ucat_twin.control.allocation import AO_FORCE, AO_SAT, AO_SCALE
+from ucat_twin.control.guidance import R_ETA_D
 from ucat_twin.core.errors import ConfigError, PhysicsError
+from ucat_twin.core.jit import njit
+from ucat_twin.core.types import M_SIZE
+from ucat_twin.plant import kernels as pk
+from ucat_twin.plant.mjc import MJ_STEP, pointers
+from ucat_twin.plant.sensors import sensors_kernel
+from ucat_twin.sim import runlog as rl
+from ucat_twin.sim.metrics import ACC_SIZE, metrics_accumulate_kernel
 
 LOG_MODES: tuple[str, ...] = ("full", "decimated", "none")
 """What an engine keeps per sim: every tick's log row, every ``decimate``-th row, or only the
 running metrics (campaigns)."""
 DEFAULT_DECIMATE = 10
 """Rows kept by ``log="decimated"``: one every 10 ticks (0.1 s at the default 10 ms period)."""
+FAULT_CODE = {None: 0, "dead": 1, "stuck": 2, "partial": 3}
+"""The log's fault_F column: 0 healthy, 1 dead, 2 stuck, 3 partial."""
+
+# status codes of the engine kernels, per sim (beside the controller's ST_*)
+E_OK, E_DIVERGED, E_REFILL, E_HOOK = 0, 1, 2, 10
+"""E_HOOK + the controller kernel's status (ucat_twin.control.controller.ST_*)."""
 
 
 def check_log_mode(log: str, decimate: int) -> tuple[str, int]:
@@ -56,12 +74,401 @@ def check_log_mode(log: str, decimate: int) -> tuple[str, int]:
     return log, int(decimate)
 
 
-@dataclass
-class SimOutcome:
-    """How one sim of a batch ended."""
+# ------------------------------------------------------------------------------------ kernels
+@njit
+def _log_row(k1, T, ps, info, cs, fault_code, row):
+    """The log row after tick k1 - 1 (time k1 T): ucat_twin.sim.runlog's columns."""
+    row[rl.L_T] = k1 * T
+    for j in range(6):
+        row[rl.L_ETA + j] = ps[pk.PS_ETA + j]
+        row[rl.L_ETA_D + j] = info[I_REF + R_ETA_D + j]
+        row[rl.L_NU + j] = ps[pk.PS_NU + j]
+        row[rl.L_TAU + j] = info[I_TAU + j]
+    for i in range(4):
+        row[rl.L_AMP_CMD + i] = info[I_AMP_F + i]
+        row[rl.L_ZERO_CMD + i] = info[I_ZERO_F + i]
+        row[rl.L_AMP_REAL + i] = ps[pk.PS_AMP_REAL + i]
+        row[rl.L_ZERO_REAL + i] = ps[pk.PS_MEAN_REAL + i]
+        row[rl.L_THRUST + i] = ps[pk.PS_THRUST + i]
+        row[rl.L_FORCE + i] = info[I_ALLOC + AO_FORCE + i]
+        row[rl.L_FAULT + i] = fault_code[i]
+        row[rl.L_ALLOC_FAULTY + i] = cs[CS_FAULTY + i]
+    row[rl.L_SAT] = info[I_ALLOC + AO_SAT]
+    row[rl.L_SCALE] = info[I_ALLOC + AO_SCALE]
 
-    ticks: int
-    error: PhysicsError | None
+
+@njit
+def _pre_one(i, k, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
+    """Tick k of sim i up to the physics: sensors, controller, fin drive and wrench."""
+    t = k * T
+    if sensors_kernel(SP[i], SS[i], t, PS[i], ZB[i], MEAS[i]) != 0:
+        return E_REFILL
+    st = controller_step_kernel(CP[i], CS[i], t, MEAS[i], INFO[i])
+    if st != ST_OK:
+        return E_HOOK + st  # the controller's status: Python finishes the tick (Engine._hooks)
+    pk.plant_pre_kernel(PP[i], PS[i], k, INFO[i, I_AMP_F:I_AMP_F + 4], INFO[i, I_ZERO_F:I_ZERO_F + 4],
+                        act[i], ctrl[i], xfrc[i])
+    return E_OK
 
 
-__all__ = ["LOG_MODES", "DEFAULT_DECIMATE", "check_log_mode", "SimOutcome"]
+@njit
+def _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row):
+    """After the physics of tick k: divergence, plant state and thrust, log row, metrics."""
+    code = E_OK
+    if pk.diverged(qvel[i], warn[i], warn0[i]):
+        code = E_DIVERGED
+    else:
+        pk.plant_post_kernel(PP[i], PS[i], k + 1, qpos[i], qvel[i], mocap[i])
+    _log_row(k + 1, T, PS[i], INFO[i], CS[i], FC[i], row)
+    metrics_accumulate_kernel(ACC[i], row)
+    if log_every > 0 and k % log_every == 0:
+        r = k // log_every
+        if r < LOG.shape[1]:
+            LOG[i, r, :] = row
+    return code
+
+
+@njit
+def tick_pre_kernel(k, T, active, status, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
+    """Tick k up to the physics for every active sim; status[i] = E_* (E_HOOK/E_REFILL: Python
+    must finish sim i's tick). Returns the number of sims that need Python."""
+    n = 0
+    for i in range(active.shape[0]):
+        if active[i]:
+            status[i] = _pre_one(i, k, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc)
+            if status[i] != E_OK:
+                n += 1
+    return n
+
+
+@njit
+def tick_post_kernel(k, T, active, status, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn,
+                     warn0, row):
+    """After the physics of tick k for every active sim; status[i] = E_DIVERGED for a sim whose
+    state diverged. Returns the number of diverged sims."""
+    n = 0
+    for i in range(active.shape[0]):
+        if active[i]:
+            status[i] = _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn,
+                                  warn0, row)
+            if status[i] != E_OK:
+                n += 1
+    return n
+
+
+@njit
+def run_single_kernel(step, mp, dp, nsub, k0, k1, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, FC, ACC, LOG,
+                      log_every, act, ctrl, xfrc, qpos, qvel, mocap, warn, warn0, row, out):
+    """Ticks k0 .. k1 - 1 of one sim (row 0 of the arrays) entirely compiled, the physics through
+    MuJoCo's C mj_step (``step``, ucat_twin.plant.mjc) on the model/data at mp/dp. Stops early at
+    a tick that needs Python (before its physics) or after a divergence; out = [next tick, code]."""
+    k = k0
+    while k < k1:
+        code = _pre_one(0, k, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc)
+        if code != E_OK:
+            out[0], out[1] = k, code
+            return
+        for _ in range(nsub):
+            step(mp, dp)
+        code = _post_one(0, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row)
+        k += 1
+        if code != E_OK:
+            out[0], out[1] = k, code
+            return
+    out[0], out[1] = k, E_OK
+
+
+# ------------------------------------------------------------------------------------ engine
+def _due_tick(time: float, T: float) -> int:
+    """The first tick k whose start time k T is >= time - 1e-9 (a fault at time acts from it)."""
+    k = max(0, int(math.floor(time / T)) - 1)
+    while not time <= k * T + 1e-9:
+        k += 1
+    return k
+
+
+class Engine:
+    """N scenarios stepped in lockstep (see the module docstring).
+
+    ``scenarios``: the sims' scenarios; ``parameters``: None, or one ucat_twin.core.paramsets
+    ParameterSet (or None) per sim, replacing the scenario's named set; ``log``: "full",
+    "decimated" (every ``decimate``-th row) or "none" (metrics only); ``nthread``: MuJoCo batch
+    threads (N > 1); ``scene``: False for the robot alone; ``twins``/``controllers``: prebuilt
+    objects for a batch of one (Simulation's arguments).
+    """
+
+    def __init__(self, scenarios, *, parameters=None, log: str = "full", decimate: int = DEFAULT_DECIMATE,
+                 nthread: int = 1, scene: bool = True, twins=None, controllers=None):
+        from ucat_twin.sim.loop import build_controller, build_twin
+
+        self.scenarios = list(scenarios)
+        n = len(self.scenarios)
+        if n < 1:
+            raise ConfigError("an engine needs at least one scenario")
+        self.log_mode, self.decimate = check_log_mode(log, decimate)
+        if parameters is None:
+            parameters = [None] * n
+        parameters = list(parameters)
+        if len(parameters) != n:
+            raise ConfigError(f"parameters: {len(parameters)} sets for {n} scenarios")
+        s0 = self.scenarios[0]
+        self.T = float(s0.sim.control_period)
+        for sc in self.scenarios[1:]:
+            if sc.sim.control_period != s0.sim.control_period or sc.sim.timestep != s0.sim.timestep:
+                raise ConfigError(
+                    f"scenario {sc.name!r}: sim.control_period/timestep {sc.sim.control_period}/{sc.sim.timestep} s "
+                    f"differ from {s0.name!r}'s {s0.sim.control_period}/{s0.sim.timestep} s; a lockstep batch "
+                    "needs one control period and time step")
+        self.n = n
+        self.n_ticks = np.array([int(round(sc.duration / self.T)) for sc in self.scenarios], dtype=np.int64)
+
+        # the twins (one shared compiled model for a batch) and the controllers
+        self.batched = n > 1
+        if twins is None:
+            twins = []
+            shared = None
+            for sc, pset in zip(self.scenarios, parameters):
+                tw = build_twin(sc, scene=scene, parameters=pset, model=shared)
+                if self.batched:
+                    if shared is None:
+                        shared = tw.model
+                    elif tw.model_key != twins[0].model_key:
+                        raise ConfigError(
+                            f"scenario {sc.name!r}: its plant model differs from {self.scenarios[0].name!r}'s "
+                            "(parameters, net buoyancy, time step, scene or model file); one engine steps one model")
+                    tw.capture_state()  # its initial MuJoCo state, taken with its own current
+                twins.append(tw)
+        if controllers is None:
+            controllers = [build_controller(sc) for sc in self.scenarios]
+        self.twins, self.controllers = list(twins), list(controllers)
+
+        # the stacked rows; each object adopts its views
+        tw0 = self.twins[0]
+        self.PP = np.zeros((n, tw0.params.size))
+        self.PS = np.zeros((n, tw0.state.size))
+        self.SP = np.zeros((n, tw0.sensors.params.size))
+        self.SS = np.zeros((n, tw0.sensors.state.size))
+        self.ZB = np.zeros((n, tw0.sensors.zbuf.size))
+        self.CP = np.zeros((n, CP_SIZE))
+        self.CS = np.zeros((n, CS_SIZE))
+        self.INFO = np.zeros((n, I_SIZE))
+        self.MEAS = np.zeros((n, M_SIZE))
+        self.ACC = np.zeros((n, ACC_SIZE))
+        self.FC = np.zeros((n, 4))
+        for i, (tw, c) in enumerate(zip(self.twins, self.controllers)):
+            tw.adopt(self.PP[i], self.PS[i])
+            tw.sensors.adopt(self.SP[i], self.SS[i], self.ZB[i])
+            c.adopt(self.CP[i], self.CS[i], self.INFO[i])
+            c.reset(tw.measure())
+        from ucat_twin.sim.metrics import metrics_reset_kernel
+
+        for i in range(n):
+            metrics_reset_kernel(self.ACC[i])
+        max_ticks = int(self.n_ticks.max())
+        if self.log_mode == "none":
+            self.log_every, rows = 0, 1
+        else:
+            self.log_every = 1 if self.log_mode == "full" else self.decimate
+            rows = (max_ticks + self.log_every - 1) // self.log_every + 1
+        self.LOG = np.zeros((n, rows, rl.L_SIZE))
+        self._row = np.zeros(rl.L_SIZE)
+        self.status = np.zeros(n, dtype=np.int64)
+        self.active = self.n_ticks > 0
+        self.ticks_done = np.zeros(n, dtype=np.int64)
+        self.errors: list[PhysicsError | None] = [None] * n
+        self.tick_count = 0
+        self.refused: list[list] = [[] for _ in range(n)]
+        self._schedule = self._fault_schedule()
+        self._setup_physics(nthread)
+
+    # -- physics backends --------------------------------------------------------------------
+    def _setup_physics(self, nthread: int) -> None:
+        n = self.n
+        tw0 = self.twins[0]
+        self.nsub = tw0.n_substeps
+        if not self.batched:
+            m, d = tw0.model, tw0.data
+            self.batch = None
+            self.qpos, self.qvel, self.act, self.ctrl = (a.reshape(1, -1) for a in (d.qpos, d.qvel, d.act, d.ctrl))
+            self.xfrc = d.xfrc_applied.reshape(1, *d.xfrc_applied.shape)
+            self.mocap = d.mocap_pos.reshape(1, *d.mocap_pos.shape)
+            self.warn = d.warning.number.reshape(1, -1)
+            self._ptrs = pointers(m, d)
+        else:
+            from mujoco.batch import Batch
+
+            if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1:
+                raise ConfigError(f"nthread = {nthread!r} is invalid; allowed: an integer >= 1")
+            b = Batch(tw0.model, nsim=n, nthread=int(nthread))
+            self.batch = b
+            gain, bias, wind = b.expand("actuator_gainprm"), b.expand("actuator_biasprm"), b.expand("opt.wind")
+            for i, tw in enumerate(self.twins):
+                b.state[i] = tw.release_state()
+                tw.bind_model_fields(gain[i], bias[i], wind[i])  # faults and current write the sim's own fields
+            self.qpos, self.qvel, self.act, self.ctrl = (b.bind(f) for f in ("qpos", "qvel", "act", "ctrl"))
+            self.xfrc, self.mocap = b.bind("xfrc_applied"), b.bind("mocap_pos")
+            self.warn = b.warning.reshape(n, -1)
+        self.warn0 = self.warn.copy()
+
+    def get_data(self, i: int) -> mujoco.MjData:
+        """Sim i's MuJoCo state as an MjData (for rendering one sim of a batch)."""
+        if not self.batched:
+            return self.twins[0].data
+        d = self.batch.get_data(i)
+        mujoco.mj_forward(self.batch.get_model(i), d)
+        return d
+
+    # -- faults --------------------------------------------------------------------------------
+    def _fault_schedule(self) -> dict[int, list[tuple[int, object]]]:
+        sched: dict[int, list] = {}
+        for i, sc in enumerate(self.scenarios):
+            for f in sorted(sc.faults, key=lambda f: f.time):  # stable: equal times keep the file's order
+                sched.setdefault(_due_tick(f.time, self.T), []).append((i, f))
+        return sched
+
+    def fail(self, i: int, fault) -> None:
+        """Fail a fin of sim i now: the controller first (it may refuse: FaultRefused, nothing
+        changes), the twin second, so that the two always agree."""
+        tw = self.twins[i]
+        self.controllers[i].notify_fault(fault, self.tick_count * self.T)
+        tw.inject_fault(fault)
+        self.FC[i, :] = [FAULT_CODE[tw.faults.get(n)] for n in ("FR", "RR", "RL", "FL")]
+
+    def heal(self, i: int, fin: str | None = None) -> None:
+        self.controllers[i].heal(fin)
+        self.twins[i].heal(fin)
+        tw = self.twins[i]
+        self.FC[i, :] = [FAULT_CODE[tw.faults.get(n)] for n in ("FR", "RR", "RL", "FL")]
+
+    def _apply_due_faults(self, k: int) -> None:
+        from ucat_twin.control.controller import FaultRefused
+
+        for i, f in self._schedule.get(k, ()):
+            if not self.active[i]:
+                continue
+            try:
+                self.fail(i, f.spec)
+            except FaultRefused as err:
+                self.refused[i].append((k * self.T, f.spec, str(err)))
+
+    def _next_event(self, k: int) -> int:
+        later = [t for t in self._schedule if t > k]
+        return min(later) if later else int(self.n_ticks.max())
+
+    # -- stepping ------------------------------------------------------------------------------
+    def _hooks(self, k: int) -> None:
+        """Finish, in Python, the ticks the pre kernel handed back (noise refills, Python laws,
+        LPs), then their fin drive."""
+        from ucat_twin.control.controller import controller_step_kernel as _ctrl
+
+        t = k * self.T
+        for i in np.flatnonzero(self.active & (self.status != E_OK)):
+            st = int(self.status[i])
+            if st == E_REFILL:
+                self.twins[i].sensors.refill()
+                st = _pre_single(self, i, k)
+            if st >= E_HOOK:
+                self.controllers[i].finish_step(st - E_HOOK, t, self.MEAS[i])
+                pk.plant_pre_kernel(self.PP[i], self.PS[i], k, self.INFO[i, I_AMP_F:I_AMP_F + 4],
+                                    self.INFO[i, I_ZERO_F:I_ZERO_F + 4], self.act[i], self.ctrl[i], self.xfrc[i])
+            self.status[i] = E_OK
+
+    def _diverged(self, i: int, k: int) -> None:
+        t = (k + 1) * self.T
+        self.errors[i] = self.twins[i].divergence_error(t, self.qpos[i], self.qvel[i], self.warn[i], self.warn0[i])
+        self.active[i] = False
+
+    def tick(self) -> None:
+        """One control period for every active sim (tick by tick, with Python between stages)."""
+        k = self.tick_count
+        self._apply_due_faults(k)
+        act = self.active
+        if tick_pre_kernel(k, self.T, act, self.status, self.SP, self.SS, self.ZB, self.PP, self.PS, self.CP,
+                           self.CS, self.MEAS, self.INFO, self.act, self.ctrl, self.xfrc):
+            self._hooks(k)
+        if self.batched:
+            ids = None if act.all() else np.flatnonzero(act)
+            self.batch.step(ids, nstep=self.nsub)
+        else:
+            tw = self.twins[0]
+            mujoco.mj_step(tw.model, tw.data, nstep=self.nsub)
+        n_div = tick_post_kernel(k, self.T, act, self.status, self.PP, self.PS, self.CS, self.INFO, self.FC, self.ACC,
+                                 self.LOG, self.log_every, self.qpos, self.qvel, self.mocap, self.warn, self.warn0,
+                                 self._row)
+        self.ticks_done[act] += 1
+        if n_div:
+            for i in np.flatnonzero(act & (self.status == E_DIVERGED)):
+                self._diverged(int(i), k)
+        self.tick_count = k + 1
+        self.active &= self.ticks_done < self.n_ticks
+
+    def run_until(self, k_end: int) -> None:
+        """Step to tick k_end (or until every sim is done); a batch of one runs compiled between
+        events (module docstring)."""
+        while self.tick_count < k_end and self.active.any():
+            if self.batched or MJ_STEP is None:
+                self.tick()
+                continue
+            k = self.tick_count
+            self._apply_due_faults(k)
+            if not self.active[0]:
+                break
+            stop = min(k_end, self._next_event(k), int(self.n_ticks[0]))
+            if stop <= k:
+                stop = k + 1
+            out = np.zeros(2, dtype=np.int64)
+            run_single_kernel(MJ_STEP, *self._ptrs, self.nsub, k, stop, self.T, self.SP, self.SS, self.ZB, self.PP,
+                              self.PS, self.CP, self.CS, self.MEAS, self.INFO, self.FC, self.ACC, self.LOG,
+                              self.log_every, self.act, self.ctrl, self.xfrc, self.qpos, self.qvel, self.mocap,
+                              self.warn, self.warn0, self._row, out)
+            k_next, code = int(out[0]), int(out[1])
+            self.ticks_done[0] += k_next - k
+            self.tick_count = k_next
+            if code == E_DIVERGED:
+                self._diverged(0, k_next - 1)
+            elif code != E_OK:  # a tick that needs Python: do it the slow way (same kernels)
+                self.status[0] = code
+                self._finish_slow_tick(k_next)
+            self.active &= self.ticks_done < self.n_ticks
+
+    def _finish_slow_tick(self, k: int) -> None:
+        """Tick k of the batch of one, whose pre stage stopped for Python (faults were applied)."""
+        self._hooks(k)
+        tw = self.twins[0]
+        mujoco.mj_step(tw.model, tw.data, nstep=self.nsub)
+        act = self.active
+        n_div = tick_post_kernel(k, self.T, act, self.status, self.PP, self.PS, self.CS, self.INFO, self.FC, self.ACC,
+                                 self.LOG, self.log_every, self.qpos, self.qvel, self.mocap, self.warn, self.warn0,
+                                 self._row)
+        self.ticks_done[0] += 1
+        self.tick_count = k + 1
+        if n_div:
+            self._diverged(0, k)
+
+    def run(self) -> None:
+        self.run_until(int(self.n_ticks.max()))
+
+    # -- results -------------------------------------------------------------------------------
+    def log(self, i: int) -> "rl.RunLog":
+        """Sim i's log (rows so far; decimated or empty per the log mode)."""
+        if self.log_mode == "none":
+            return rl.RunLog.over(self.LOG[i, :0])
+        rows = (int(self.ticks_done[i]) + self.log_every - 1) // self.log_every
+        return rl.RunLog.over(self.LOG[i, :rows])
+
+    def metrics(self, i: int) -> dict:
+        from ucat_twin.sim.metrics import metrics_from_acc
+
+        m = metrics_from_acc(self.ACC[i], self.scenarios[i], error=self.errors[i], ticks=int(self.ticks_done[i]))
+        m["detected"] = {k: float(v) for k, v in self.controllers[i].detected.items()}
+        return m
+
+
+def _pre_single(engine: Engine, i: int, k: int) -> int:
+    """Tick k of sim i up to the physics (after a noise refill)."""
+    e = engine
+    return int(_pre_one(i, k, e.T, e.SP, e.SS, e.ZB, e.PP, e.PS, e.CP, e.CS, e.MEAS, e.INFO, e.act, e.ctrl, e.xfrc))
+
+
+__all__ = ["Engine", "LOG_MODES", "DEFAULT_DECIMATE", "FAULT_CODE", "check_log_mode", "tick_pre_kernel", "tick_post_kernel",
+           "run_single_kernel"]

@@ -24,15 +24,12 @@ from typing import Callable
 
 import numpy as np
 
-from ucat_twin.control.controller import FaultRefused
 from ucat_twin.core.errors import ConfigError, PhysicsError
 from ucat_twin.core.types import FaultSpec, FinCommand
-from ucat_twin.sim.metrics import compute_metrics
 from ucat_twin.core.paramsets import parameter_set  # at import: its SciPy import precedes any run output
 from ucat_twin.core.params import FIN_NAMES, FilterParams, FinParams, GuidanceParams, HullParams, SimParams
 from ucat_twin.sim.runlog import RunLog
 
-FAULT_CODE = {None: 0, "dead": 1, "stuck": 2, "partial": 3}
 
 
 @dataclass
@@ -101,30 +98,26 @@ def build_controller(scenario):
 
 
 class Simulation:
-    """A scenario being run: twin + controller + fault schedule + log.
+    """A scenario being run: a batch of one of the lockstep engine (:mod:`ucat_twin.sim.engine`).
 
-    ``tick()`` advances one control period; ``run()`` runs to the scenario's duration.
-    The twin and the controller are public so that a renderer or viewer can read them, and
-    ``fail``/``heal`` are the same calls a scenario's fault schedule makes.
+    ``tick()`` advances one control period; ``run()`` runs to the scenario's duration (compiled
+    between events when nothing watches every tick). The twin and the controller are public so
+    that a renderer or viewer can read them, and ``fail``/``heal`` are the same calls a
+    scenario's fault schedule makes. ``log``: "full" (default), "decimated" or "none" (metrics only).
     """
 
-    def __init__(self, scenario, *, scene: bool = True, twin=None, controller=None):
+    def __init__(self, scenario, *, scene: bool = True, twin=None, controller=None, log: str = "full",
+                 decimate: int | None = None):
+        from ucat_twin.sim.engine import DEFAULT_DECIMATE, Engine
+
         self.scenario = scenario
-        self.twin = twin if twin is not None else build_twin(scenario, scene=scene)
-        self.controller = controller if controller is not None else build_controller(scenario)
+        twin = twin if twin is not None else build_twin(scenario, scene=scene)
+        controller = controller if controller is not None else build_controller(scenario)
+        self.engine = Engine([scenario], twins=[twin], controllers=[controller], log=log,
+                             decimate=DEFAULT_DECIMATE if decimate is None else decimate)
+        self.twin, self.controller = twin, controller
         self.control_period = float(scenario.sim.control_period)
-        self.n_ticks = int(round(scenario.duration / self.control_period))
-        self.log = RunLog(capacity=self.n_ticks + 1)
-        self.error: PhysicsError | None = None
-        # the schedule, by time (stable: equal times keep the file's order)
-        self._faults = sorted(scenario.faults, key=lambda f: f.time)
-        self._next_fault = 0
-        self.refused: list[tuple[float, FaultSpec, str]] = []
-        """Scheduled faults the controller refused (time, fault, reason): possible only when a
-        viewer key or user code failed other fins first; neither the twin nor the controller
-        changed for them."""
-        self.tick_count = 0
-        self.controller.reset(self.twin.measure())
+        self.n_ticks = int(self.engine.n_ticks[0])
 
     # -- fault control, shared by the schedule, the viewer and user code ---------------------
     def fail(self, fault: FaultSpec) -> None:
@@ -133,96 +126,87 @@ class Simulation:
         twin and the controller always agree on the faults."""
         if not isinstance(fault, FaultSpec):
             raise ConfigError(f"a fault must be a FaultSpec, got {type(fault).__name__}")
-        self.controller.notify_fault(fault, self.twin.t)
-        self.twin.inject_fault(fault)
+        self.engine.fail(0, fault)
 
     def heal(self, fin: str | None = None) -> None:
         """Repair ``fin`` (every fin if None) in the controller and the twin."""
-        self.controller.heal(fin)
-        self.twin.heal(fin)
+        self.engine.heal(0, fin)
 
     def faults_agree(self) -> bool:
         """True when the twin and the controller hold the same faults (fin -> kind)."""
         return dict(self.twin.faults) == self.controller.notified
 
     @property
+    def refused(self) -> list[tuple[float, FaultSpec, str]]:
+        """Scheduled faults the controller refused (time, fault, reason): possible only when a
+        viewer key or user code failed other fins first; neither the twin nor the controller
+        changed for them."""
+        return self.engine.refused[0]
+
+    @property
     def t(self) -> float:
         return self.twin.t
+
+    @property
+    def tick_count(self) -> int:
+        return int(self.engine.ticks_done[0])
+
+    @property
+    def error(self) -> PhysicsError | None:
+        return self.engine.errors[0]
+
+    @property
+    def log(self) -> RunLog:
+        return self.engine.log(0)
 
     @property
     def done(self) -> bool:
         return self.tick_count >= self.n_ticks or self.error is not None
 
-    def _apply_due_faults(self) -> None:
-        # A fault scheduled at time T acts from the first tick whose start time is >= T - eps.
-        eps = 1e-9
-        while self._next_fault < len(self._faults) and self._faults[self._next_fault].time <= self.twin.t + eps:
-            f = self._faults[self._next_fault]
-            self._next_fault += 1
-            try:
-                self.fail(f.spec)
-            except FaultRefused as err:
-                self.refused.append((float(self.twin.t), f.spec, str(err)))
-
     def tick(self) -> None:
-        """One control period: faults due, measure, control, command, physics, log."""
-        self._apply_due_faults()
-        meas = self.twin.measure()
-        cmd: FinCommand = self.controller.step(meas.t, meas)
-        self.twin.command(cmd)
-        try:
-            self.twin.advance()
-        except PhysicsError as err:
-            self.error = err
-            raise
-        finally:
-            self._log_row()
-        self.tick_count += 1
+        """One control period: faults due, measure, control, command, physics, log. Raises the
+        PhysicsError of a diverged state (the run then stops)."""
+        if self.error is not None:
+            raise self.error
+        self.engine.tick()
+        if self.error is not None:
+            raise self.error
 
-    def _log_row(self) -> None:
-        twin, info = self.twin, self.controller.info
-        st = twin.true_state()
-        faults = twin.faults
-        fault_code = np.array([FAULT_CODE[faults.get(n)] for n in FIN_NAMES], dtype=float)
-        alloc_faulty = np.array([1.0 if n in self.controller.allocation_faulty else 0.0 for n in FIN_NAMES])
-        alloc = info.allocation
-        self.log.append(
-            t=st.t,
-            eta=st.eta,
-            eta_d=info.ref.eta_d,
-            nu=st.nu,
-            tau=info.tau,
-            amplitude_cmd=info.amplitude_f,
-            zero_direction_cmd=info.zero_direction_f,
-            amplitude_real=twin.realised_amplitude,
-            zero_direction_real=twin.realised_zero_direction,
-            thrust=twin.thrust,
-            force_alloc=np.asarray(alloc.force, dtype=float),
-            fault=fault_code,
-            alloc_faulty=alloc_faulty,
-            saturated=float(bool(np.any(alloc.saturated))),
-            scale=float(np.min(alloc.scale)),
-        )
-
-    def run(self, on_tick: Callable[["Simulation"], None] | None = None, progress=None) -> RunResult:
+    def run(self, on_tick: Callable[["Simulation"], None] | None = None, progress=None,
+            check: Callable[[], None] | None = None) -> RunResult:
         """Run to the scenario's duration. ``on_tick`` is called after every tick (renderers use
-        it to grab frames); ``progress`` is an optional tqdm-like object updated per tick.
-        A PhysicsError stops the run; the result then carries it and the log so far."""
+        it to grab frames); ``progress`` is an optional tqdm-like object updated per tick;
+        ``check`` is called between compiled stretches (at most every ``CHUNK_TICKS`` ticks; a
+        signal handler's flag, say). A PhysicsError stops the run; the result then carries it and
+        the log so far."""
+        if on_tick is None:
+            while not self.done:
+                before = self.tick_count
+                self.engine.run_until(min(self.n_ticks, before + CHUNK_TICKS))
+                if progress is not None:
+                    progress.update(self.tick_count - before)
+                if check is not None:
+                    check()
+            return self.result()
         while not self.done:
             try:
                 self.tick()
             except PhysicsError:
                 break
-            if on_tick is not None:
-                on_tick(self)
+            on_tick(self)
             if progress is not None:
                 progress.update(1)
+            if check is not None:
+                check()
         return self.result()
 
     def result(self) -> RunResult:
-        metrics = compute_metrics(self.log, self.scenario, error=self.error)
-        metrics["detected"] = {k: float(v) for k, v in getattr(self.controller.info, "detected", {}).items()}
-        return RunResult(self.scenario.name, self.log, metrics, self.error)
+        return RunResult(self.scenario.name, self.log, self.engine.metrics(0), self.error)
 
 
-__all__ = ["Simulation", "RunResult", "build_twin", "build_controller", "FAULT_CODE"]
+CHUNK_TICKS = 100
+"""Ticks a batch of one runs compiled before Python looks again (1 s of simulated time at the
+default period: a few milliseconds of wall time), so that signals and progress stay prompt."""
+
+
+__all__ = ["Simulation", "RunResult", "build_twin", "build_controller", "CHUNK_TICKS"]

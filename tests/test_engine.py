@@ -1,0 +1,181 @@
+"""The lockstep engine (ucat_twin.sim.engine): equivalence with the per-object loop it replaced,
+batch = alone, log modes, per-sim divergence, determinism.
+
+The reference (tests/data/loop_reference.{json,npz}) was recorded from the per-object loop at
+commit ca82092 (NumPy/float arithmetic in Python, one mj_step(nstep) call per tick), before any
+kernel existed: full-run metrics of every shipped scenario and eta at every tick of the first
+30 s. The engine must reproduce them: position RMS within 1e-6 m and the trajectory within 1e-9 m
+over the first 30 s (issue 10). The kernels are the same equations in a different operation
+order in places (libm's sin/atan2 instead of NumPy's, compensated sums in the metrics), so the
+numbers differ by round-off, which a closed loop amplifies at its own rate: the test prints
+nothing, it asserts the bounds, and tests/test_engine.py::test_chaotic_growth_documented
+measures the one scenario known to amplify round-off (cross_current_smc).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ucat_twin.core.types import FaultSpec
+from ucat_twin.sim.engine import Engine
+from ucat_twin.sim.loop import Simulation
+from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+
+DATA = Path(__file__).parent / "data"
+REF = json.loads((DATA / "loop_reference.json").read_text())
+REF_NPZ = np.load(DATA / "loop_reference.npz")
+SCENARIOS = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def _sc(name, duration=None):
+    sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    return sc.with_overrides(duration=duration) if duration is not None else sc
+
+
+def test_reference_covers_every_shipped_scenario():
+    assert set(SCENARIOS) <= set(REF) - {"commit"}, "a new scenario needs its reference recorded"
+    assert len(SCENARIOS) >= 16
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_engine_reproduces_the_loop_it_replaced(name):
+    sc = _sc(name)
+    res = Simulation(sc).run()
+    ref = REF[sc.name]
+    assert res.complete == ref["complete"]
+    assert res.metrics["ticks"] == ref["ticks"]
+    n30 = int(round(30.0 / sc.sim.control_period)) + 1
+    eta_ref = REF_NPZ[sc.name + "/eta"]
+    eta = res.log["eta"][:n30]
+    np.testing.assert_array_equal(res.log["t"][:n30], REF_NPZ[sc.name + "/t"])
+    err = float(np.max(np.abs(eta[:, :3] - eta_ref[:, :3])))
+    assert err <= 1e-9, f"{name}: trajectory differs by {err:.3g} m within the first 30 s"
+    d = abs(res.metrics["rms_position"] - ref["rms_position"])
+    assert d <= 1e-6, f"{name}: position RMS differs by {d:.3g} m"
+    assert res.metrics["detected"].keys() == ref["detected"].keys()
+    for fin, t in ref["detected"].items():
+        assert res.metrics["detected"][fin] == pytest.approx(t, abs=1e-9)
+
+
+def test_chaotic_growth_documented():
+    """cross_current_smc amplifies round-off: measured here, the engine's trajectory departs from
+    the reference by < 1e-9 m over 30 s and by more afterwards (documented in the README)."""
+    sc = _sc("cross_current_smc", duration=30.0)
+    res = Simulation(sc).run()
+    eta_ref = REF_NPZ[sc.name + "/eta"]
+    err = np.max(np.abs(res.log["eta"][:, :3] - eta_ref[: len(res.log), :3]), axis=1)
+    assert err.max() <= 1e-9
+
+
+BATCH = ["nominal_smc", "nominal_pid", "fr_smc", "rl_pid", "fr_fails_mid_smc", "fr_detector_smc",
+         "cross_current_smc", "camera_10hz_smc", "two_faults_smc"]
+
+
+def _alone(name, duration, log="full"):
+    return Simulation(_sc(name, duration), log=log).run()
+
+
+def test_a_batch_gives_each_scenario_its_result_alone_bit_for_bit():
+    dur = 35.0  # past the 30 s mid-run faults
+    scs = [_sc(n, dur) for n in BATCH]
+    eng = Engine(scs, log="full")
+    eng.run()
+    for i, name in enumerate(BATCH):
+        alone = _alone(name, dur)
+        np.testing.assert_array_equal(eng.log(i).data, alone.log.data, err_msg=name)
+        m = eng.metrics(i)
+        for key in ("rms", "rms_position", "saturation_fraction", "ticks", "detected", "mean_thrust_N"):
+            assert m[key] == alone.metrics[key], (name, key)
+
+
+def test_two_threads_equal_one_thread():
+    scs = [_sc(n, 5.0) for n in BATCH[:4]]
+    a, b = Engine(scs, nthread=1), Engine(scs, nthread=2)
+    a.run()
+    b.run()
+    for i in range(len(scs)):
+        np.testing.assert_array_equal(a.log(i).data, b.log(i).data)
+
+
+def test_log_modes_keep_the_same_metrics():
+    sc = _sc("fr_fails_mid_smc", 32.0)
+    full = Engine([sc], log="full")
+    dec = Engine([sc], log="decimated", decimate=7)
+    none = Engine([sc], log="none")
+    for e in (full, dec, none):
+        e.run()
+    rows = full.log(0).data
+    np.testing.assert_array_equal(dec.log(0).data, rows[::7])
+    assert len(none.log(0)) == 0
+    for key in ("rms", "rms_position", "saturation_fraction", "mean_scale", "depth_min_m", "ticks", "detected"):
+        assert full.metrics(0)[key] == dec.metrics(0)[key] == none.metrics(0)[key], key
+
+
+def test_a_diverging_sim_stops_alone():
+    scs = [_sc("nominal_smc", 3.0), _sc("nominal_pid", 3.0), _sc("fr_smc", 3.0)]
+    eng = Engine(scs, log="full")
+    for _ in range(50):
+        eng.tick()
+    eng.qvel[1, 0] = np.nan  # sim 1's state breaks at tick 50
+    eng.run()
+    assert eng.errors[0] is None and eng.errors[2] is None
+    err = eng.errors[1]
+    assert err is not None and err.quantity in ("qvel", "state") and err.t == pytest.approx(0.51)
+    assert eng.metrics(1)["complete"] is False and eng.metrics(1)["ticks"] == 51
+    for i in (0, 2):
+        alone = _alone(scs[i].name, 3.0)
+        np.testing.assert_array_equal(eng.log(i).data, alone.log.data)
+
+
+def test_faults_stay_per_sim():
+    scs = [_sc("nominal_smc", 4.0), _sc("nominal_smc", 4.0)]
+    eng = Engine(scs)
+    for _ in range(100):
+        eng.tick()
+    eng.fail(1, FaultSpec("RL", "dead"))
+    eng.run()
+    assert eng.twins[0].faults == {} and eng.twins[1].faults == {"RL": "dead"}
+    assert eng.controllers[1].allocation_faulty == ("RL",) and eng.controllers[0].allocation_faulty == ()
+    assert eng.log(1)["fault"][-1].tolist() == [0, 0, 1, 0]
+    np.testing.assert_array_equal(eng.log(0).data, _alone("nominal_smc", 4.0).log.data)
+    assert not np.array_equal(eng.log(1)["eta"][-1], eng.log(0)["eta"][-1])
+
+
+def test_batch_of_one_compiled_stretches_equal_tick_by_tick():
+    sc = _sc("fr_fails_mid_smc", 31.0)
+    fast = Simulation(sc).run()
+    slow = Simulation(sc)
+    seen = []
+    res = slow.run(on_tick=lambda s: seen.append(s.t))
+    assert len(seen) == slow.n_ticks
+    np.testing.assert_array_equal(fast.log.data, res.log.data)
+
+
+def test_determinism_bit_for_bit():
+    scs = [_sc("camera_10hz_smc", 6.0), _sc("cross_current_smc", 6.0)]
+    a, b = Engine(scs), Engine(scs)
+    a.run()
+    b.run()
+    for i in range(2):
+        np.testing.assert_array_equal(a.log(i).data, b.log(i).data)
+
+
+def test_lockstep_needs_one_period_and_one_model():
+    from ucat_twin.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="control_period"):
+        Engine([_sc("nominal_smc", 1.0), _sc_period(0.02)])
+    with pytest.raises(ConfigError, match="model"):
+        Engine([_sc("nominal_smc", 1.0), _sc("open_loop_surge_open_water", 1.0)])
+
+
+def _sc_period(period):
+    from dataclasses import replace
+
+    sc = _sc("nominal_smc", 1.0)
+    return replace(sc, sim=replace(sc.sim, control_period=period))
