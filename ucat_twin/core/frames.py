@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import rotation
 
 S = np.diag([1.0, -1.0, -1.0])
@@ -109,9 +110,10 @@ def world_ned_to_mj(v_ned: np.ndarray) -> np.ndarray:
     return vec_to_mj(v_ned)
 
 
-def _rotmat9(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
+@njit(inline="always")
+def rotmat9_nb(qw: float, qx: float, qy: float, qz: float):
     """Body -> world rotation of a quaternion [w, x, y, z] (normalised here) as 9 floats,
-    row-major, with scalar arithmetic (the twin needs it every control tick)."""
+    row-major, with scalar arithmetic (compiled; the twin's kernels call it every control tick)."""
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
     return (
@@ -127,41 +129,85 @@ def _rotmat9(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
     )
 
 
+def _rotmat9(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
+    """:func:`rotmat9_nb` from Python (9 floats, row-major)."""
+    return tuple(float(v) for v in rotmat9_nb(float(qw), float(qx), float(qy), float(qz)))
+
+
+@njit
+def body_state_to_ned_nb(x, y, z, qw, qx, qy, qz, bu, bv, bw, wx, wy, wz, eta_out, nu_out, r_out) -> None:
+    """World position and orientation (quaternion wxyz) and *body-frame* linear and angular
+    velocity, all in MuJoCo's frames, as scalars -> eta (6, NED), nu (6, Fossen body) and R_mj
+    (9, row-major) written into the given arrays (compiled: the twin's per-tick path)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat9_nb(qw, qx, qy, qz)
+    eta_out[0] = x
+    eta_out[1] = -y
+    eta_out[2] = -z
+    eta_out[3] = math.atan2(r21, r22)
+    eta_out[4] = math.asin(max(-1.0, min(1.0, r20)))
+    eta_out[5] = math.atan2(-r10, r00)
+    nu_out[0] = bu
+    nu_out[1] = -bv
+    nu_out[2] = -bw
+    nu_out[3] = wx
+    nu_out[4] = -wy
+    nu_out[5] = -wz
+    r_out[0], r_out[1], r_out[2] = r00, r01, r02
+    r_out[3], r_out[4], r_out[5] = r10, r11, r12
+    r_out[6], r_out[7], r_out[8] = r20, r21, r22
+
+
 def body_state_to_ned(pos_mj, quat_mj, v_body_mj, w_body_mj) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
     """World position and orientation (quaternion wxyz) and *body-frame* linear and angular
-    velocity, all in MuJoCo's frames -> (eta, nu, R_mj as 9 floats, row-major), with scalar
-    arithmetic (the twin calls it every control tick; its translational dofs are body-frame).
-    Arguments: NumPy arrays or sequences of floats (3, 4, 3, 3 values)."""
-    x, y, z = (float(v) for v in pos_mj) if isinstance(pos_mj, np.ndarray) else pos_mj
-    qw, qx, qy, qz = quat_mj.tolist() if isinstance(quat_mj, np.ndarray) else quat_mj
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat9(qw, qx, qy, qz)
-    bu, bv, bw = v_body_mj.tolist() if isinstance(v_body_mj, np.ndarray) else v_body_mj
-    wx, wy, wz = w_body_mj.tolist() if isinstance(w_body_mj, np.ndarray) else w_body_mj
-    eta = np.array([x, -y, -z, math.atan2(r21, r22), math.asin(max(-1.0, min(1.0, r20))), math.atan2(-r10, r00)])
-    nu = np.array([bu, -bv, -bw, wx, -wy, -wz])
-    return eta, nu, (r00, r01, r02, r10, r11, r12, r20, r21, r22)
+    velocity, all in MuJoCo's frames -> (eta, nu, R_mj as 9 floats, row-major), through
+    :func:`body_state_to_ned_nb` (the twin's per-tick conversion; its translational dofs are
+    body-frame). Arguments: NumPy arrays or sequences of floats (3, 4, 3, 3 values)."""
+    x, y, z = (float(v) for v in pos_mj)
+    qw, qx, qy, qz = (float(v) for v in quat_mj)
+    bu, bv, bw = (float(v) for v in v_body_mj)
+    wx, wy, wz = (float(v) for v in w_body_mj)
+    eta, nu, r = np.empty(6), np.empty(6), np.empty(9)
+    body_state_to_ned_nb(x, y, z, qw, qx, qy, qz, bu, bv, bw, wx, wy, wz, eta, nu, r)
+    return eta, nu, tuple(r.tolist())
+
+
+@njit
+def body_wrench_to_mj_world_nb(X, Y, Z, K, M, N, r_mj9, out) -> None:
+    """A body-frame wrench (Fossen, six scalars) -> [force, torque] in MuJoCo's world frame
+    written into ``out`` (6,), the layout of one row of ``MjData.xfrc_applied``; ``r_mj9`` is the
+    body's MuJoCo rotation (9, row-major). Compiled: the twin's per-tick path."""
+    Y, Z, M, N = -Y, -Z, -M, -N  # S: Fossen body -> MuJoCo body
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (r_mj9[0], r_mj9[1], r_mj9[2], r_mj9[3], r_mj9[4],
+                                                   r_mj9[5], r_mj9[6], r_mj9[7], r_mj9[8])
+    out[0] = r00 * X + r01 * Y + r02 * Z
+    out[1] = r10 * X + r11 * Y + r12 * Z
+    out[2] = r20 * X + r21 * Y + r22 * Z
+    out[3] = r00 * K + r01 * M + r02 * N
+    out[4] = r10 * K + r11 * M + r12 * N
+    out[5] = r20 * K + r21 * M + r22 * N
 
 
 def body_wrench_to_mj_world_r9(wrench_body_ned, r_mj9) -> tuple[float, ...]:
     """:func:`body_wrench_to_mj_world` with the body's MuJoCo rotation given as 9 floats
-    (row-major, as :func:`body_state_to_ned` returns it) and plain floats in and out (per tick)."""
-    X, Y, Z, K, M, N = wrench_body_ned
-    Y, Z, M, N = -Y, -Z, -M, -N  # S: Fossen body -> MuJoCo body
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_mj9
-    return (
-        r00 * X + r01 * Y + r02 * Z,
-        r10 * X + r11 * Y + r12 * Z,
-        r20 * X + r21 * Y + r22 * Z,
-        r00 * K + r01 * M + r02 * N,
-        r10 * K + r11 * M + r12 * N,
-        r20 * K + r21 * M + r22 * N,
-    )
+    (row-major, as :func:`body_state_to_ned` returns it), through :func:`body_wrench_to_mj_world_nb`."""
+    X, Y, Z, K, M, N = (float(v) for v in wrench_body_ned)
+    out = np.empty(6)
+    body_wrench_to_mj_world_nb(X, Y, Z, K, M, N, np.asarray(r_mj9, dtype=float).reshape(9), out)
+    return tuple(out.tolist())
+
+
+@njit(inline="always")
+def world_ned_to_body_ned_nb(x, y, z, r_mj9):
+    """An earth-frame (NED) vector (three scalars) in the Fossen body frame, R_ned^T v =
+    S R_mj^T S v, with the body's MuJoCo rotation ``r_mj9`` (9, row-major); returns 3 floats
+    (compiled: the water current seen from the body, per tick)."""
+    y, z = -y, -z
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (r_mj9[0], r_mj9[1], r_mj9[2], r_mj9[3], r_mj9[4],
+                                                   r_mj9[5], r_mj9[6], r_mj9[7], r_mj9[8])
+    return (r00 * x + r10 * y + r20 * z, -(r01 * x + r11 * y + r21 * z), -(r02 * x + r12 * y + r22 * z))
 
 
 def world_ned_to_body_ned_r9(v_ned, r_mj9) -> tuple[float, float, float]:
-    """An earth-frame (NED) vector in the Fossen body frame, R_ned^T v = S R_mj^T S v, with the
-    body's MuJoCo rotation as 9 floats (per tick: the water current seen from the body)."""
-    x, y, z = v_ned
-    y, z = -y, -z
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_mj9
-    return (r00 * x + r10 * y + r20 * z, -(r01 * x + r11 * y + r21 * z), -(r02 * x + r12 * y + r22 * z))
+    """:func:`world_ned_to_body_ned_nb` from Python (the body's MuJoCo rotation as 9 floats)."""
+    x, y, z = (float(v) for v in v_ned)
+    return tuple(float(v) for v in world_ned_to_body_ned_nb(x, y, z, np.asarray(r_mj9, dtype=float).reshape(9)))

@@ -13,6 +13,21 @@ Model (Paper, Sec. 4.1; Twin choices documented here):
 Noise comes from ``numpy.random.default_rng(seed)``; the default (all zero) is ideal
 measurements at the control rate and draws no random numbers. Draws happen in a fixed order per
 tick, so the seed alone decides the noise.
+
+Compiled (issue 10): :func:`sensors_kernel` is the whole measurement. It reads standard normals
+from a per-sim buffer ``z_buf`` (SENS_ZBUF values) pre-drawn with ``rng.standard_normal`` from the
+seeded generator and consumed in the order above (fix x, y, z when a fix is taken and
+position_noise > 0; depth 1; attitude 3; rates 6; fin angles 4; each only when its noise > 0), so
+the numbers are those of ``rng.normal(0, std, k)`` (= 0.0 + std x standard_normal(k)) drawn in
+that order, bit for bit. The read position is the state's ``cursor``; before a tick, when fewer
+than SENS_PER_TICK_MAX normals are left, :meth:`SensorModel.refill` keeps the unread tail, draws
+the rest and sets the cursor to 0.
+
+SENS_P (float64, SENS_P_SIZE): ideal (1: 1.0 = copy the true state), has_rate (1: 0.0 = a fix
+every tick), period (1, s: 1 / position_rate), eps (1, s: fix-time tolerance), position_noise,
+depth_noise, attitude_noise, rate_noise, fin_angle_noise (1 each).
+SENS_S (float64, SENS_S_SIZE): next_fix (1, s), fix (3: the held x, y, z), have_fix (1),
+cursor (1: next unread index of z_buf).
 """
 
 from __future__ import annotations
@@ -23,8 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.types import Measurement
-from ucat_twin.core.kinematics import wrap_angle
+from ucat_twin.core.jit import njit
+from ucat_twin.core.layout import Layout
+from ucat_twin.core.types import M_ETA, M_FIN, M_FRESH, M_NU, M_SIZE, Measurement, measurement_from_row
 
 
 @dataclass(frozen=True)
@@ -63,20 +79,145 @@ class SensorParams:
         )
 
 
+SENS_P = Layout(
+    ("ideal", 1), ("has_rate", 1), ("period", 1), ("eps", 1), ("position_noise", 1), ("depth_noise", 1),
+    ("attitude_noise", 1), ("rate_noise", 1), ("fin_angle_noise", 1),
+)
+SENS_S = Layout(("next_fix", 1), ("fix", 3), ("have_fix", 1), ("cursor", 1))
+SENS_P_SIZE = SENS_P.size
+SENS_S_SIZE = SENS_S.size
+SP_IDEAL = SENS_P.offset("ideal")
+SP_HAS_RATE = SENS_P.offset("has_rate")
+SP_PERIOD = SENS_P.offset("period")
+SP_EPS = SENS_P.offset("eps")
+SP_POS_NOISE = SENS_P.offset("position_noise")
+SP_DEPTH_NOISE = SENS_P.offset("depth_noise")
+SP_ATT_NOISE = SENS_P.offset("attitude_noise")
+SP_RATE_NOISE = SENS_P.offset("rate_noise")
+SP_FIN_NOISE = SENS_P.offset("fin_angle_noise")
+SS_NEXT_FIX = SENS_S.offset("next_fix")
+SS_FIX = SENS_S.offset("fix")
+SS_HAVE_FIX = SENS_S.offset("have_fix")
+SS_CURSOR = SENS_S.offset("cursor")
+
+SENS_PER_TICK_MAX = 17
+"""Most standard normals one measurement consumes (3 + 1 + 3 + 6 + 4)."""
+SENS_ZBUF = 1024
+"""Length of a simulation's buffer of pre-drawn standard normals."""
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+@njit
+def sensors_kernel(sp, ss, t, eta, nu, fin_angle, z_buf, meas_out) -> int:
+    """One measurement at time t (s, non-decreasing between calls) of the true eta (6, NED),
+    nu (6, body), fin_angle (4) into meas_out (MEAS row: eta, nu, fin_angle, fresh), noise from
+    z_buf[cursor:] in the documented draw order; returns the new cursor (the state's too)."""
+    if sp[SP_IDEAL] != 0.0:
+        for j in range(6):
+            meas_out[M_ETA + j] = eta[j]
+            meas_out[M_NU + j] = nu[j]
+        for j in range(4):
+            meas_out[M_FIN + j] = fin_angle[j]
+        meas_out[M_FRESH] = 1.0
+        return int(ss[SS_CURSOR])
+    c = int(ss[SS_CURSOR])
+    eps = sp[SP_EPS]
+    has_rate = sp[SP_HAS_RATE] != 0.0
+    fresh = 0.0
+    if (not has_rate) or t + eps >= ss[SS_NEXT_FIX] or ss[SS_HAVE_FIX] == 0.0:
+        s = sp[SP_POS_NOISE]
+        if s > 0:
+            for j in range(3):
+                ss[SS_FIX + j] = eta[j] + (0.0 + s * z_buf[c + j])
+            c += 3
+        else:
+            for j in range(3):
+                ss[SS_FIX + j] = eta[j] + 0.0
+        ss[SS_HAVE_FIX] = 1.0
+        fresh = 1.0
+        if has_rate:
+            period = sp[SP_PERIOD]
+            while ss[SS_NEXT_FIX] <= t + eps:
+                ss[SS_NEXT_FIX] += period
+    meas_out[M_ETA] = ss[SS_FIX]
+    meas_out[M_ETA + 1] = ss[SS_FIX + 1]
+    s = sp[SP_DEPTH_NOISE]
+    if s > 0:
+        meas_out[M_ETA + 2] = eta[2] + (0.0 + s * z_buf[c])
+        c += 1
+    else:
+        meas_out[M_ETA + 2] = eta[2] + 0.0
+    s = sp[SP_ATT_NOISE]
+    if s > 0:
+        for j in range(3):
+            a = eta[3 + j] + (0.0 + s * z_buf[c + j])
+            meas_out[M_ETA + 3 + j] = (a + _PI) % _TWO_PI - _PI  # wrap_angle, [-pi, pi)
+        c += 3
+    else:
+        for j in range(3):
+            meas_out[M_ETA + 3 + j] = eta[3 + j] + 0.0
+    s = sp[SP_RATE_NOISE]
+    if s > 0:
+        for j in range(6):
+            meas_out[M_NU + j] = nu[j] + (0.0 + s * z_buf[c + j])
+        c += 6
+    else:
+        for j in range(6):
+            meas_out[M_NU + j] = nu[j] + 0.0
+    s = sp[SP_FIN_NOISE]
+    if s > 0:
+        for j in range(4):
+            meas_out[M_FIN + j] = fin_angle[j] + (0.0 + s * z_buf[c + j])
+        c += 4
+    else:
+        for j in range(4):
+            meas_out[M_FIN + j] = fin_angle[j] + 0.0
+    meas_out[M_FRESH] = fresh
+    ss[SS_CURSOR] = c
+    return c
+
+
+def sensor_params_row(params: SensorParams) -> np.ndarray:
+    """The SENS_P row of validated SensorParams."""
+    r = params.position_rate
+    return SENS_P.pack(
+        ideal=1.0 if params.ideal else 0.0, has_rate=0.0 if r is None else 1.0,
+        period=0.0 if r is None else 1.0 / r, eps=SensorModel._EPS,
+        position_noise=params.position_noise, depth_noise=params.depth_noise,
+        attitude_noise=params.attitude_noise, rate_noise=params.rate_noise,
+        fin_angle_noise=params.fin_angle_noise,
+    )
+
+
 class SensorModel:
     """Turns the true state into a :class:`Measurement`, one call per control tick.
 
     ``measure(t, eta, nu, fin_angle)`` must be called with non-decreasing t; a camera fix is
-    taken at the first call with ``t >= next fix time`` (fixes at 0, 1/rate, 2/rate, ...)."""
+    taken at the first call with ``t >= next fix time`` (fixes at 0, 1/rate, 2/rate, ...).
+
+    Rows: ``params`` (SENS_P), ``state`` (SENS_S), ``z_buf`` (SENS_ZBUF standard normals from
+    ``rng``); :meth:`adopt` moves params/state into given views; :meth:`refill` tops up z_buf."""
 
     _EPS = 1e-9  # s, tolerance on fix times (tick times are sums of floats)
 
     def __init__(self, params: SensorParams = SensorParams(), seed: int = 0):
         if not isinstance(params, SensorParams):
             raise ConfigError(f"sensors={params!r} is invalid; allowed: a SensorParams")
-        self.params = params
+        self.sensor_params = params
         self._ideal = params.ideal
+        self.params = sensor_params_row(params)
+        self.state = SENS_S.zeros()
+        self.z_buf = np.zeros(SENS_ZBUF)
+        self._out = np.zeros(M_SIZE)
         self.reset(seed)
+
+    def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
+        """Copy params and state into the given views (SENS_P_SIZE, SENS_S_SIZE) and use them."""
+        params_view[:] = self.params
+        state_view[:] = self.state
+        self.params, self.state = params_view, state_view
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
@@ -84,32 +225,35 @@ class SensorModel:
                 raise ConfigError(f"seed={seed!r} is invalid; allowed: an integer >= 0")
             self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        self._next_fix = 0.0
-        self._fix = np.zeros(3)
-        self._have_fix = False
+        self.state[:] = 0.0
+        if not self._ideal:
+            self.z_buf[:] = self.rng.standard_normal(SENS_ZBUF)
+
+    def refill(self) -> None:
+        """Keep z_buf's unread tail, draw the rest from ``rng`` (stream order kept), cursor <- 0;
+        only when fewer than SENS_PER_TICK_MAX normals are left."""
+        c = int(self.state[SS_CURSOR])
+        if c <= SENS_ZBUF - SENS_PER_TICK_MAX:
+            return
+        tail = self.z_buf[c:].copy()
+        self.z_buf[:tail.size] = tail
+        self.z_buf[tail.size:] = self.rng.standard_normal(SENS_ZBUF - tail.size)
+        self.state[SS_CURSOR] = 0.0
+
+    def measure_row(self, t: float, eta: np.ndarray, nu: np.ndarray, fin_angle: np.ndarray, out: np.ndarray) -> None:
+        """:func:`sensors_kernel` into ``out`` (a MEAS row), refilling the buffer first if needed."""
+        if not self._ideal:
+            self.refill()
+        sensors_kernel(self.params, self.state, float(t), eta, nu, fin_angle, self.z_buf, out)
 
     def measure(self, t: float, eta: np.ndarray, nu: np.ndarray, fin_angle: np.ndarray) -> Measurement:
-        if self._ideal:
-            return Measurement(t=t, eta=eta.copy(), nu=nu.copy(), fin_angle=fin_angle.copy(), position_fresh=True)
-        p = self.params
-        rng = self.rng
-        fresh = False
-        if p.position_rate is None or t + self._EPS >= self._next_fix or not self._have_fix:
-            self._fix = eta[:3] + (rng.normal(0.0, p.position_noise, 3) if p.position_noise > 0 else 0.0)
-            self._have_fix = True
-            fresh = True
-            if p.position_rate is not None:
-                period = 1.0 / p.position_rate
-                while self._next_fix <= t + self._EPS:
-                    self._next_fix += period
-        out = np.empty(6)
-        out[:2] = self._fix[:2]
-        out[2] = eta[2] + (rng.normal(0.0, p.depth_noise) if p.depth_noise > 0 else 0.0)
-        att = eta[3:6] + (rng.normal(0.0, p.attitude_noise, 3) if p.attitude_noise > 0 else 0.0)
-        out[3:6] = wrap_angle(att) if p.attitude_noise > 0 else att
-        nu_m = nu + (rng.normal(0.0, p.rate_noise, 6) if p.rate_noise > 0 else 0.0)
-        fa = fin_angle + (rng.normal(0.0, p.fin_angle_noise, 4) if p.fin_angle_noise > 0 else 0.0)
-        return Measurement(t=t, eta=out, nu=np.array(nu_m, dtype=float), fin_angle=np.array(fa, dtype=float), position_fresh=fresh)
+        out = self._out
+        self.measure_row(t, np.asarray(eta, dtype=float), np.asarray(nu, dtype=float),
+                         np.asarray(fin_angle, dtype=float), out)
+        return measurement_from_row(t, out)
 
 
-__all__ = ["SensorParams", "SensorModel"]
+__all__ = [
+    "SensorParams", "SensorModel", "sensors_kernel", "sensor_params_row", "SENS_P", "SENS_S",
+    "SENS_P_SIZE", "SENS_S_SIZE", "SENS_ZBUF", "SENS_PER_TICK_MAX",
+]

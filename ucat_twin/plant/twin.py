@@ -69,17 +69,16 @@ import numpy as np
 
 from ucat_twin.plant import mjcf as mdl
 from ucat_twin.core.errors import ConfigError, PhysicsError
-from ucat_twin.core.frames import (
-    body_state_to_ned,
-    body_wrench_to_mj_world_r9,
-    pose_to_mj,
-    vec_to_ned,
-    world_ned_to_body_ned_r9,
-    world_ned_to_mj,
-)
+from ucat_twin.core.frames import pose_to_mj, vec_to_ned, world_ned_to_mj
 from ucat_twin.core.constants import FAULT_KINDS
 from ucat_twin.core.types import FaultSpec, FinCommand, Measurement, TrueState
 from ucat_twin.core.params import FIN_NAMES, FinParams, HullParams, SimParams, WaterParams, fin_index, thrust_constant
+from ucat_twin.plant.kernels import (
+    DIVERGED_NONFINITE, PLANT_MAX_WINDOW, PLANT_P, PLANT_P_SIZE, PLANT_S, PLANT_S_SIZE, PP_ANCHOR_QUAT,
+    PP_CURRENT, PP_EXTERNAL, PP_HAS_CURRENT, PP_HAS_EXTERNAL, PS_AMP, PS_AMP_REAL, PS_EFF, PS_ETA, PS_FIN,
+    PS_MEAN_REAL, PS_NU, PS_RING, PS_STUCK, PS_STUCK_ANGLE, PS_THRUST, PS_THRUST_BODY, PS_TICK, PS_ZERO,
+    diverged_one_kernel, plant_post_kernel, plant_pre_kernel, plant_state_kernel,
+)
 from ucat_twin.plant.sensors import SensorModel, SensorParams
 
 DEFAULT_ETA0 = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0])
@@ -95,14 +94,6 @@ _WARNING_NAMES = [
 ]
 
 
-def _as_index(ids) -> slice | np.ndarray:
-    """A slice when the addresses are consecutive (faster to assign through), else the array."""
-    ids = np.asarray(ids, dtype=int)
-    if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
-        return slice(int(ids[0]), int(ids[0]) + ids.size)
-    return ids
-
-
 def _finite_vector(name: str, value, n: int) -> np.ndarray:
     try:
         v = np.asarray(value, dtype=float).reshape(n)
@@ -113,23 +104,16 @@ def _finite_vector(name: str, value, n: int) -> np.ndarray:
     return v
 
 
-def _quat_mul(a, b) -> list[float]:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return [
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ]
-
-
 class Twin:
     """The physical robot: build from parameters, ``command`` Eq. 4 parameters, ``advance`` one
     control period, ``measure`` the sensors. Controllers never see ``model``/``data``.
 
     ``model`` and ``data`` are public for renderers and viewers, to read: the hull's pose is in
     ``data.xpos[hull_body_id]`` / ``data.xmat[hull_body_id]`` (its joints are not a free joint).
+
+    The per-tick arithmetic is :mod:`ucat_twin.plant.kernels`' kernels over ``params`` (PLANT_P
+    row: rewritten only by ``reset``, ``set_current``, ``set_external_wrench``) and ``state``
+    (PLANT_S row); :meth:`adopt` moves both into given views (the engine's stacked rows).
     """
 
     def __init__(
@@ -182,45 +166,56 @@ class Twin:
         vs = [int(m.jnt_dofadr[j]) for j in slides]
         if qs != [qb + 4, qb + 5, qb + 6] or vs != [vb + 3, vb + 4, vb + 5]:
             raise ConfigError("the hull's joints must be the ball joint followed by the three slides")
-        self._ball_q, self._slide_q = slice(qb, qb + 4), slice(qb + 4, qb + 7)
-        self._ball_v, self._slide_v = slice(vb, vb + 3), slice(vb + 3, vb + 6)
-        self._hull_v = slice(vb, vb + 6)
-        self._hull_q = slice(qb, qb + 7)
-        hinge_q = [m.jnt_qposadr[m.joint(mdl.hinge_name(n)).id] for n in FIN_NAMES]
+        self._ball_q, self._hull_v = slice(qb, qb + 4), slice(vb, vb + 6)
+        hinge_q = [int(m.jnt_qposadr[m.joint(mdl.hinge_name(n)).id]) for n in FIN_NAMES]
         self._servo = np.array([m.actuator(mdl.servo_name(n)).id for n in FIN_NAMES])
         self._damper = np.array([m.actuator(mdl.damper_name(n)).id for n in FIN_NAMES])
         servo_act = np.array([m.actuator_actadr[i] for i in self._servo])
         if np.any(servo_act < 0):
             raise ConfigError("the fin servos must be stateful (integrator) actuators")
         self._gain0 = (m.actuator_gainprm[:, :3].copy(), m.actuator_biasprm[:, :3].copy())
-        self._added_lin = tuple(float(v) for v in hull.added_mass[:3])  # MuJoCo body = Fossen (diagonal)
-        # views and index objects used every tick (slices where the addresses are contiguous)
-        self._act_idx = _as_index(servo_act)
-        self._servo_idx = _as_index(self._servo)
-        self._damper_idx = _as_index(self._damper)
-        self._hinge_q = _as_index(hinge_q)
-        self._qpos, self._qvel = d.qpos, d.qvel
-        self._act, self._ctrl, self._xfrc = d.act, d.ctrl, d.xfrc_applied
-        self._mocap_pos, self._mocap_quat = d.mocap_pos, d.mocap_quat
         self._warnings = d.warning
 
         # thrust model and its estimator
-        self._k_thrust = thrust_constant(fin, water)
-        wmap = mdl.fin_wrench_matrix(fin)  # (6, 8) Fossen body
-        self._wrench_cols = wmap.T.tolist()  # 8 columns: H_1..H_4, V_1..V_4
-        self._omega = float(fin.omega)
-        n = max(2, int(round(2.0 * math.pi / self._omega / self.control_period)))
+        omega = float(fin.omega)
+        n = max(2, int(round(2.0 * math.pi / omega / self.control_period)))
+        if n > PLANT_MAX_WINDOW:
+            raise ConfigError(
+                f"fin.omega={omega} rad/s with sim.control_period={self.control_period} s gives a lock-in "
+                f"window of {n} ticks; allowed: at most {PLANT_MAX_WINDOW} (2 pi / (omega x control_period))"
+            )
         self._n_window = n
-        self._periodic_window = abs(n * self.control_period * self._omega - 2.0 * math.pi) < 1e-9
+        periodic = abs(n * self.control_period * omega - 2.0 * math.pi) < 1e-9
         # ring slot j holds the sample taken at the end of tick k with k % N == j, time (k + 1) T
-        ph = self._omega * (np.arange(n) + 1) * self.control_period
-        self._basis = np.vstack([np.full(n, 1.0 / n), np.sin(ph) * (2.0 / n), np.cos(ph) * (2.0 / n)])  # (3, N)
+        ph = omega * (np.arange(n) + 1) * self.control_period
+        basis = np.zeros((3, PLANT_MAX_WINDOW))
+        basis[:, :n] = np.vstack([np.full(n, 1.0 / n), np.sin(ph) * (2.0 / n), np.cos(ph) * (2.0 / n)])
+        self.params = PLANT_P.pack(
+            omega=omega, tc=self.control_period, k_thrust=thrust_constant(fin, water), n_window=n,
+            periodic=1.0 if periodic else 0.0,
+            wrench=mdl.fin_wrench_matrix(fin).T,  # (8, 6): column c of the (6, 8) Fossen body map
+            added_lin=np.asarray(hull.added_mass[:3], dtype=float),  # MuJoCo body = Fossen (diagonal)
+            basis=basis, clamped=1.0 if self.clamped else 0.0, act_adr=servo_act, servo_id=self._servo,
+            damper_id=self._damper, hinge_q=hinge_q, hull_q=qb, hull_v=vb, hull_body=self.hull_body_id,
+            mocap=self._mocap,
+        )
+        self.state = PLANT_S.zeros()
 
         self.sensors = SensorModel(sensors, seed)
         self._seed = seed
         self.set_current(current)
         self.faults: dict[str, str] = {}
         self.reset()
+
+    def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
+        """Copy params and state into the given views (PLANT_P_SIZE, PLANT_S_SIZE) and use them
+        as this twin's rows from now on (the engine's stacked (N, size) arrays)."""
+        if params_view.shape != (PLANT_P_SIZE,) or state_view.shape != (PLANT_S_SIZE,):
+            raise ConfigError(f"adopt: views of shapes {params_view.shape}, {state_view.shape}; "
+                              f"allowed: ({PLANT_P_SIZE},), ({PLANT_S_SIZE},)")
+        params_view[:] = self.params
+        state_view[:] = self.state
+        self.params, self.state = params_view, state_view
 
     # ------------------------------------------------------------------ construction checks
     @staticmethod
@@ -252,77 +247,53 @@ class Twin:
         self.heal()
         mujoco.mj_resetData(m, d)
         pos, quat = pose_to_mj(self._eta0)
-        self._mocap_pos[self._mocap] = pos
+        d.mocap_pos[self._mocap] = pos
         if self.clamped:
             # the rig holds the anchor's pose: the attitude goes into the anchor, the ball stays at 0
-            self._mocap_quat[self._mocap] = quat
-            self._anchor_quat = quat.tolist()
+            d.mocap_quat[self._mocap] = quat
+            self.params[PP_ANCHOR_QUAT:PP_ANCHOR_QUAT + 4] = quat
         else:
-            self._mocap_quat[self._mocap] = (1.0, 0.0, 0.0, 0.0)
+            d.mocap_quat[self._mocap] = (1.0, 0.0, 0.0, 0.0)
             d.qpos[self._ball_q] = quat
-            self._anchor_quat = None
+            self.params[PP_ANCHOR_QUAT:PP_ANCHOR_QUAT + 4] = 0.0
         mujoco.mj_forward(m, d)
         self.sensors.reset(self._seed)
-        self._tick = 0
-        self._amp = np.zeros(4)
-        self._zero = np.zeros(4)
-        self._stuck_angle = np.zeros(4)
-        self._stuck: list[int] = []
-        self._effectiveness = [1.0] * 4
-        q = d.qpos[self._hinge_q].copy()
-        self._ring = np.tile(q, (self._n_window, 1))  # (N, 4), fins at rest: no oscillation
-        self._ring_t = np.zeros(self._n_window)
-        self._amp_list, self._mean_list, self._thrust_f = [0.0] * 4, q.tolist(), [0.0] * 4
-        self._thrust_list = [0.0] * 6
-        self._external_list = [0.0] * 6
-        self._has_external = False
+        p, st = self.params, self.state
+        p[PP_EXTERNAL:PP_EXTERNAL + 6] = 0.0
+        p[PP_HAS_EXTERNAL] = 0.0
+        st[:] = 0.0
+        st[PS_EFF:PS_EFF + 4] = 1.0
+        plant_state_kernel(p, st, d.qpos, d.qvel, d.mocap_pos)
+        q = st[PS_FIN:PS_FIN + 4]
+        # fins at rest: no oscillation; every ring slot holds the rest angles
+        st[PS_RING:PS_RING + 4 * self._n_window] = np.tile(q, self._n_window)
+        st[PS_MEAN_REAL:PS_MEAN_REAL + 4] = q
         self._rig = np.zeros(6)
-        self._frame_prev = (0.0, 0.0, 0.0)
-        self._warn0 = d.warning.number.tobytes()
-        self._update_state()
+        self._warn0 = d.warning.number.copy()
         self._meas_tick = -1
         self._meas = None
 
     @property
     def t(self) -> float:
         """s, simulated time (tick count x control period, exact)."""
-        return self._tick * self.control_period
+        return int(self.state[PS_TICK]) * self.control_period
 
-    def _update_state(self) -> None:
-        """Read the hull's state after a tick and re-anchor: anchor <- hull position, slides <- 0,
-        slide rates <- the body-frame velocity (the physical state does not change)."""
-        qp, qv = self._qpos, self._qvel
-        qw, qx, qy, qz, sx, sy, sz = qp[self._hull_q].tolist()
-        wx, wy, wz, ux, uy, uz = qv[self._hull_v].tolist()
-        # body-frame velocity of the hull origin: s' + omega x s
-        vb = (ux + wy * sz - wz * sy, uy + wz * sx - wx * sz, uz + wx * sy - wy * sx)
-        quat = (qw, qx, qy, qz) if self._anchor_quat is None else _quat_mul(self._anchor_quat, (qw, qx, qy, qz))
-        ap = self._mocap_pos[self._mocap]
-        ax, ay, az = ap.tolist()
-        eta, nu, r = body_state_to_ned((ax, ay, az), quat, vb, (wx, wy, wz))
-        if sx or sy or sz:
-            r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-            ax += r00 * sx + r01 * sy + r02 * sz  # world position = anchor + R s (MuJoCo)
-            ay += r10 * sx + r11 * sy + r12 * sz
-            az += r20 * sx + r21 * sy + r22 * sz
-            eta[0], eta[1], eta[2] = ax, -ay, -az
-            if self._anchor_quat is None:
-                ap[:] = (ax, ay, az)
-                qp[self._slide_q] = 0.0
-                qv[self._slide_v] = vb
-        self._eta, self._nu, self._r = eta, nu, r
-        self._nu_list = nu.tolist()
-        self._fin_angle = qp[self._hinge_q]
+    @property
+    def _tick(self) -> int:
+        return int(self.state[PS_TICK])
 
     def true_state(self) -> TrueState:
         """The exact state (NED / Fossen body frame), for logs and metrics."""
-        return TrueState(t=self.t, eta=self._eta.copy(), nu=self._nu.copy(), fin_angle=self._fin_angle.copy())
+        st = self.state
+        return TrueState(t=self.t, eta=st[PS_ETA:PS_ETA + 6].copy(), nu=st[PS_NU:PS_NU + 6].copy(),
+                         fin_angle=st[PS_FIN:PS_FIN + 4].copy())
 
     def measure(self) -> Measurement:
         """The sensors' reading at this tick (noise seeded; the same object for repeated calls
         within one tick, so that a viewer reading it does not change the run)."""
         if self._meas_tick != self._tick:
-            self._meas = self.sensors.measure(self.t, self._eta, self._nu, self._fin_angle)
+            st = self.state
+            self._meas = self.sensors.measure(self.t, st[PS_ETA:PS_ETA + 6], st[PS_NU:PS_NU + 6], st[PS_FIN:PS_FIN + 4])
             self._meas_tick = self._tick
         return self._meas
 
@@ -337,8 +308,8 @@ class Twin:
             raise ConfigError(f"FinCommand.amplitude={al} rad is invalid; allowed: each in [0, a_max={amax}]")
         if not math.isfinite(sum(z.tolist())):
             raise ConfigError(f"FinCommand.zero_direction={z.tolist()} rad is invalid; allowed: finite numbers")
-        self._amp = a.copy()
-        self._zero = z.copy()
+        self.state[PS_AMP:PS_AMP + 4] = a
+        self.state[PS_ZERO:PS_ZERO + 4] = z
 
     def set_current(self, current_ned) -> None:
         """Uniform water current (earth frame NED, m/s), through MuJoCo's ``wind`` option."""
@@ -346,15 +317,16 @@ class Twin:
         self.current = c
         w = world_ned_to_mj(c)
         self.model.opt.wind[:] = w
-        self._current_list = c.tolist() if np.any(c != 0.0) else None
+        self.params[PP_CURRENT:PP_CURRENT + 3] = c
+        self.params[PP_HAS_CURRENT] = 1.0 if np.any(c != 0.0) else 0.0
 
     def set_external_wrench(self, wrench_body) -> None:
         """A body-frame wrench [X, Y, Z, K, M, N] (Fossen, N and N m, about the centre of gravity)
         applied from the next tick on, until changed (tests, disturbances); it turns with the
         robot (converted with the attitude at the start of each tick). Cleared by reset()."""
         w = _finite_vector("wrench_body", wrench_body, 6)
-        self._external_list = w.tolist()
-        self._has_external = bool(np.any(w != 0.0))
+        self.params[PP_EXTERNAL:PP_EXTERNAL + 6] = w
+        self.params[PP_HAS_EXTERNAL] = 1.0 if np.any(w != 0.0) else 0.0
 
     # ------------------------------------------------------------------ faults
     def inject_fault(self, fault: FaultSpec | str, kind: str = "dead", effectiveness: float | None = None) -> None:
@@ -374,12 +346,12 @@ class Twin:
                 m.actuator_biasprm[a, :3] = 0.0
             # the drag model is the thrust of a *driven* fin: a limp one, swung by the rocking hull,
             # meets only MuJoCo's fluid forces on its blade (which the twin computes anyway)
-            self._effectiveness[i] = 0.0
+            self.state[PS_EFF + i] = 0.0
         elif kind == "stuck":
-            self._stuck_angle[i] = float(self._fin_angle[i])
-            self._stuck.append(i)
+            self.state[PS_STUCK_ANGLE + i] = self.state[PS_FIN + i]
+            self.state[PS_STUCK + i] = 1.0
         else:
-            self._effectiveness[i] = float(effectiveness)
+            self.state[PS_EFF + i] = float(effectiveness)
         self.faults[fin] = kind
 
     def heal(self, fin: str | None = None) -> None:
@@ -398,9 +370,8 @@ class Twin:
             for a in (self._servo[i], self._damper[i]):
                 m.actuator_gainprm[a, :3] = self._gain0[0][a]
                 m.actuator_biasprm[a, :3] = self._gain0[1][a]
-            self._effectiveness[i] = 1.0
-            if i in self._stuck:
-                self._stuck.remove(i)
+            self.state[PS_EFF + i] = 1.0
+            self.state[PS_STUCK + i] = 0.0
             del self.faults[name]
 
     # ------------------------------------------------------------------ stepping
@@ -412,43 +383,9 @@ class Twin:
         Written with scalar arithmetic on purpose: it runs every 10 ms of simulated time, and the
         whole loop must stay close to the bare mj_step throughput (issue 6)."""
         d = self.data
-        tc = self.control_period
-        t0 = self._tick * tc
-        # --- fin drive (Eq. 4) along the chord of the sine over this tick
-        s0 = math.sin(self._omega * t0)
-        target0 = self._amp * s0 + self._zero
-        rate = self._amp * ((math.sin(self._omega * (t0 + tc)) - s0) / tc)
-        if self._stuck:
-            for i in self._stuck:
-                target0[i] = self._stuck_angle[i]
-                rate[i] = 0.0
-        self._act[self._act_idx] = target0
-        ctrl = self._ctrl
-        ctrl[self._servo_idx] = rate
-        ctrl[self._damper_idx] = rate
-
-        # --- frame term of the added mass (module docstring): -M_A (omega x (nu + c_b)), Fossen body
-        r = self._r
-        u, v, w, p, q, rr = self._nu_list
-        if self._current_list is not None:  # + the current seen from the body
-            cu, cv, cw = world_ned_to_body_ned_r9(self._current_list, r)
-            u, v, w = u + cu, v + cv, w + cw
-        m0, m1, m2 = self._added_lin
-        fx = -m0 * (q * w - rr * v)
-        fy = -m1 * (rr * u - p * w)
-        fz = -m2 * (p * v - q * u)
-        # held for the whole tick: extrapolated to the tick's middle (Adams-Bashforth 2), which
-        # halves the error of holding the start value against Fossen's equations (tests)
-        gx, gy, gz = self._frame_prev
-        self._frame_prev = (fx, fy, fz)
-        fx, fy, fz = 1.5 * fx - 0.5 * gx, 1.5 * fy - 0.5 * gy, 1.5 * fz - 0.5 * gz
-
-        # --- thrust (+ external) + frame term: body wrench (Fossen) -> MuJoCo world (frames)
-        X, Y, Z, K, M, N = self._thrust_list
-        if self._has_external:
-            X, Y, Z, K, M, N = (a + b for a, b in zip(self._thrust_list, self._external_list))
-        self._xfrc[self.hull_body_id] = body_wrench_to_mj_world_r9((X + fx, Y + fy, Z + fz, K, M, N), r)
-
+        p, st = self.params, self.state
+        tick = int(st[PS_TICK])
+        plant_pre_kernel(p, st, tick, st[PS_AMP:PS_AMP + 4], st[PS_ZERO:PS_ZERO + 4], d.act, d.ctrl, d.xfrc_applied)
         m = self.model
         if self.clamped:
             # the rig reads the weld's force at every physics step and keeps the tick's mean
@@ -459,21 +396,14 @@ class Twin:
             self._rig = acc / self.n_substeps
         else:
             mujoco.mj_step(m, d, nstep=self.n_substeps)
-        self._tick += 1
-
         # --- divergence checks: NaN/inf state, MuJoCo warnings (MuJoCo resets the data on a bad
         # qacc, so the warning counters are the reliable signal)
-        qv = self._qvel
-        if not math.isfinite(qv.dot(qv)) or self._warnings.number.tobytes() != self._warn0:
+        if diverged_one_kernel(d.qvel, self._warnings.number, self._warn0):
+            st[PS_TICK] = tick + 1
             self._raise_divergence()
-
-        # --- state (re-anchored) and the realised fin motion
-        self._update_state()
-        slot = (self._tick - 1) % self._n_window
-        self._ring[slot] = self._fin_angle
-        if not self._periodic_window:
-            self._ring_t[slot] = self._tick * tc
-        self._estimate_thrust()
+        # --- state (re-anchored), the ring of fin angles and the thrust lock-in
+        if plant_post_kernel(p, st, tick, d.qpos, d.qvel, d.mocap_pos) == DIVERGED_NONFINITE:
+            self._raise_divergence()
 
     def _raise_divergence(self) -> None:
         d = self.data
@@ -482,9 +412,11 @@ class Twin:
             if not np.isfinite(arr).all():
                 raise PhysicsError(f"non-finite {name} at t={t:.3f} s: the simulation diverged", t=t, quantity=name)
         wn = d.warning.number
-        w0 = np.frombuffer(self._warn0, dtype=wn.dtype)
-        k = int(np.flatnonzero(wn != w0)[0])
-        self._warn0 = wn.tobytes()
+        changed = np.flatnonzero(wn != self._warn0)
+        if not changed.size:
+            raise PhysicsError(f"non-finite state at t={t:.3f} s: the simulation diverged", t=t, quantity="state")
+        k = int(changed[0])
+        self._warn0 = wn.copy()
         name = _WARNING_NAMES[k] if k < len(_WARNING_NAMES) else f"warning {k}"
         raise PhysicsError(
             f"MuJoCo warning {name} at t={t:.3f} s: the physics diverged (MuJoCo reset its state)",
@@ -492,56 +424,26 @@ class Twin:
             quantity=name,
         )
 
-    def _estimate_thrust(self) -> None:
-        """Lock-in over the last cycle -> realised amplitude and mean angle -> drag-model thrust
-        along d_i(mean) at the hinge point (scalar loop: 4 fins, faster than NumPy at this size)."""
-        ring = self._ring
-        if self._periodic_window:
-            mean, ina, quad = (self._basis @ ring).tolist()  # mean, in-phase, quadrature
-        else:
-            # the window is not a whole cycle: least-squares fit of mean + a sin + b cos
-            ph = self._omega * self._ring_t
-            x = np.column_stack([np.ones_like(ph), np.sin(ph), np.cos(ph)])
-            coef, *_ = np.linalg.lstsq(x, ring, rcond=None)
-            mean, ina, quad = coef.tolist()
-        k = self._k_thrust
-        eff = self._effectiveness
-        w = self._wrench_cols
-        tb = [0.0] * 6
-        amps, thrusts = [0.0] * 4, [0.0] * 4
-        for i in range(4):
-            a = math.hypot(ina[i], quad[i])
-            amps[i] = a
-            f = k * eff[i] * (1.0 - math.cos(a))
-            thrusts[i] = f
-            if f:
-                h, v = f * math.cos(mean[i]), f * math.sin(mean[i])
-                wh, wv = w[i], w[4 + i]
-                for j in range(6):
-                    tb[j] += wh[j] * h + wv[j] * v
-        self._amp_list, self._mean_list, self._thrust_f = amps, mean, thrusts
-        self._thrust_list = tb
-
     @property
     def realised_amplitude(self) -> np.ndarray:
         """(4,) rad, oscillation amplitude of each fin over about the last cycle (lock-in)."""
-        return np.array(self._amp_list)
+        return self.state[PS_AMP_REAL:PS_AMP_REAL + 4].copy()
 
     @property
     def realised_zero_direction(self) -> np.ndarray:
         """(4,) rad, mean angle of each fin over about the last cycle (continuous, not wrapped)."""
-        return np.array(self._mean_list)
+        return self.state[PS_MEAN_REAL:PS_MEAN_REAL + 4].copy()
 
     @property
     def thrust(self) -> np.ndarray:
         """(4,) N, mean thrust of each fin applied during the next tick (drag model x effectiveness)."""
-        return np.array(self._thrust_f)
+        return self.state[PS_THRUST:PS_THRUST + 4].copy()
 
     # ------------------------------------------------------------------ readouts
     def thrust_wrench_body(self) -> np.ndarray:
         """(6,) body wrench [X, Y, Z, K, M, N] (Fossen, about the centre of gravity) of the thrusts
         applied during the next tick (from the realised fin motion up to now)."""
-        return np.array(self._thrust_list)
+        return self.state[PS_THRUST_BODY:PS_THRUST_BODY + 6].copy()
 
     def rig_wrench_body(self) -> np.ndarray:
         """(6,) body wrench (Fossen, about the centre of gravity) that the clamped robot exerted on
