@@ -213,11 +213,19 @@ class SensorModel:
         self._out = np.zeros(M_SIZE)
         self.reset(seed)
 
-    def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
-        """Copy params and state into the given views (SENS_P_SIZE, SENS_S_SIZE) and use them."""
+    def adopt(self, params_view: np.ndarray, state_view: np.ndarray, z_buf_view: np.ndarray | None = None) -> None:
+        """Copy params and state (and the normals buffer, when a view of the same length is given)
+        into the given views (SENS_P_SIZE, SENS_S_SIZE, SENS_ZBUF) and use them from now on."""
+        if params_view.shape != (SENS_P_SIZE,) or state_view.shape != (SENS_S_SIZE,) or (
+                z_buf_view is not None and z_buf_view.shape != self.z_buf.shape):
+            raise ConfigError(f"adopt: views of shapes {params_view.shape}, {state_view.shape}; allowed: "
+                              f"({SENS_P_SIZE},), ({SENS_S_SIZE},) and a z_buf of {self.z_buf.shape}")
         params_view[:] = self.params
         state_view[:] = self.state
         self.params, self.state = params_view, state_view
+        if z_buf_view is not None:
+            z_buf_view[:] = self.z_buf
+            self.z_buf = z_buf_view
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
@@ -227,17 +235,18 @@ class SensorModel:
         self.rng = np.random.default_rng(self.seed)
         self.state[:] = 0.0
         if not self._ideal:
-            self.z_buf[:] = self.rng.standard_normal(SENS_ZBUF)
+            self.z_buf[:] = self.rng.standard_normal(self.z_buf.size)
 
     def refill(self) -> None:
         """Keep z_buf's unread tail, draw the rest from ``rng`` (stream order kept), cursor <- 0;
         only when fewer than SENS_PER_TICK_MAX normals are left."""
         c = int(self.state[SS_CURSOR])
-        if c <= SENS_ZBUF - SENS_PER_TICK_MAX:
+        n = self.z_buf.size
+        if c <= n - SENS_PER_TICK_MAX:
             return
         tail = self.z_buf[c:].copy()
         self.z_buf[:tail.size] = tail
-        self.z_buf[tail.size:] = self.rng.standard_normal(SENS_ZBUF - tail.size)
+        self.z_buf[tail.size:] = self.rng.standard_normal(n - tail.size)
         self.state[SS_CURSOR] = 0.0
 
     def measure_row(self, t: float, eta: np.ndarray, nu: np.ndarray, fin_angle: np.ndarray, out: np.ndarray) -> None:
