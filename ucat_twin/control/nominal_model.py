@@ -20,20 +20,152 @@ centre of gravity (r_g = 0), the centre of buoyancy is BG above it, r_b = [0, 0,
   g = [-(B - W) s theta, (B - W) c theta s phi, (B - W) c theta c phi,
        BG B c theta s phi, BG B s theta, 0].
   With B > W, g_z > 0: the robot floats up unless tau_z = g_z; roll and pitch are restoring.
+
+Kernels (compiled, :mod:`ucat_twin.core.jit`): the per-tick arithmetic is written once, as
+``@njit`` kernels over the packed parameter row ``NOMINAL_P`` of the model; the class packs the row
+and its methods call the kernels. ``NOMINAL_P`` (float64, ``NOMINAL_P_SIZE`` = 52 slots)::
+
+    offset  slots  name      meaning
+    0       1      diag      1.0 when M is diagonal (always, from HullParams), else 0.0
+    1       36     m         M = M_RB + M_A, row-major (kg, kg m, kg m^2)
+    37      6      lin       linear damping D_l diagonal (N s/m, N m s/rad)
+    43      6      quad      quadratic damping d_q (N s^2/m^2, N m s^2/rad^2)
+    49      1      weight    W = m g (N)
+    50      1      buoyancy  B = W + net buoyancy (N)
+    51      1      zb        z_b of r_b = [0, 0, z_b] = [0, 0, -BG] (m, body frame)
+
+``nominal_n_kernel(p, nu, cf, sf, ct, st, n_out)`` is n(eta, nu) of Eq. 1 (what the sliding-mode
+law calls each tick); ``nominal_coriolis_kernel``, ``nominal_damping_kernel``,
+``nominal_restoring_kernel`` give C(nu), D(nu), g(eta) as the methods below do.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.jit import njit
+from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import GRAVITY, HullParams
+
+NOMINAL_P = Layout(("diag", 1), ("m", 36), ("lin", 6), ("quad", 6), ("weight", 1), ("buoyancy", 1), ("zb", 1))
+"""Packed parameters of a :class:`NominalModel` (see the module docstring)."""
+NM_DIAG = NOMINAL_P.offset("diag")
+NM_M = NOMINAL_P.offset("m")
+NM_LIN = NOMINAL_P.offset("lin")
+NM_QUAD = NOMINAL_P.offset("quad")
+NM_W = NOMINAL_P.offset("weight")
+NM_B = NOMINAL_P.offset("buoyancy")
+NM_ZB = NOMINAL_P.offset("zb")
+NOMINAL_P_SIZE = NOMINAL_P.size
 
 
 def skew(a) -> np.ndarray:
     """S(a) with S(a) b = a x b (Fossen 2011, Eq. 2.10)."""
     a1, a2, a3 = np.asarray(a, dtype=float)
     return np.array([[0.0, -a3, a2], [a3, 0.0, -a1], [-a2, a1, 0.0]])
+
+
+# --- kernels ------------------------------------------------------------------------------------
+@njit
+def _momenta(p, nu):
+    """(a1, a2, a3, b1, b2, b3) = (M11 nu1, M22 nu2): element-wise products when M is diagonal
+    (exact: the off-diagonal zeros add nothing), else the 3x3 products summed left to right."""
+    if p[NM_DIAG] != 0.0:
+        return (p[NM_M] * nu[0], p[NM_M + 7] * nu[1], p[NM_M + 14] * nu[2],
+                p[NM_M + 21] * nu[3], p[NM_M + 28] * nu[4], p[NM_M + 35] * nu[5])
+    m = NM_M
+    a1 = (p[m] * nu[0] + p[m + 1] * nu[1]) + p[m + 2] * nu[2]
+    a2 = (p[m + 6] * nu[0] + p[m + 7] * nu[1]) + p[m + 8] * nu[2]
+    a3 = (p[m + 12] * nu[0] + p[m + 13] * nu[1]) + p[m + 14] * nu[2]
+    b1 = (p[m + 21] * nu[3] + p[m + 22] * nu[4]) + p[m + 23] * nu[5]
+    b2 = (p[m + 27] * nu[3] + p[m + 28] * nu[4]) + p[m + 29] * nu[5]
+    b3 = (p[m + 33] * nu[3] + p[m + 34] * nu[4]) + p[m + 35] * nu[5]
+    return a1, a2, a3, b1, b2, b3
+
+
+@njit
+def nominal_coriolis_kernel(p, nu, c_out):
+    """C(nu) = C_RB(nu) + C_A(nu) into ``c_out`` (6, 6), Fossen 2011 Eq. 6.43 (skew-symmetric):
+    C = [[0, -S(M11 nu1)], [-S(M11 nu1), -S(M22 nu2)]], entries as -S() gives them (-0.0 on
+    the diagonals of the blocks)."""
+    a1, a2, a3, b1, b2, b3 = _momenta(p, nu)
+    for i in range(3):
+        for j in range(3):
+            c_out[i, j] = 0.0
+    c_out[0, 3] = -0.0
+    c_out[0, 4] = a3
+    c_out[0, 5] = -a2
+    c_out[1, 3] = -a3
+    c_out[1, 4] = -0.0
+    c_out[1, 5] = a1
+    c_out[2, 3] = a2
+    c_out[2, 4] = -a1
+    c_out[2, 5] = -0.0
+    for i in range(3):
+        for j in range(3):
+            c_out[3 + i, j] = c_out[i, 3 + j]
+    c_out[3, 3] = -0.0
+    c_out[3, 4] = b3
+    c_out[3, 5] = -b2
+    c_out[4, 3] = -b3
+    c_out[4, 4] = -0.0
+    c_out[4, 5] = b1
+    c_out[5, 3] = b2
+    c_out[5, 4] = -b1
+    c_out[5, 5] = -0.0
+
+
+@njit
+def nominal_damping_kernel(p, nu, d_out):
+    """D(nu) = D_l + diag(d_q |nu|) into ``d_out`` (6, 6)."""
+    for i in range(6):
+        for j in range(6):
+            d_out[i, j] = 0.0
+        d_out[i, i] = p[NM_LIN + i] + p[NM_QUAD + i] * abs(nu[i])
+
+
+@njit
+def nominal_restoring_kernel(p, cf, sf, ct, st, g_out):
+    """g(eta) into ``g_out`` (6,), Fossen 2011 Eq. 4.6 with r_g = 0, r_b = [0, 0, -BG];
+    cf..st = cos/sin of phi and theta."""
+    w = p[NM_W]
+    b = p[NM_B]
+    zb = p[NM_ZB]
+    g_out[0] = (w - b) * st
+    g_out[1] = -(w - b) * ct * sf
+    g_out[2] = -(w - b) * ct * cf
+    g_out[3] = (-zb * b) * ct * sf  # (z_g W - z_b B) c theta s phi, z_g = 0, y_g = y_b = 0
+    g_out[4] = (-zb * b) * st  # (z_g W - z_b B) s theta, x_g = x_b = 0
+    g_out[5] = 0.0
+
+
+@njit
+def nominal_n_kernel(p, nu, cf, sf, ct, st, n_out):
+    """n(eta, nu) = C(nu) nu + D(nu) nu + g(eta) of Eq. 1 into ``n_out`` (6,); ``nu`` (6,),
+    cf..st = cos/sin of phi and theta. C nu is written out from Eq. 6.43's entries
+    (C nu = [-(M11 nu1) x nu2, -(M11 nu1) x nu1 - (M22 nu2) x nu2], the structural zeros of C
+    dropped: exact, up to the sign of a zero result); D nu = (D_l + d_q |nu|) nu (Eq. 1)."""
+    a1, a2, a3, b1, b2, b3 = _momenta(p, nu)
+    u, v, w_, q1, q2, q3 = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    # rows of C(nu) nu, left to right over the nonzero entries of each row
+    cn0 = a3 * q2 + (-a2) * q3
+    cn1 = (-a3) * q1 + a1 * q3
+    cn2 = a2 * q1 + (-a1) * q2
+    cn3 = ((a3 * v + (-a2) * w_) + b3 * q2) + (-b2) * q3
+    cn4 = (((-a3) * u + a1 * w_) + (-b3) * q1) + b1 * q3
+    cn5 = ((a2 * u + (-a1) * v) + b2 * q1) + (-b1) * q2
+    wt = p[NM_W]
+    b = p[NM_B]
+    zb = p[NM_ZB]
+    n_out[0] = (cn0 + (p[NM_LIN] + p[NM_QUAD] * abs(u)) * u) + (wt - b) * st
+    n_out[1] = (cn1 + (p[NM_LIN + 1] + p[NM_QUAD + 1] * abs(v)) * v) + -(wt - b) * ct * sf
+    n_out[2] = (cn2 + (p[NM_LIN + 2] + p[NM_QUAD + 2] * abs(w_)) * w_) + -(wt - b) * ct * cf
+    n_out[3] = (cn3 + (p[NM_LIN + 3] + p[NM_QUAD + 3] * abs(q1)) * q1) + (-zb * b) * ct * sf
+    n_out[4] = (cn4 + (p[NM_LIN + 4] + p[NM_QUAD + 4] * abs(q2)) * q2) + (-zb * b) * st
+    n_out[5] = (cn5 + (p[NM_LIN + 5] + p[NM_QUAD + 5] * abs(q3)) * q3) + 0.0
 
 
 def _vec6(name: str, value) -> np.ndarray:
@@ -43,11 +175,21 @@ def _vec6(name: str, value) -> np.ndarray:
     return v
 
 
+def _vec(value) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(value, dtype=float).reshape(6))
+
+
+def _trig(eta) -> tuple[float, float, float, float]:
+    _, _, _, phi, theta, _ = np.asarray(eta, dtype=float).reshape(6).tolist()
+    return math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+
+
 class NominalModel:
     """Fossen model of Eq. 1 from HullParams (the controller's belief, not the twin's physics).
 
     Attributes: ``M`` (6, 6) = M_RB + M_A, ``M_rb``, ``M_a``, ``weight`` W (N), ``buoyancy`` B
-    (N), ``r_b`` (3,) m, ``quadratic_damping`` (6,), ``linear_damping`` (6,).
+    (N), ``r_b`` (3,) m, ``quadratic_damping`` (6,), ``linear_damping`` (6,); ``params`` the
+    packed ``NOMINAL_P`` row the kernels read (built once, at construction, never mutated).
     """
 
     def __init__(self, hull: HullParams = HullParams(), *, gravity: float = GRAVITY, linear_damping=None):
@@ -72,104 +214,57 @@ class NominalModel:
         self.M_rb = np.diag([m, m, m, *inertia])  # Fossen Eq. 3.44 at the CG
         self.M_a = np.diag(added)  # Fossen Eq. 6.50, diagonal
         self.M = self.M_rb + self.M_a  # Eq. 1's M
-        self.M.setflags(write=False)  # constant: M_inv and m_diagonal() are derived from it
+        self.M.setflags(write=False)  # constant: M_inv and params are derived from it
         self.M_inv = np.linalg.inv(self.M)
         self.quadratic_damping = dq
         self.linear_damping = dl
         self.weight = m * float(gravity)  # W, N
         self.buoyancy = self.weight + float(hull.net_buoyancy)  # B, N
         self.r_b = np.array([0.0, 0.0, -float(hull.bg)])  # m, CB above CG (z down)
-        self._m_diag: tuple = (None, None)  # (M, its diagonal as floats or None), for n_list
+        diagonal = bool(np.array_equal(self.M, np.diag(np.diagonal(self.M))))
+        self.params = NOMINAL_P.pack(diag=1.0 if diagonal else 0.0, m=self.M, lin=dl, quad=dq,
+                                     weight=self.weight, buoyancy=self.buoyancy, zb=self.r_b[2])
+        self.params.setflags(write=False)
 
     def coriolis(self, nu) -> np.ndarray:
         """C(nu) = C_RB(nu) + C_A(nu), (6, 6), Fossen 2011 Eq. 6.43 (skew-symmetric)."""
-        nu = np.asarray(nu, dtype=float)
-        m11, m22 = self.M[:3, :3], self.M[3:, 3:]
-        a = skew(m11 @ nu[:3])
-        c = np.zeros((6, 6))
-        c[:3, 3:] = -a
-        c[3:, :3] = -a
-        c[3:, 3:] = -skew(m22 @ nu[3:])
+        c = np.empty((6, 6))
+        nominal_coriolis_kernel(self.params, _vec(nu), c)
         return c
 
     def damping(self, nu) -> np.ndarray:
         """D(nu) = D_l + diag(d_q |nu|), (6, 6)."""
-        nu = np.asarray(nu, dtype=float)
-        return np.diag(self.linear_damping + self.quadratic_damping * np.abs(nu))
+        d = np.empty((6, 6))
+        nominal_damping_kernel(self.params, _vec(nu), d)
+        return d
 
     def restoring(self, eta) -> np.ndarray:
         """g(eta), (6,), Fossen 2011 Eq. 4.6 with r_g = 0, r_b = [0, 0, -BG]."""
-        _, _, _, phi, theta, _ = np.asarray(eta, dtype=float)
-        w, b = self.weight, self.buoyancy
-        zb = self.r_b[2]
-        cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-        return np.array(
-            [
-                (w - b) * st,
-                -(w - b) * ct * sf,
-                -(w - b) * ct * cf,
-                (-zb * b) * ct * sf,  # (z_g W - z_b B) c theta s phi, z_g = 0, y_g = y_b = 0
-                (-zb * b) * st,  # (z_g W - z_b B) s theta, x_g = x_b = 0
-                0.0,
-            ]
-        )
+        g = np.empty(6)
+        nominal_restoring_kernel(self.params, *_trig(eta), g)
+        return g
 
     def n(self, eta, nu) -> np.ndarray:
-        """n(eta, nu) = C(nu) nu + D(nu) nu + g(eta), (6,) (Eq. 1)."""
-        nu = np.asarray(nu, dtype=float)
-        return self.coriolis(nu) @ nu + self.damping(nu) @ nu + self.restoring(eta)
+        """n(eta, nu) = C(nu) nu + D(nu) nu + g(eta), (6,) (Eq. 1), through :func:`nominal_n_kernel`."""
+        out = np.empty(6)
+        nominal_n_kernel(self.params, _vec(nu), *_trig(eta), out)
+        return out
 
     def m_diagonal(self) -> list[float] | None:
-        """M's diagonal as 6 floats when M is diagonal (else None): M x = m * x element-wise,
-        exactly, since the off-diagonal zeros add nothing to the matrix product."""
-        if self._m_diag[0] is not self.M:  # first call, or M replaced
-            d = np.diagonal(self.M)
-            self._m_diag = (self.M, d.tolist() if np.array_equal(self.M, np.diag(d)) else None)
-        return self._m_diag[1]
+        """M's diagonal as 6 floats when M is diagonal (else None)."""
+        return np.diagonal(self.M).tolist() if self.params[NM_DIAG] != 0.0 else None
 
-    def n_list(self, nu: np.ndarray, cf: float, sf: float, ct: float, st: float) -> list[float]:
-        """n(eta, nu) of Eq. 1 as 6 floats, for a control law's per-tick use: ``nu`` a (6,) float
-        array, cf..st = cos/sin of phi and theta. The same numbers as :meth:`n` (the reference
-        form above) at a fraction of the cost: C nu keeps the matrix product of :meth:`n`; the
-        products with the diagonal D(nu) (and M11, M22 when M is diagonal) are written as
-        element-wise products, which is exact, since the off-diagonal zeros add nothing (at most
-        the sign of a zero result could differ, for a velocity component that is exactly 0)."""
-        m_diag = self.m_diagonal()
-        nu_l = nu.tolist()
-        if m_diag is not None:  # diagonal M (always, from HullParams): M11 nu1 = m * nu exactly
-            a1, a2, a3, b1, b2, b3 = [mi * v for mi, v in zip(m_diag, nu_l)]
-        else:
-            a1, a2, a3 = self.M[:3, :3].dot(nu[:3]).tolist()
-            b1, b2, b3 = self.M[3:, 3:].dot(nu[3:]).tolist()
-        # C(nu) = [[0, -S(M11 nu1)], [-S(M11 nu1), -S(M22 nu2)]] (Fossen 2011, Eq. 6.43), entries
-        # written as -skew() gives them (-0.0 on the diagonals of the blocks), row-major.
-        c = np.array(
-            [
-                0.0, 0.0, 0.0, -0.0, a3, -a2,
-                0.0, 0.0, 0.0, -a3, -0.0, a1,
-                0.0, 0.0, 0.0, a2, -a1, -0.0,
-                -0.0, a3, -a2, -0.0, b3, -b2,
-                -a3, -0.0, a1, -b3, -0.0, b1,
-                a2, -a1, -0.0, b2, -b1, -0.0,
-            ]
-        ).reshape(6, 6)
-        w, b = self.weight, self.buoyancy
-        zb = float(self.r_b[2])
-        g = [  # restoring(eta), Fossen 2011 Eq. 4.6, same expressions
-            (w - b) * st,
-            -(w - b) * ct * sf,
-            -(w - b) * ct * cf,
-            (-zb * b) * ct * sf,
-            (-zb * b) * st,
-            0.0,
-        ]
-        # n = C nu + D nu + g, with D nu = (D_l + d_q |nu|) nu
-        return [(c_i + (dl + dq * abs(v)) * v) + g_i for c_i, dl, dq, v, g_i in
-                zip(c.dot(nu).tolist(), self.linear_damping.tolist(), self.quadratic_damping.tolist(), nu_l, g)]
+    def n_list(self, nu, cf: float, sf: float, ct: float, st: float) -> list[float]:
+        """n(eta, nu) of Eq. 1 as 6 floats from the cos/sin of phi and theta (the kernel's inputs)."""
+        out = np.empty(6)
+        nominal_n_kernel(self.params, _vec(nu), cf, sf, ct, st, out)
+        return out.tolist()
 
     def acceleration(self, eta, nu, tau) -> np.ndarray:
         """nu' = M^-1 (tau - n(eta, nu)), (6,) (Eq. 1): for test simulations of the loop."""
         return self.M_inv @ (np.asarray(tau, dtype=float) - self.n(eta, nu))
 
 
-__all__ = ["NominalModel", "skew"]
+__all__ = ["NominalModel", "skew", "NOMINAL_P", "NOMINAL_P_SIZE", "NM_DIAG", "NM_M", "NM_LIN", "NM_QUAD",
+           "NM_W", "NM_B", "NM_ZB", "nominal_n_kernel", "nominal_coriolis_kernel", "nominal_damping_kernel",
+           "nominal_restoring_kernel"]

@@ -15,5 +15,8 @@ from __future__ import annotations
 from ucat_twin.control.laws.base import DEFAULT_DOFS, ControlLaw
 from ucat_twin.control.laws.registry import REGISTRY, controller_options, make_controller, register
 from ucat_twin.control.laws import open_loop, pid, smc  # noqa: E402,F401  (populate the registry)
+from ucat_twin.control.laws.base import LAW_P_SIZE, LAW_S_SIZE  # noqa: E402
+from ucat_twin.control.laws.kernels import law_reset_kernel, law_step_kernel  # noqa: E402
 
-__all__ = ["REGISTRY", "register", "make_controller", "controller_options", "ControlLaw", "DEFAULT_DOFS"]
+__all__ = ["REGISTRY", "register", "make_controller", "controller_options", "ControlLaw", "DEFAULT_DOFS",
+           "law_step_kernel", "law_reset_kernel", "LAW_P_SIZE", "LAW_S_SIZE"]

@@ -9,6 +9,36 @@ Degrees of freedom: ``dofs`` selects the controlled ones by name, earth-frame na
 select the same six slots of tau (surge, sway, heave, roll, pitch, yaw). The default is the paper's
 ("x", "z", "psi") = surge, heave and yaw (Sec. 4.1); the demands of the others are 0. Every law is
 written for all six.
+
+Compiled kernels (issue 10): each built-in law is a pair of ``@njit`` kernels over one packed
+parameter row ``p`` (float64, ``LAW_P_SIZE``) and one state row ``s`` (``LAW_S_SIZE``); the class
+packs ``params`` at construction and its :meth:`~ControlLaw.compute` packs the measurement
+(``ucat_twin.core.types.MEAS``) and the reference (``REF`` below) into rows and calls its kernel.
+:mod:`ucat_twin.control.laws.kernels` has the dispatchers ``law_step_kernel(p, s, t, meas, ref,
+tau_out) -> int`` and ``law_reset_kernel(p, s) -> int`` on the law code ``p[0]``.
+
+Parameter rows (all ``LAW_P_SIZE`` long, zero-padded; a common header)::
+
+    offset  slots  header     LP_CODE 0: law code (LAW_OPEN_LOOP 0, LAW_PID 1, LAW_SMC 2,
+                                         LAW_PYTHON -1: a Python-only law, no kernel)
+                              LP_MASK 1..6: 1.0 for the controlled DOFs, 0.0 elsewhere
+                              LP_DT 7: control period dt (s)
+    PID_P   8 kp(6)  14 kd(6)  20 ki(6)                         (PIDGains, per DOF)
+    SMC_P   8 k(6)   14 alpha(6)  20 a(6)  26 jinv_dot(1)       (SMCGains; 0 analytic, 1 numerical)
+            27 nominal(NOMINAL_P_SIZE = 52): the NominalModel's row (ucat_twin.control.nominal_model)
+    OPEN_P  8 tau(6)                                             (N, N m)
+
+State rows (``LAW_S_SIZE`` long)::
+
+    PID_S   0 integral(6)  6 last_error(6)  12 j_inv(36, scratch: J^-1 of the last tick)
+    SMC_S   0 s(6)  6 j_inv(36: J^-1 of the last tick, the numerical mode's previous one)
+            42 jinv_dot(36: d/dt J^-1 of the last tick)  78 have_prev(1: numerical mode)
+            79 accel(6: the bracket of Eq. 44)  85 n(6: n(eta, nu) of the nominal model)
+            (all but s, and j_inv/have_prev in the numerical mode, are per-tick scratch)
+    OPEN_S  (unused)
+
+Reference row ``REF`` (must equal control.guidance's REF layout): eta_p 0, eta_d 6, eta_d_dot 12,
+eta_d_ddot 18, size 24 (R_ETA_P, R_ETA_D, R_ETA_D_DOT, R_ETA_D_DDOT, R_SIZE).
 """
 
 from __future__ import annotations
@@ -20,12 +50,121 @@ from typing import ClassVar
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.types import Measurement
-from ucat_twin.core.kinematics import wrap_angle, wrap_angle_float
+from ucat_twin.core.jit import njit
+from ucat_twin.core.layout import Layout
+from ucat_twin.core.types import Measurement, measurement_row
 from ucat_twin.core.params import DOF_NAMES, NU_NAMES
+from ucat_twin.control.nominal_model import NOMINAL_P_SIZE
 
 DEFAULT_DOFS: tuple[str, ...] = ("x", "z", "psi")
 """The paper's controlled degrees of freedom: surge, heave, yaw (Sec. 4.1)."""
+
+# --- packed rows (see the module docstring) ----------------------------------------------------
+# The reference row: must equal control.guidance's REF layout (the lead unifies them at merge).
+R_ETA_P, R_ETA_D, R_ETA_D_DOT, R_ETA_D_DDOT, R_SIZE = 0, 6, 12, 18, 24
+
+LAW_OPEN_LOOP, LAW_PID, LAW_SMC = 0, 1, 2
+"""Law codes in p[LP_CODE] of the built-in laws."""
+LAW_PYTHON = -1
+"""Law code of a Python-only law (``compiled = False``): the kernels leave it alone (status 1)."""
+
+_HEADER = (("code", 1), ("mask", 6), ("dt", 1))
+PID_P = Layout(*_HEADER, ("kp", 6), ("kd", 6), ("ki", 6))
+SMC_P = Layout(*_HEADER, ("k", 6), ("alpha", 6), ("a", 6), ("jinv_dot", 1), ("nominal", NOMINAL_P_SIZE))
+OPEN_P = Layout(*_HEADER, ("tau", 6))
+PID_S = Layout(("integral", 6), ("last_error", 6), ("j_inv", 36))
+SMC_S = Layout(("s", 6), ("j_inv", 36), ("jinv_dot", 36), ("have_prev", 1), ("accel", 6), ("n", 6))
+OPEN_S = Layout(("unused", 1))
+LAW_P_SIZE = max(PID_P.size, SMC_P.size, OPEN_P.size)
+"""One parameter-row size for every built-in law (the largest, SMC's 79), so laws stack."""
+LAW_S_SIZE = max(PID_S.size, SMC_S.size, OPEN_S.size)
+"""One state-row size for every built-in law (the largest, SMC's 91)."""
+
+LP_CODE = PID_P.offset("code")
+LP_MASK = PID_P.offset("mask")
+LP_DT = PID_P.offset("dt")
+PID_KP, PID_KD, PID_KI = (PID_P.offset(n) for n in ("kp", "kd", "ki"))
+SMC_K, SMC_ALPHA, SMC_A = (SMC_P.offset(n) for n in ("k", "alpha", "a"))
+SMC_JINV_DOT = SMC_P.offset("jinv_dot")
+SMC_NOMINAL = SMC_P.offset("nominal")
+OPEN_TAU = OPEN_P.offset("tau")
+PS_INTEGRAL, PS_LAST_ERROR, PS_J_INV = (PID_S.offset(n) for n in ("integral", "last_error", "j_inv"))
+SS_S, SS_J_INV, SS_JINV_DOT, SS_HAVE_PREV, SS_ACCEL, SS_N = (
+    SMC_S.offset(n) for n in ("s", "j_inv", "jinv_dot", "have_prev", "accel", "n"))
+for _lay in (SMC_P, OPEN_P):  # the header is shared
+    assert all(_lay.offset(n) == PID_P.offset(n) for n, _ in _HEADER)
+
+
+def reference_row(ref, out: np.ndarray | None = None) -> np.ndarray:
+    """The packed REF row (R_SIZE,) of a guidance Reference (eta_p, eta_d, eta_d_dot, eta_d_ddot)."""
+    row = np.empty(R_SIZE) if out is None else out
+    row[R_ETA_P:R_ETA_P + 6] = ref.eta_p
+    row[R_ETA_D:R_ETA_D + 6] = ref.eta_d
+    row[R_ETA_D_DOT:R_ETA_D_DOT + 6] = ref.eta_d_dot
+    row[R_ETA_D_DDOT:R_ETA_D_DDOT + 6] = ref.eta_d_ddot
+    return row
+
+
+# --- kernels shared by the laws ----------------------------------------------------------------
+@njit
+def wrap_angle_kernel(a):
+    """One angle wrapped to [-pi, pi), the value of :func:`ucat_twin.core.kinematics.wrap_angle`
+    (Python's and numba's float % are the floor mod NumPy uses)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit
+def pose_error_kernel(eta_d, eta, out):
+    """Eq. 40, eta_tilde = eta_d - eta into ``out`` (6,), the three angle errors wrapped to [-pi, pi)."""
+    for i in range(3):
+        out[i] = eta_d[i] - eta[i]
+    for i in range(3, 6):
+        out[i] = wrap_angle_kernel(eta_d[i] - eta[i])
+
+
+@njit
+def pose_error_at_kernel(eta_d, od, eta, oe, out, oo):
+    """:func:`pose_error_kernel` of eta_d[od:od+6] and eta[oe:oe+6] into out[oo:oo+6]."""
+    for i in range(3):
+        out[oo + i] = eta_d[od + i] - eta[oe + i]
+    for i in range(3, 6):
+        out[oo + i] = wrap_angle_kernel(eta_d[od + i] - eta[oe + i])
+
+
+@njit
+def jacobian_inverse_kernel(cf, sf, ct, st, cp, sp, out, o):
+    """J(eta)^-1 = blockdiag(R^T, T^-1) (Eq. 3, corrected) into out[o:o+36], row-major, from the
+    cosines and sines of phi, theta, psi; the entries of
+    :func:`ucat_twin.core.kinematics.jacobian_inverse_cs`, bit for bit."""
+    for k in range(36):
+        out[o + k] = 0.0
+    out[o + 0] = cp * ct
+    out[o + 1] = sp * ct
+    out[o + 2] = -st
+    out[o + 6] = -sp * cf + cp * st * sf
+    out[o + 7] = cp * cf + sf * st * sp
+    out[o + 8] = ct * sf
+    out[o + 12] = sp * sf + cp * cf * st
+    out[o + 13] = -cp * sf + st * sp * cf
+    out[o + 14] = ct * cf
+    out[o + 21] = 1.0
+    out[o + 23] = -st
+    out[o + 28] = cf
+    out[o + 29] = ct * sf
+    out[o + 34] = -sf
+    out[o + 35] = ct * cf
+
+
+@njit
+def matvec6_kernel(a, oa, x, ox, out, oo):
+    """out[oo:oo+6] = A x with A = a[oa:oa+36] row-major (6, 6) and x = x[ox:ox+6], each row
+    summed left to right over all six columns."""
+    for i in range(6):
+        r = oa + 6 * i
+        acc = a[r] * x[ox]
+        for j in range(1, 6):
+            acc += a[r + j] * x[ox + j]
+        out[oo + i] = acc
 
 
 def parse_dofs(dofs) -> np.ndarray:
@@ -74,14 +213,18 @@ def check_dt(dt) -> float:
 
 
 def pose_error(eta_d, eta) -> np.ndarray:
-    """Eq. 40, eta_tilde = eta_d - eta (6,), earth frame; the three angle errors wrapped to
-    [-pi, pi), so an unwrapped reference and a wrapped measurement never differ by 2 pi."""
-    e = np.asarray(eta_d, dtype=float) - np.asarray(eta, dtype=float)
-    if e.shape != (6,):
-        e[3:] = wrap_angle(e[3:])
-        return e
-    x, y, z, phi, theta, psi = e.tolist()  # one pose: wrap the angles as floats (same values)
-    return np.array([x, y, z, wrap_angle_float(phi), wrap_angle_float(theta), wrap_angle_float(psi)])
+    """Eq. 40, eta_tilde = eta_d - eta (6,) (or (n, 6) for stacked poses), earth frame; the three
+    angle errors wrapped to [-pi, pi), so an unwrapped reference and a wrapped measurement never
+    differ by 2 pi. Through :func:`pose_error_kernel`, row by row."""
+    a, b = np.broadcast_arrays(np.asarray(eta_d, dtype=float), np.asarray(eta, dtype=float))
+    if a.shape[-1:] != (6,):
+        raise ConfigError(f"pose_error needs poses of 6 numbers (x, y, z, phi, theta, psi), got shape {a.shape}")
+    a2 = np.ascontiguousarray(a.reshape(-1, 6))
+    b2 = np.ascontiguousarray(b.reshape(-1, 6))
+    out = np.empty_like(a2)
+    for i in range(a2.shape[0]):
+        pose_error_kernel(a2[i], b2[i], out[i])
+    return out.reshape(a.shape)
 
 
 class ControlLaw(ABC):
@@ -89,14 +232,52 @@ class ControlLaw(ABC):
 
     ``name``: the registry name. ``mask``: (6,) bool of the controlled DOFs. ``dt``: the control
     period (s) the law assumes between two :meth:`compute` calls.
+
+    ``compiled``: True for the built-in laws, whose arithmetic is a kernel over ``params`` /
+    ``state`` (the engine steps them with :func:`ucat_twin.control.laws.kernels.law_step_kernel`
+    over its batch axis). A user law that only overrides :meth:`compute` in Python keeps
+    ``compiled = False`` (its ``params`` carry the code LAW_PYTHON): the engine then calls its
+    ``compute`` in Python for that simulation (the slow path).
+
+    ``params`` (LAW_P_SIZE,) and ``state`` (LAW_S_SIZE,): the packed rows (module docstring);
+    ``params`` is never mutated after construction. :meth:`adopt` moves both into views of the
+    engine's stacked arrays.
     """
 
     name: ClassVar[str] = "base"
+    compiled: ClassVar[bool] = False
+    law_code: ClassVar[int] = LAW_PYTHON
 
     def __init__(self, *, dofs=DEFAULT_DOFS, dt: float = 0.01):
-        self.mask = parse_dofs(dofs)
-        self.dofs = tuple(DOF_NAMES[i] for i in np.flatnonzero(self.mask))
-        self.dt = check_dt(dt)
+        mask = parse_dofs(dofs)
+        self.dofs = tuple(DOF_NAMES[i] for i in np.flatnonzero(mask))
+        dt = check_dt(dt)
+        self.params = np.zeros(LAW_P_SIZE)
+        self.params[LP_CODE] = float(self.law_code)
+        self.params[LP_MASK:LP_MASK + 6] = mask
+        self.params[LP_DT] = dt
+        self.state = np.zeros(LAW_S_SIZE)
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(6,) bool of the controlled DOFs (from ``params``)."""
+        return self.params[LP_MASK:LP_MASK + 6] != 0.0
+
+    @property
+    def dt(self) -> float:
+        return float(self.params[LP_DT])
+
+    def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
+        """Copy ``params`` and ``state`` into the given (LAW_P_SIZE,) / (LAW_S_SIZE,) float64
+        views and use the views as this law's rows from now on."""
+        for what, view, size in (("params_view", params_view, LAW_P_SIZE), ("state_view", state_view, LAW_S_SIZE)):
+            if not isinstance(view, np.ndarray) or view.dtype != np.float64 or view.shape != (size,):
+                raise ConfigError(f"{what} must be a float64 array of shape ({size},), got "
+                                  f"{getattr(view, 'dtype', type(view).__name__)} {getattr(view, 'shape', '')}")
+        params_view[:] = self.params
+        state_view[:] = self.state
+        self.params = params_view
+        self.state = state_view
 
     def reset(self) -> None:
         """Clear the law's internal state (integrals, memories)."""
@@ -110,5 +291,14 @@ class ControlLaw(ABC):
         """tau with the demands of the uncontrolled DOFs set to 0."""
         return np.where(self.mask, tau, 0.0)
 
+    @staticmethod
+    def _rows(meas, ref) -> tuple[np.ndarray, np.ndarray]:
+        """The packed MEAS and REF rows of a measurement and a reference."""
+        return measurement_row(meas), reference_row(ref)
 
-__all__ = ["ControlLaw", "DEFAULT_DOFS", "parse_dofs", "gain_vector", "check_dt", "pose_error"]
+
+__all__ = ["ControlLaw", "DEFAULT_DOFS", "parse_dofs", "gain_vector", "check_dt", "pose_error",
+           "reference_row", "pose_error_kernel", "pose_error_at_kernel", "wrap_angle_kernel",
+           "jacobian_inverse_kernel", "matvec6_kernel", "LAW_P_SIZE", "LAW_S_SIZE", "LAW_OPEN_LOOP",
+           "LAW_PID", "LAW_SMC", "LAW_PYTHON", "R_ETA_P", "R_ETA_D", "R_ETA_D_DOT", "R_ETA_D_DDOT", "R_SIZE",
+           "LP_CODE", "LP_MASK", "LP_DT", "PID_P", "SMC_P", "OPEN_P", "PID_S", "SMC_S", "OPEN_S"]

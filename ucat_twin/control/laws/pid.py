@@ -13,6 +13,9 @@ rotation. The integral is of the body-frame error e, accumulated by a forward re
 (sway, the cross-track error that only the heading corrects) never winds up through the rotation
 into the surge integral. No anti-windup: the paper states none. Demands of the uncontrolled DOFs
 are 0.
+
+Kernels: ``pid_step_kernel(p, s, t, meas, ref, tau_out)`` and ``pid_reset_kernel(p, s)`` over the
+PID_P / PID_S rows of :mod:`ucat_twin.control.laws.base` (the class packs and calls them).
 """
 
 from __future__ import annotations
@@ -21,52 +24,86 @@ import math
 
 import numpy as np
 
-from ucat_twin.core.kinematics import jacobian_inverse_cs
+from ucat_twin.core.jit import njit
 from ucat_twin.core.params import PIDGains
+from ucat_twin.core.types import M_ETA, M_NU
 from ucat_twin.control.laws.registry import register
-from ucat_twin.control.laws.base import DEFAULT_DOFS, ControlLaw, gain_vector, pose_error
+from ucat_twin.control.laws.base import (
+    DEFAULT_DOFS, LAW_PID, LP_DT, LP_MASK, PID_KD, PID_KI, PID_KP, PS_INTEGRAL, PS_J_INV, PS_LAST_ERROR,
+    R_ETA_D, R_ETA_D_DOT, ControlLaw, gain_vector, jacobian_inverse_kernel, matvec6_kernel, pose_error_at_kernel,
+)
+
+
+@njit
+def pid_reset_kernel(p, s):
+    """Clear the integral and the last error."""
+    for i in range(6):
+        s[PS_INTEGRAL + i] = 0.0
+        s[PS_LAST_ERROR + i] = 0.0
+
+
+@njit
+def pid_step_kernel(p, s, t, meas, ref, tau_out):
+    """Eq. 42 with the errors of Eqs. 40-41 in the body frame, into ``tau_out`` (6,).
+
+    ``p`` PID_P, ``s`` PID_S, ``meas`` a MEAS row, ``ref`` a REF row."""
+    phi = meas[M_ETA + 3]
+    theta = meas[M_ETA + 4]
+    psi = meas[M_ETA + 5]
+    jacobian_inverse_kernel(math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
+                            math.cos(psi), math.sin(psi), s, PS_J_INV)
+    # the pose error eta_tilde (Eq. 40) goes through last_error as scratch, then e = J^-1 eta_tilde
+    pose_error_at_kernel(ref, R_ETA_D, meas, M_ETA, tau_out, 0)
+    matvec6_kernel(s, PS_J_INV, tau_out, 0, s, PS_LAST_ERROR)  # e, Eq. 40 in the body frame
+    dt = p[LP_DT]
+    for i in range(6):
+        r = PS_J_INV + 6 * i
+        jd = s[r] * ref[R_ETA_D_DOT]
+        for j in range(1, 6):
+            jd += s[r + j] * ref[R_ETA_D_DOT + j]
+        v = jd - meas[M_NU + i]  # v_tilde, Eq. 41
+        m = p[LP_MASK + i] != 0.0
+        e = s[PS_LAST_ERROR + i]
+        integral = s[PS_INTEGRAL + i] + (e if m else 0.0) * dt
+        s[PS_INTEGRAL + i] = integral
+        tau_out[i] = ((p[PID_KP + i] * e + p[PID_KD + i] * v) + p[PID_KI + i] * integral) if m else 0.0  # Eq. 42
 
 
 @register("pid")
 class PID(ControlLaw):
     """Eq. 42. ``gains``: PIDGains (Table 4 by default), per DOF x, y, z, phi, theta, psi."""
 
+    compiled = True
+    law_code = LAW_PID
+
     def __init__(self, *, gains: PIDGains = PIDGains(), dofs=DEFAULT_DOFS, dt: float = 0.01):
         super().__init__(dofs=dofs, dt=dt)
         self.gains = gains
-        self.kp = gain_vector("PIDGains.kp", gains.kp)
-        self.kd = gain_vector("PIDGains.kd", gains.kd)
-        self.ki = gain_vector("PIDGains.ki", gains.ki)
-        self.integral = np.zeros(6)
+        self.params[PID_KP:PID_KP + 6] = gain_vector("PIDGains.kp", gains.kp)
+        self.params[PID_KD:PID_KD + 6] = gain_vector("PIDGains.kd", gains.kd)
+        self.params[PID_KI:PID_KI + 6] = gain_vector("PIDGains.ki", gains.ki)
+
+    kp = property(lambda self: self.params[PID_KP:PID_KP + 6].copy(), doc="Kp (6,), per DOF")
+    kd = property(lambda self: self.params[PID_KD:PID_KD + 6].copy(), doc="Kd (6,), per DOF")
+    ki = property(lambda self: self.params[PID_KI:PID_KI + 6].copy(), doc="Ki (6,), per DOF")
+
+    @property
+    def integral(self) -> np.ndarray:
         """Integral of the body-frame pose error (m s, rad s), controlled DOFs only."""
-        self.last_error = np.zeros(6)
+        return self.state[PS_INTEGRAL:PS_INTEGRAL + 6].copy()
+
+    @property
+    def last_error(self) -> np.ndarray:
         """Body-frame pose error e of the last compute (m, rad)."""
+        return self.state[PS_LAST_ERROR:PS_LAST_ERROR + 6].copy()
 
     def reset(self) -> None:
-        self.integral = np.zeros(6)
-        self.last_error = np.zeros(6)
+        pid_reset_kernel(self.params, self.state)
 
     def compute(self, t: float, meas, ref) -> np.ndarray:
-        # J^-1 products stay NumPy products; the element-wise arithmetic on 6-vectors is done on
-        # Python floats (cheaper than NumPy calls on tiny arrays, same rounding).
-        eta = np.asarray(meas.eta, dtype=float)
-        _, _, _, phi, theta, psi = eta.tolist()
-        j_inv = jacobian_inverse_cs(math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
-                                    math.cos(psi), math.sin(psi))
-        e_arr = j_inv.dot(pose_error(ref.eta_d, eta))  # Eq. 40 in the body frame
-        e = e_arr.tolist()
-        v_tilde = [a - b for a, b in zip(j_inv.dot(np.asarray(ref.eta_d_dot, dtype=float)).tolist(),
-                                         np.asarray(meas.nu, dtype=float).tolist())]  # Eq. 41
-        mask = self.mask.tolist()
-        dt = self.dt
-        integral = [i + (ei if m else 0.0) * dt for i, ei, m in zip(self.integral.tolist(), e, mask)]
-        self.integral = np.array(integral)
-        self.last_error = e_arr
-        return np.array([
-            ((kp * ei + kd * vi) + ki * ii) if m else 0.0  # Eq. 42, masked
-            for kp, kd, ki, ei, vi, ii, m in zip(self.kp.tolist(), self.kd.tolist(), self.ki.tolist(),
-                                                  e, v_tilde, integral, mask)
-        ])
+        tau = np.empty(6)
+        pid_step_kernel(self.params, self.state, float(t), *self._rows(meas, ref), tau)
+        return tau
 
 
-__all__ = ["PID"]
+__all__ = ["PID", "pid_step_kernel", "pid_reset_kernel"]

@@ -21,6 +21,12 @@ Readings (../shared/paper_notes.md):
   HullParams); M includes the added mass, so K M is large (surge 1.4 x 59 = 83 N) and transients
   saturate the fins: the saturation strategy is the allocation's.
 Angle errors are wrapped to [-pi, pi). Demands of the uncontrolled DOFs are 0.
+
+Kernels: ``smc_step_kernel(p, s, t, meas, ref, tau_out)`` and ``smc_reset_kernel(p, s)`` over the
+SMC_P / SMC_S rows of :mod:`ucat_twin.control.laws.base` (the nominal model's NOMINAL_P row sits
+inside SMC_P at SMC_NOMINAL, read by :func:`~ucat_twin.control.nominal_model.nominal_n_kernel`);
+``jacobian_inverse_dot_kernel`` is d/dt J^-1. The jinv_dot mode is the code p[SMC_JINV_DOT]:
+JINV_ANALYTIC 0, JINV_NUMERICAL 1.
 """
 
 from __future__ import annotations
@@ -30,68 +36,143 @@ import math
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.kinematics import jacobian_inverse_cs
-from ucat_twin.control.nominal_model import NominalModel
+from ucat_twin.core.jit import njit
+from ucat_twin.core.types import M_ETA, M_NU
+from ucat_twin.control.nominal_model import NM_DIAG, NM_M, NOMINAL_P_SIZE, NominalModel, nominal_n_kernel
 from ucat_twin.core.params import SMCGains
 from ucat_twin.control.laws.registry import register
-from ucat_twin.control.laws.base import DEFAULT_DOFS, ControlLaw, gain_vector, pose_error
+from ucat_twin.control.laws.base import (
+    DEFAULT_DOFS, LAW_SMC, LP_DT, LP_MASK, R_ETA_D, R_ETA_D_DDOT, R_ETA_D_DOT, SMC_A, SMC_ALPHA, SMC_JINV_DOT,
+    SMC_K, SMC_NOMINAL, SS_ACCEL, SS_HAVE_PREV, SS_J_INV, SS_JINV_DOT, SS_N, SS_S, ControlLaw, gain_vector,
+    jacobian_inverse_kernel, matvec6_kernel, pose_error_at_kernel,
+)
 
 JINV_DOT_MODES = ("analytic", "numerical")
+JINV_ANALYTIC, JINV_NUMERICAL = 0, 1
+"""Codes of JINV_DOT_MODES in p[SMC_JINV_DOT]."""
 
 
-def jacobian_inverse_dot(eta, nu) -> np.ndarray:
-    """d/dt J(eta)^-1 (6, 6) along the motion eta' = J(eta) nu, analytic (see module docstring)."""
-    eta = np.asarray(eta, dtype=float)
-    nu = np.asarray(nu, dtype=float)
-    _, _, _, phi, theta, psi = eta.tolist()
-    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    j_inv = jacobian_inverse_cs(cf, sf, ct, st, math.cos(psi), math.sin(psi))
-    return _jacobian_inverse_dot_cs(theta, cf, sf, ct, st, nu, j_inv)
-
-
-def _jacobian_inverse_dot_cs(theta: float, cf: float, sf: float, ct: float, st: float, nu: np.ndarray,
-                             j_inv: np.ndarray) -> np.ndarray:
-    """:func:`jacobian_inverse_dot` from the trig of phi and theta and J^-1 already computed.
-
-    The matrix products are kept as NumPy products of the same (6, 6) / (3, 3) operands as the
-    block-assignment form (so the result is the same bit for bit); the element-wise parts are
-    written out on floats."""
-    w1, w2, w3 = nu[3:].tolist()  # omega = [p, q, r]
-    # d/dt R^T = (R S(omega))^T = -S(omega) R^T; -skew(omega) written out (-0.0: negated zeros)
-    # (a flat list reshaped is cheaper than a nested one; same C-ordered array)
-    neg_skew = np.array([-0.0, w3, -w2, -w3, -0.0, w1, w2, -w1, -0.0]).reshape(3, 3)
-    r_dot = neg_skew.dot(j_inv[:3, :3]).tolist()
-    tt = float(np.tan(theta))  # np.tan, as t_matrix: math.tan may differ by an ulp
-    t_mat = np.array([1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct]).reshape(3, 3)  # t_matrix(phi, theta)
-    phi_dot, theta_dot, _ = t_mat.dot(nu[3:]).tolist()  # [phi', theta', psi'] = T omega
+@njit
+def jacobian_inverse_dot_kernel(theta, cf, sf, ct, st, nu, on, j, oj, out, oo):
+    """d/dt J(eta)^-1 along eta' = J(eta) nu, analytic (module docstring), into out[oo:oo+36]
+    row-major, from theta and the cos/sin of phi and theta, nu = nu[on:on+6] and J^-1 =
+    j[oj:oj+36] (row-major, as :func:`~ucat_twin.control.laws.base.jacobian_inverse_kernel`)."""
+    w1 = nu[on + 3]  # omega = [p, q, r]
+    w2 = nu[on + 4]
+    w3 = nu[on + 5]
+    for k in range(36):
+        out[oo + k] = 0.0
+    # d/dt R^T = (R S(omega))^T = -S(omega) R^T, -S(omega) = [[-0, r, -q], [-r, -0, p], [q, -p, -0]]
+    for c in range(3):
+        r0 = j[oj + c]
+        r1 = j[oj + 6 + c]
+        r2 = j[oj + 12 + c]
+        out[oo + c] = (-0.0 * r0 + w3 * r1) + (-w2) * r2
+        out[oo + 6 + c] = (-w3 * r0 + -0.0 * r1) + w1 * r2
+        out[oo + 12 + c] = (w2 * r0 + (-w1) * r1) + -0.0 * r2
+    tt = math.tan(theta)
+    phi_dot = (1.0 * w1 + (sf * tt) * w2) + (cf * tt) * w3  # [phi', theta', psi'] = T(phi, theta) omega
+    theta_dot = (0.0 * w1 + cf * w2) + (-sf) * w3
     # d/dt T^-1 = dT^-1/dphi phi' + dT^-1/dtheta theta', element by element:
     # dT^-1/dphi = [[0, 0, 0], [0, -sf, ct cf], [0, -cf, -ct sf]],
     # dT^-1/dtheta = [[0, 0, -ct], [0, 0, -st sf], [0, 0, -st cf]]
     z = 0.0 * phi_dot + 0.0 * theta_dot
-    return np.array(
-        [
-            *r_dot[0], 0.0, 0.0, 0.0,
-            *r_dot[1], 0.0, 0.0, 0.0,
-            *r_dot[2], 0.0, 0.0, 0.0,
-            0.0, 0.0, 0.0, z, z, 0.0 * phi_dot + -ct * theta_dot,
-            0.0, 0.0, 0.0, z, -sf * phi_dot + 0.0 * theta_dot, ct * cf * phi_dot + -st * sf * theta_dot,
-            0.0, 0.0, 0.0, z, -cf * phi_dot + 0.0 * theta_dot, -ct * sf * phi_dot + -st * cf * theta_dot,
-        ]
-    ).reshape(6, 6)
+    out[oo + 21] = z
+    out[oo + 22] = z
+    out[oo + 23] = 0.0 * phi_dot + -ct * theta_dot
+    out[oo + 27] = z
+    out[oo + 28] = -sf * phi_dot + 0.0 * theta_dot
+    out[oo + 29] = ct * cf * phi_dot + -st * sf * theta_dot
+    out[oo + 33] = z
+    out[oo + 34] = -cf * phi_dot + 0.0 * theta_dot
+    out[oo + 35] = -ct * sf * phi_dot + -st * cf * theta_dot
+
+
+def jacobian_inverse_dot(eta, nu) -> np.ndarray:
+    """d/dt J(eta)^-1 (6, 6) along the motion eta' = J(eta) nu, analytic (see module docstring)."""
+    _, _, _, phi, theta, psi = np.asarray(eta, dtype=float).reshape(6).tolist()
+    nu = np.ascontiguousarray(np.asarray(nu, dtype=float).reshape(6))
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    j_inv = np.empty(36)
+    jacobian_inverse_kernel(cf, sf, ct, st, math.cos(psi), math.sin(psi), j_inv, 0)
+    out = np.empty(36)
+    jacobian_inverse_dot_kernel(theta, cf, sf, ct, st, nu, 0, j_inv, 0, out, 0)
+    return out.reshape(6, 6)
+
+
+@njit
+def smc_reset_kernel(p, s):
+    """Clear the sliding variable and the numerical mode's previous J^-1."""
+    for i in range(6):
+        s[SS_S + i] = 0.0
+    s[SS_HAVE_PREV] = 0.0
+
+
+@njit
+def smc_step_kernel(p, s, t, meas, ref, tau_out):
+    """Eq. 44 into ``tau_out`` (6,); ``p`` SMC_P, ``s`` SMC_S, ``meas`` a MEAS row, ``ref`` a REF row."""
+    phi = meas[M_ETA + 3]
+    theta = meas[M_ETA + 4]
+    psi = meas[M_ETA + 5]
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    if p[SMC_JINV_DOT] == JINV_ANALYTIC:
+        jacobian_inverse_kernel(cf, sf, ct, st, cp, sp, s, SS_J_INV)
+        jacobian_inverse_dot_kernel(theta, cf, sf, ct, st, meas, M_NU, s, SS_J_INV, s, SS_JINV_DOT)
+    else:  # backward difference (J^-1(eta_k) - J^-1(eta_k-1)) / dt, zero at the first call
+        jacobian_inverse_kernel(cf, sf, ct, st, cp, sp, s, SS_JINV_DOT)  # the new J^-1, for now
+        dt = p[LP_DT]
+        have_prev = s[SS_HAVE_PREV] != 0.0
+        for k in range(36):
+            new = s[SS_JINV_DOT + k]
+            s[SS_JINV_DOT + k] = (new - s[SS_J_INV + k]) / dt if have_prev else 0.0
+            s[SS_J_INV + k] = new
+        s[SS_HAVE_PREV] = 1.0
+    pose_error_at_kernel(ref, R_ETA_D, meas, M_ETA, tau_out, 0)  # eta_tilde (Eq. 40), scratch
+    matvec6_kernel(s, SS_J_INV, tau_out, 0, s, SS_S)  # e = J^-1 eta_tilde, the body frame, scratch
+    for i in range(6):
+        rj = SS_J_INV + 6 * i
+        rd = SS_JINV_DOT + 6 * i
+        jd = s[rj] * ref[R_ETA_D_DOT]
+        jdd = s[rj] * ref[R_ETA_D_DDOT]
+        jdot_d = s[rd] * ref[R_ETA_D_DOT]
+        for j in range(1, 6):
+            jd += s[rj + j] * ref[R_ETA_D_DOT + j]
+            jdd += s[rj + j] * ref[R_ETA_D_DDOT + j]
+            jdot_d += s[rd + j] * ref[R_ETA_D_DOT + j]
+        al = p[SMC_ALPHA + i]
+        v = jd - meas[M_NU + i]  # v_tilde, Eq. 41 = J^-1 (eta_d' - eta')
+        s_i = v + al * s[SS_S + i]  # sliding surface
+        # the bracket of Eq. 44: J^-1 eta_d'' + d/dt(J^-1) eta_d' + alpha v_tilde + K tanh(A s)
+        s[SS_ACCEL + i] = ((jdd + jdot_d) + al * v) + p[SMC_K + i] * math.tanh(p[SMC_A + i] * s_i)
+        s[SS_S + i] = s_i if p[LP_MASK + i] != 0.0 else 0.0
+    nm = p[SMC_NOMINAL:SMC_NOMINAL + NOMINAL_P_SIZE]
+    nominal_n_kernel(nm, meas[M_NU:M_NU + 6], cf, sf, ct, st, s[SS_N:SS_N + 6])
+    if nm[NM_DIAG] != 0.0:  # M diagonal: M accel = m * accel, the same numbers as the product
+        for i in range(6):
+            tau_out[i] = nm[NM_M + 7 * i] * s[SS_ACCEL + i]
+    else:
+        matvec6_kernel(nm, NM_M, s, SS_ACCEL, tau_out, 0)
+    for i in range(6):  # Eq. 44, masked
+        tau_out[i] = s[SS_N + i] + tau_out[i] if p[LP_MASK + i] != 0.0 else 0.0
 
 
 @register("smc")
 class SMC(ControlLaw):
     """Eq. 44. ``gains``: SMCGains (Table 5 by default: K, alpha, A per DOF); ``model``: the
-    nominal Fossen model (default ``NominalModel()`` from HullParams)."""
+    nominal Fossen model (default ``NominalModel()`` from HullParams), packed into ``params`` at
+    construction (a model changed later is not seen)."""
+
+    compiled = True
+    law_code = LAW_SMC
 
     def __init__(self, *, gains: SMCGains = SMCGains(), model: NominalModel | None = None,
                  dofs=DEFAULT_DOFS, dt: float = 0.01, jinv_dot: str = "analytic"):
         super().__init__(dofs=dofs, dt=dt)
         self.gains = gains
-        self.k = gain_vector("SMCGains.k", gains.k)
-        self.alpha = gain_vector("SMCGains.alpha", gains.alpha)
-        self.a = gain_vector("SMCGains.a", gains.a)
+        k = gain_vector("SMCGains.k", gains.k)
+        alpha = gain_vector("SMCGains.alpha", gains.alpha)
+        a = gain_vector("SMCGains.a", gains.a)
         if model is None:
             model = NominalModel()
         if not isinstance(model, NominalModel):
@@ -100,56 +181,29 @@ class SMC(ControlLaw):
         if jinv_dot not in JINV_DOT_MODES:
             raise ConfigError(f"jinv_dot must be one of {', '.join(JINV_DOT_MODES)}; got {jinv_dot!r}")
         self.jinv_dot = jinv_dot
-        self._prev_j_inv: np.ndarray | None = None
-        self.s = np.zeros(6)
-        """The sliding variable of the last compute (body frame)."""
+        self.params[SMC_K:SMC_K + 6] = k
+        self.params[SMC_ALPHA:SMC_ALPHA + 6] = alpha
+        self.params[SMC_A:SMC_A + 6] = a
+        self.params[SMC_JINV_DOT] = JINV_DOT_MODES.index(jinv_dot)
+        self.params[SMC_NOMINAL:SMC_NOMINAL + NOMINAL_P_SIZE] = model.params
+
+    k = property(lambda self: self.params[SMC_K:SMC_K + 6].copy(), doc="K (6,), per DOF")
+    alpha = property(lambda self: self.params[SMC_ALPHA:SMC_ALPHA + 6].copy(), doc="alpha (6,), per DOF")
+    a = property(lambda self: self.params[SMC_A:SMC_A + 6].copy(), doc="A (6,), per DOF")
+
+    @property
+    def s(self) -> np.ndarray:
+        """The sliding variable of the last compute (body frame), 0 for the uncontrolled DOFs."""
+        return self.state[SS_S:SS_S + 6].copy()
 
     def reset(self) -> None:
-        self._prev_j_inv = None
-        self.s = np.zeros(6)
-
-    def _j_inv_dot(self, theta, cf, sf, ct, st, nu, j_inv) -> np.ndarray:
-        if self.jinv_dot == "analytic":
-            return _jacobian_inverse_dot_cs(theta, cf, sf, ct, st, nu, j_inv)
-        prev = self._prev_j_inv
-        self._prev_j_inv = j_inv
-        if prev is None:
-            return np.zeros((6, 6))
-        return (j_inv - prev) / self.dt
+        smc_reset_kernel(self.params, self.state)
 
     def compute(self, t: float, meas, ref) -> np.ndarray:
-        # Per-tick path: the matrix products stay NumPy products (J^-1, d/dt J^-1, C and M are
-        # (6, 6)); the element-wise arithmetic on 6-vectors is done on Python floats, which is
-        # several times cheaper than NumPy calls on such tiny arrays and rounds identically.
-        eta = np.asarray(meas.eta, dtype=float)
-        nu = np.asarray(meas.nu, dtype=float)
-        eta_d_dot = np.asarray(ref.eta_d_dot, dtype=float)
-        _, _, _, phi, theta, psi = eta.tolist()
-        cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-        j_inv = jacobian_inverse_cs(cf, sf, ct, st, math.cos(psi), math.sin(psi))
-        alpha = self.alpha.tolist()
-        e = j_inv.dot(pose_error(ref.eta_d, eta)).tolist()  # Eq. 40 in the body frame
-        v_tilde, s = [], []
-        for jd, nu_i, al, e_i in zip(j_inv.dot(eta_d_dot).tolist(), nu.tolist(), alpha, e):
-            v = jd - nu_i  # Eq. 41 = J^-1 (eta_d' - eta')
-            v_tilde.append(v)
-            s.append(v + al * e_i)  # sliding surface
-        # K tanh(A s): np.tanh on the array, as before (math.tanh may differ by an ulp)
-        tanh_as = np.tanh(np.array([a * s_i for a, s_i in zip(self.a.tolist(), s)])).tolist()
-        jinv_dd = j_inv.dot(np.asarray(ref.eta_d_ddot, dtype=float)).tolist()
-        jinv_dot_d = self._j_inv_dot(theta, cf, sf, ct, st, nu, j_inv).dot(eta_d_dot).tolist()
-        # the bracket of Eq. 44: J^-1 eta_d'' + d/dt(J^-1) eta_d' + alpha v_tilde + K tanh(A s)
-        accel = [((a + b) + al * v) + k * th
-                 for a, b, al, v, k, th in zip(jinv_dd, jinv_dot_d, alpha, v_tilde, self.k.tolist(), tanh_as)]
-        m_diag = self.model.m_diagonal()
-        if m_diag is not None:  # M diagonal: M accel = m * accel, the same numbers as the product
-            m_accel = [mi * ai for mi, ai in zip(m_diag, accel)]
-        else:
-            m_accel = self.model.M.dot(np.array(accel)).tolist()
-        n = self.model.n_list(nu, cf, sf, ct, st)
-        mask = self.mask.tolist()
-        self.s = np.array([s_i if m else 0.0 for s_i, m in zip(s, mask)])
-        return np.array([n_i + ma if m else 0.0 for n_i, ma, m in zip(n, m_accel, mask)])  # Eq. 44, masked
+        tau = np.empty(6)
+        smc_step_kernel(self.params, self.state, float(t), *self._rows(meas, ref), tau)
+        return tau
 
 
-__all__ = ["SMC", "jacobian_inverse_dot", "JINV_DOT_MODES"]
+__all__ = ["SMC", "jacobian_inverse_dot", "jacobian_inverse_dot_kernel", "JINV_DOT_MODES", "JINV_ANALYTIC",
+           "JINV_NUMERICAL", "smc_step_kernel", "smc_reset_kernel"]
