@@ -1,11 +1,10 @@
 """Control allocation of U-CAT: body wrench -> fin forces, zero-directions and amplitudes.
 
-Pure NumPy (SciPy only for the constrained method); no MuJoCo. Paper: Remmas, Chemori, Kruusmaa
-(2023), Sec. 2.3 and 3, Eqs. 5-39, Tables 1-2. Conventions of :mod:`ucat_twin.core.params`: body
-wrench tau = [X, Y, Z, K, M, N] (N, N m) in the body frame (x forward, y starboard, z down), fin
-order FR, RR, RL, FL. Every function takes one demand (6,) or a batch (..., 6) and never loops in
-Python over a batch (except the constrained method, which solves small linear programmes one
-saturated demand at a time; see :func:`allocate`).
+Compiled kernels (numba, :mod:`ucat_twin.core.jit`) over packed float64 rows; SciPy only for the
+linear programmes of the constrained method; no MuJoCo. Paper: Remmas, Chemori, Kruusmaa (2023),
+Sec. 2.3 and 3, Eqs. 5-39, Tables 1-2. Conventions of :mod:`ucat_twin.core.params`: body wrench
+tau = [X, Y, Z, K, M, N] (N, N m) in the body frame (x forward, y starboard, z down), fin order
+FR, RR, RL, FL.
 
 Fin i produces a mean force f_i >= 0 along its zero-direction phi_i. With H_i = f_i cos(phi_i)
 and V_i = f_i sin(phi_i) the wrench is linear (Eq. 5): B [H; V] = tau_n (Eq. 6), where
@@ -34,19 +33,80 @@ caller passes in ``previous_zero_direction`` (the allocation stays a pure functi
 or below ``AllocationParams.zero_force_tol`` times the demand's largest fin force is set to
 exactly 0 and treated the same way (it is round-off). Faulty fins have force and amplitude
 exactly 0.0 and also hold their previous direction.
+
+Kernels (the one implementation of Eqs. 5-32 and 35-39; :func:`allocate`, :func:`allocate_one`
+and the lockstep engine all go through them)
+--------------------------------------------------------------------------------------------
+Everything :func:`allocate` derives from its arguments other than the demand is validated once
+(:func:`plan_allocation`) and packed into a **plan row** (:func:`plan_row`), ``PLAN_SIZE``
+float64, layout :data:`PLAN`, offsets ``P_*``:
+
+  ``P_METHOD``      1   method code: METHOD_HEAVISIDE 0, METHOD_PSEUDOINVERSE 1,
+                        METHOD_CONSTRAINED 2, METHOD_COLUMN_ELIMINATION 3, METHOD_TWO_FAULT 4
+  ``P_FAULT``       4   1.0 for a faulty fin (FR, RR, RL, FL), else 0.0
+  ``P_ROW_SCALE``   6   [c psi_f, s psi_f, 1, M_Phi, M_theta, M_psi] (Eq. 6)
+  ``P_X_MAP``      48   (6, 8) row-major map u -> x = [H; V]: x_i = sum_j u_j X[j, i] of the
+                        linear methods (Eq. 7's B^dagger^T, Table 2's B_r^-1^T in the healthy
+                        fins' columns, the two-fault map^T); zeros for heaviside / constrained
+                        (their map, Eqs. 24-31, is the module constant pair _HEAVI_POS/_NEG)
+  ``P_K_THRUST``    1   N, thrust constant K of Eq. 32
+  ``P_A_MAX``       1   rad, a_max
+  ``P_F_MAX``       1   N, max_thrust() = 2 K sin^2(a_max / 2)
+  ``P_ZERO_TOL``    1   AllocationParams.zero_force_tol
+  ``P_POLYGON``     1   AllocationParams.polygon_sides (constrained LP only)
+  ``P_N_LEVELS``    1   number of priority levels (constrained, two_fault; else 0)
+  ``P_LEVEL_LEN``   6   DOFs in each level, highest priority first (0 past n_levels)
+  ``P_LEVEL_DOFS``  6   the DOF indices (0..5 = X..N) of the levels, concatenated in order
+
+The **output row** of one allocation, ``AO_SIZE`` float64, layout :data:`ALLOC_OUT`:
+
+  ``AO_FORCE``    4   N, fin forces (>= 0, faulty fins 0.0)
+  ``AO_ZERO``     4   rad, zero-directions in (-pi, pi]
+  ``AO_AMP``      4   rad, amplitudes (Eq. 32) in [0, a_max]
+  ``AO_SAT``      1   1.0 saturated, else 0.0
+  ``AO_SCALE``    1   the common scale in (0, 1] (constrained: achieved / demanded norm)
+  ``AO_ACHIEVED`` 6   the wrench Eq. 5 gives for (force, zero_direction)
+  ``AO_NEED_LP``  1   1.0 when a saturated "constrained" demand needs the Python LP
+                      (:func:`allocate_lp`); the other slots are then scratch, not results
+
+Kernels (``@njit``; they trust their inputs, validation is :func:`plan_allocation`'s):
+
+- ``allocate_kernel(plan, tau(6,), prev(4,), has_prev, out(AO_SIZE,))``: one demand; ``prev``
+  the previous zero-directions (read only when ``has_prev`` is nonzero, else 0 is held).
+- ``allocate_batch_kernel(plan, taus(n, 6), prevs(n, 4), outs(n, AO_SIZE))``: the same kernel
+  over n demands (previous directions always given).
+- ``allocate_finish_kernel(plan, x(8,), gain, prev(4,), has_prev, out)``: forces, directions,
+  amplitudes and wrench of a given [H; V] (times ``gain``), as ``allocate_kernel`` finishes.
+- ``unit_demand_kernel(plan, tau(6,), u_out(6,)) -> m0``: the unit-scaled normalised demand.
+- ``heaviside_x_kernel(u(6,), x_out(8,))``: Eqs. 24-31 as [H; V].
+- ``wrench_kernel(force(4,), phi(4,), row_scale(6,), out(6,))``: Eq. 5.
+- ``plan_offset(fault_mask_bits) -> int``: offset of a fault set's plan inside a
+  :func:`plan_set_row` (bit i set = fin i faulty, FR = bit 0 .. FL = bit 3; -1 if more than
+  two bits); ``fault_bits(mask(4,)) -> int`` the bits of a 0/1 mask.
+
+A **plan set row** (:func:`plan_set_row`, ``PLAN_SET_SIZE`` = 11 * PLAN_SIZE) holds the plans of
+every fault set the controller can meet, in :data:`FAULT_SETS` order (none, FR, RR, RL, FL, then
+the pairs in itertools.combinations order), so that a compiled controller switches plans by
+slicing ``row[plan_offset(bits):plan_offset(bits) + PLAN_SIZE]``.
+
+Floating-point order: the kernels sum in the order of the NumPy code they replaced
+(``u @ W`` products summed in ascending j; Eq. 5's rows as ((p0 + p4) + (p2 + p6)) +
+((p1 + p5) + (p3 + p7)), OpenBLAS's order for that product on this machine), so results are
+those of the former implementation to the ulp.
 """
 
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.kinematics import wrap_pi as _wrap_pi, wrap_pi_float as _wrap_pi_float
+from ucat_twin.core.jit import njit
+from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FinParams, WaterParams, thrust_constant
 
 WRENCH_NAMES: tuple[str, ...] = ("surge", "sway", "heave", "roll", "pitch", "yaw")
@@ -61,6 +121,75 @@ DEFAULT_PRIORITIES: dict[str, tuple[tuple[str, ...], ...]] = {
 }
 """Default degree-of-freedom priorities (highest first) of the two methods that use them."""
 
+METHOD_HEAVISIDE = 0
+METHOD_PSEUDOINVERSE = 1
+METHOD_CONSTRAINED = 2
+METHOD_COLUMN_ELIMINATION = 3
+METHOD_TWO_FAULT = 4
+METHOD_NAMES: tuple[str, ...] = ("heaviside", "pseudoinverse", "constrained", "column_elimination", "two_fault")
+"""Method names by code (``plan[P_METHOD]``); AllocationResult.method."""
+
+PLAN = Layout(
+    ("method", 1),
+    ("fault", 4),
+    ("row_scale", 6),
+    ("x_map", 48),
+    ("k_thrust", 1),
+    ("a_max", 1),
+    ("f_max", 1),
+    ("zero_force_tol", 1),
+    ("polygon_sides", 1),
+    ("n_levels", 1),
+    ("level_len", 6),
+    ("level_dofs", 6),
+)
+"""Layout of a plan row (module docstring)."""
+P_METHOD = PLAN.offset("method")
+P_FAULT = PLAN.offset("fault")
+P_ROW_SCALE = PLAN.offset("row_scale")
+P_X_MAP = PLAN.offset("x_map")
+P_K_THRUST = PLAN.offset("k_thrust")
+P_A_MAX = PLAN.offset("a_max")
+P_F_MAX = PLAN.offset("f_max")
+P_ZERO_TOL = PLAN.offset("zero_force_tol")
+P_POLYGON = PLAN.offset("polygon_sides")
+P_N_LEVELS = PLAN.offset("n_levels")
+P_LEVEL_LEN = PLAN.offset("level_len")
+P_LEVEL_DOFS = PLAN.offset("level_dofs")
+PLAN_SIZE = PLAN.size
+
+ALLOC_OUT = Layout(
+    ("force", 4),
+    ("zero_direction", 4),
+    ("amplitude", 4),
+    ("saturated", 1),
+    ("scale", 1),
+    ("achieved", 6),
+    ("need_lp", 1),
+)
+"""Layout of an allocation's output row (module docstring)."""
+AO_FORCE = ALLOC_OUT.offset("force")
+AO_ZERO = ALLOC_OUT.offset("zero_direction")
+AO_AMP = ALLOC_OUT.offset("amplitude")
+AO_SAT = ALLOC_OUT.offset("saturated")
+AO_SCALE = ALLOC_OUT.offset("scale")
+AO_ACHIEVED = ALLOC_OUT.offset("achieved")
+AO_NEED_LP = ALLOC_OUT.offset("need_lp")
+AO_SIZE = ALLOC_OUT.size
+# The kernels keep x = [H; V] in the zero-direction and amplitude slots (8 consecutive floats)
+# until they are overwritten fin by fin, and the unit demand u in the achieved slots.
+assert AO_AMP == AO_ZERO + 4
+
+FAULT_SETS: tuple[tuple[int, ...], ...] = ((),) + tuple((i,) for i in range(4)) + tuple(
+    itertools.combinations(range(4), 2))
+"""The 11 fault sets of a plan set row, in order: none, each fin, each pair."""
+PLAN_SET_SIZE = len(FAULT_SETS) * PLAN_SIZE
+
+_MASK_SLOT = np.full(16, -1, dtype=np.int64)
+for _k, _set in enumerate(FAULT_SETS):
+    _MASK_SLOT[sum(1 << i for i in _set)] = _k
+_MASK_SLOT.setflags(write=False)
+del _k, _set
 
 
 # --------------------------------------------------------------------------------------------
@@ -202,7 +331,6 @@ def _parse_priorities(priorities, method: str) -> tuple[tuple[int, ...], ...]:
     return tuple(levels)
 
 
-
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
@@ -223,6 +351,9 @@ _B_SIGNS = np.array(
     ],
     dtype=float,
 )
+_readonly(_B_SIGNS)
+# B's rows are orthogonal with squared norm 4, so B^dagger = B^T (B B^T)^-1 = B^T / 4 (Eq. 7).
+_PINV = _readonly(_B_SIGNS.T / 4.0)
 
 
 @functools.lru_cache(maxsize=64)
@@ -249,25 +380,18 @@ def normalised_wrench(tau, params: AllocationParams = AllocationParams()) -> np.
     return t / _row_scale(params)
 
 
-@functools.lru_cache(maxsize=64)
-def _pinv(params: AllocationParams) -> np.ndarray:
-    _check_allocation_params(params)
-    # B's rows are orthogonal with squared norm 4, so B^T (B B^T)^-1 = B^T / 4 (Eq. 7).
-    return _readonly(_B_SIGNS.T / 4.0)
-
-
 def pseudo_inverse(params: AllocationParams = AllocationParams()) -> np.ndarray:
     """B^dagger = B^T (B B^T)^-1 of Eq. 7, (8, 6) (= B^T / 4)."""
-    return _pinv(params).copy()
+    _check_allocation_params(params)
+    return _PINV.copy()
 
 
 def _fault_columns(i: int) -> list[int]:
     return [j for j in range(8) if j not in (i, i + 4)]
 
 
-@functools.lru_cache(maxsize=64)
-def _reduced_inverse(i: int, params: AllocationParams) -> np.ndarray:
-    _check_allocation_params(params)
+@functools.lru_cache(maxsize=8)
+def _reduced_inverse(i: int) -> np.ndarray:
     return _readonly(np.linalg.inv(_B_SIGNS[:, _fault_columns(i)]))
 
 
@@ -277,7 +401,12 @@ def reduced_inverse(faulty: str, params: AllocationParams = AllocationParams()) 
     idx = _parse_faulty(faulty)
     if len(idx) != 1:
         raise ConfigError(f"reduced_inverse: faulty = {faulty!r}; allowed: one of {', '.join(FIN_NAMES)}")
-    return _reduced_inverse(idx[0], params).copy()
+    _check_allocation_params(params)
+    return _reduced_inverse(idx[0]).copy()
+
+
+# --------------------------------------------------------------------------------------------
+# Two faulty fins: prioritised least squares (beyond the paper), a linear map per fault pair
 
 
 def _pinv_abs(a: np.ndarray, tol: float) -> np.ndarray:
@@ -308,9 +437,8 @@ def _prioritised_least_squares(a: np.ndarray, levels: tuple[tuple[int, ...], ...
 
 
 @functools.lru_cache(maxsize=256)
-def _two_fault_map(pair: tuple[int, int], levels: tuple[tuple[int, ...], ...], params: AllocationParams) -> np.ndarray:
+def _two_fault_map(pair: tuple[int, int], levels: tuple[tuple[int, ...], ...]) -> np.ndarray:
     """(8, 6) map tau_n -> [H; V] of the two-fault allocation (zero rows for the faulty fins)."""
-    _check_allocation_params(params)
     keep = [j for j in range(8) if j % 4 not in pair]
     x_map = np.zeros((8, 6))
     x_map[keep] = _prioritised_least_squares(_B_SIGNS[:, keep], levels)
@@ -318,63 +446,18 @@ def _two_fault_map(pair: tuple[int, int], levels: tuple[tuple[int, ...], ...], p
 
 
 # --------------------------------------------------------------------------------------------
-# Thrust model (drag model and Eq. 32)
-
-
-def thrust_from_amplitude(A, fin: FinParams = FinParams(), water: WaterParams = WaterParams()) -> np.ndarray:
-    """Mean thrust (N) of a fin flapping with amplitude A (rad): the drag model that Eq. 32
-    inverts, f = 2 C_d rho S_f (r_c omega)^2 (1 - cos A), evaluated as K 2 sin^2(A / 2) (same
-    value, no cancellation for small A). Even in A; meaningful for 0 <= A <= pi. Not clipped:
-    this is the model, the allocation never commands more than a_max."""
-    k, _, _ = _fin_model(fin, water)
-    a = _as_float_array(A, "A")
-    return 2.0 * k * np.sin(0.5 * a) ** 2
-
-
-def amplitude_from_thrust(f, fin: FinParams = FinParams(), water: WaterParams = WaterParams()) -> np.ndarray:
-    """Eq. 32: A = arccos(1 - f / (2 C_d rho S_f (r_c omega)^2)), in [0, a_max].
-
-    Evaluated as A = 2 arcsin(sqrt(f / (2 K))), the same function without arccos's loss of
-    precision near f = 0 (round trip exact to ~1e-16 rad). f is clipped to [0, max_thrust()]
-    first, so the amplitude never leaves [0, a_max]."""
-    k, a_max, f_max = _fin_model(fin, water)
-    ff = np.clip(_as_float_array(f, "f"), 0.0, f_max)
-    return np.minimum(2.0 * np.arcsin(np.sqrt(ff / (2.0 * k))), a_max)
-
-
-def max_thrust(fin: FinParams = FinParams(), water: WaterParams = WaterParams()) -> float:
-    """N, the thrust of one fin at A = a_max (about 9.23 N with Table 1 and a_max = 1.2 rad)."""
-    return _fin_model(fin, water)[2]
-
-
-# --------------------------------------------------------------------------------------------
-# Eq. 5
-
-
-def wrench_from_fins(force, zero_direction, params: AllocationParams = AllocationParams()) -> np.ndarray:
-    """Eq. 5, (..., 6): the body wrench [X, Y, Z, K, M, N] of fin forces f_i (N) along
-    zero-directions phi_i (rad), via H = f cos(phi), V = f sin(phi) and Eq. 6."""
-    f = _as_float_array(force, "force", 4)
-    phi = _as_float_array(zero_direction, "zero_direction", 4)
-    return _wrench(f, phi, params)
-
-
-def _wrench(f: np.ndarray, phi: np.ndarray, params: AllocationParams) -> np.ndarray:
-    hv = np.concatenate(np.broadcast_arrays(f * np.cos(phi), f * np.sin(phi)), axis=-1)
-    return (hv @ _B_SIGNS.T) * _row_scale(params)
-
-
-# --------------------------------------------------------------------------------------------
-# Allocation methods on the unit-scaled normalised demand u (..., 6), |u| <= ~7.
-# Each returns x = [H; V] (..., 8) for tau_n = u (linear in u except for Heaviside's max/min,
-# which is positively homogeneous: x(c u) = c x(u) for c >= 0).
+# Heaviside allocation (Eqs. 24-31) as two constant matrices
 
 
 def heaviside_terms(tau_n) -> tuple[np.ndarray, np.ndarray]:
     """The bracketed terms (h, v), each (..., 4), of Eqs. 24-31 written out for a normalised
     demand tau_n (..., 6); H(t) t = max(t, 0), H(-t) t = min(t, 0) (H(0) never matters).
     The self-consistent allocation is H_i = h_i / 2, V_i = v_i / 4, i.e.
-    f_i = 1/4 sqrt((2 h_i)^2 + v_i^2) and phi_i = atan2(v_i, 2 h_i)."""
+    f_i = 1/4 sqrt((2 h_i)^2 + v_i^2) and phi_i = atan2(v_i, 2 h_i).
+
+    This literal form defines the constant matrices _HEAVI_POS / _HEAVI_NEG that the kernels
+    use (x = max(u, 0) W+ + min(u, 0) W-, the same piecewise-linear map, tested equal); it is
+    not evaluated per tick."""
     u = np.asarray(tau_n, dtype=float)
     tx, ty, tz, tk, tm, tn = (u[..., j] for j in range(6))
     px, nx = np.maximum(tx, 0.0), np.minimum(tx, 0.0)  # H(tau_x) tau_x, H(-tau_x) tau_x
@@ -403,35 +486,279 @@ _HEAVI_POS = _readonly(_heaviside_literal(_EYE6))  # (6, 8): x of tau_n = +e_j
 _HEAVI_NEG = _readonly(-_heaviside_literal(-_EYE6))  # (6, 8): x of tau_n = -e_j, per unit of tau_n_j
 
 
-def _x_heaviside(u: np.ndarray, params: AllocationParams, _faulty) -> np.ndarray:
-    """Eqs. 24-31 (self-consistent factor 2): [H; V] with H_i = h_i / 2, V_i = v_i / 4.
-    Evaluated as max(u, 0) @ W+ + min(u, 0) @ W-, the same piecewise-linear map as
-    :func:`heaviside_terms` (tested equal), in two matrix products."""
-    return np.maximum(u, 0.0) @ _HEAVI_POS + np.minimum(u, 0.0) @ _HEAVI_NEG
+# --------------------------------------------------------------------------------------------
+# Kernels
 
 
-def _x_pseudoinverse(u: np.ndarray, params: AllocationParams, _faulty) -> np.ndarray:
-    """Eqs. 7-15: [H; V] = B^dagger tau_n."""
-    return u @ _pinv(params).T
+@njit
+def _wrap_pi_k(a):
+    """Angle wrapped to (-pi, pi], as core.kinematics.wrap_pi_float (inside values bit for bit)."""
+    if -math.pi < a <= math.pi:
+        return a
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
-def _x_column_elimination(u: np.ndarray, params: AllocationParams, faulty) -> np.ndarray:
-    """Eqs. 36-37 with Table 2: [H; V] of the healthy fins = B_r^-1 tau_n, faulty fin 0."""
-    (i,) = faulty
-    x = np.zeros(u.shape[:-1] + (8,))
-    x[..., _fault_columns(i)] = u @ _reduced_inverse(i, params).T
-    return x
+@njit
+def _eq32(f, k_thrust, a_max):
+    """Eq. 32, A = arccos(1 - f / K) evaluated as 2 asin(sqrt(f / 2K)) (no loss near f = 0),
+    capped at a_max; f in [0, f_max]."""
+    return min(2.0 * math.asin(math.sqrt(f / (2.0 * k_thrust))), a_max)
 
 
-_LINEAR_METHODS: dict[str, Callable[[np.ndarray, AllocationParams, tuple], np.ndarray]] = {
-    "heaviside": _x_heaviside,
-    "pseudoinverse": _x_pseudoinverse,
-    "column_elimination": _x_column_elimination,
-}
+@njit
+def unit_demand_kernel(plan, tau, u_out):
+    """Unit scaling of the demand: tau = m0 * tau_u with |tau_u| <= 1, u = tau_u / row_scale
+    (the normalised demand of Eq. 6, unit-scaled), so that nothing overflows or underflows for
+    any finite demand (1e-320 ... 1.7e308); everything up to the saturation is positively
+    homogeneous. Writes u (6,) into ``u_out``, returns m0 = max |tau_j| (0 for a zero demand)."""
+    m0 = 0.0
+    for j in range(6):
+        a = abs(tau[j])
+        if a > m0:
+            m0 = a
+    m0_safe = m0 if m0 > 0.0 else 1.0
+    for j in range(6):
+        u_out[j] = (tau[j] / m0_safe) / plan[P_ROW_SCALE + j]
+    return m0
+
+
+@njit
+def heaviside_x_kernel(u, x_out):
+    """Eqs. 24-31 (self-consistent factor 2): x = [H; V] (8,) of the normalised demand u (6,),
+    H_i = h_i / 2, V_i = v_i / 4, as max(u, 0) W+ + min(u, 0) W- (H(0) = 0 never matters)."""
+    for i in range(8):
+        acc_p = 0.0
+        acc_n = 0.0
+        for j in range(6):
+            uj = u[j]
+            acc_p += (uj if uj >= 0.0 else 0.0) * _HEAVI_POS[j, i]
+            acc_n += (uj if uj <= 0.0 else 0.0) * _HEAVI_NEG[j, i]
+        x_out[i] = acc_p + acc_n
+
+
+@njit
+def wrench_kernel(force, phi, row_scale, out):
+    """Eq. 5: the body wrench [X, Y, Z, K, M, N] (6,) of fin forces f_i along zero-directions
+    phi_i, via H_i = f_i cos(phi_i), V_i = f_i sin(phi_i) and tau = row_scale * (B [H; V])."""
+    h0 = force[0] * math.cos(phi[0])
+    h1 = force[1] * math.cos(phi[1])
+    h2 = force[2] * math.cos(phi[2])
+    h3 = force[3] * math.cos(phi[3])
+    v0 = force[0] * math.sin(phi[0])
+    v1 = force[1] * math.sin(phi[1])
+    v2 = force[2] * math.sin(phi[2])
+    v3 = force[3] * math.sin(phi[3])
+    for r in range(6):
+        b = _B_SIGNS[r]
+        acc = ((h0 * b[0] + v0 * b[4]) + (h2 * b[2] + v2 * b[6])) + ((h1 * b[1] + v1 * b[5]) + (h3 * b[3] + v3 * b[7]))
+        out[r] = acc * row_scale[r]
+
+
+@njit
+def _fin_norms(out):
+    """f_u,i = hypot(H_i, V_i) of x held in out[AO_ZERO:AO_ZERO + 8] into the force slots;
+    returns the largest."""
+    f_u_max = 0.0
+    for i in range(4):
+        f = math.hypot(out[AO_ZERO + i], out[AO_ZERO + 4 + i])
+        out[AO_FORCE + i] = f
+        if i == 0 or f > f_u_max:
+            f_u_max = f
+    return f_u_max
+
+
+@njit
+def _finish(plan, gain, f_u_max, prev, has_prev, out):
+    """Forces f_i = min(gain f_u,i, f_max) (zero forces below the tolerance, and faulty fins,
+    hold the previous direction), zero-directions atan2(V_i, H_i) in (-pi, pi], amplitudes
+    (Eq. 32) and the achieved wrench (Eq. 5); x and f_u as left by _fin_norms."""
+    f_max = plan[P_F_MAX]
+    tol = plan[P_ZERO_TOL] * f_u_max
+    k_thrust = plan[P_K_THRUST]
+    a_max = plan[P_A_MAX]
+    for i in range(4):
+        f_i = out[AO_FORCE + i]
+        h = out[AO_ZERO + i]
+        v = out[AO_AMP + i]
+        f = min(f_i * gain, f_max)
+        if f_i <= tol or f <= 0.0 or plan[P_FAULT + i] != 0.0:  # zero force: keep the previous direction
+            out[AO_FORCE + i] = 0.0
+            out[AO_ZERO + i] = _wrap_pi_k(prev[i]) if has_prev != 0 else 0.0
+        else:
+            out[AO_FORCE + i] = f
+            a = math.atan2(v, h)  # Eqs. 16-19, 24-27, 39 read as atan2; in [-pi, pi]
+            out[AO_ZERO + i] = a if a > -math.pi else _wrap_pi_k(a)
+        out[AO_AMP + i] = _eq32(out[AO_FORCE + i], k_thrust, a_max)
+    wrench_kernel(out[AO_FORCE:AO_FORCE + 4], out[AO_ZERO:AO_ZERO + 4], plan[P_ROW_SCALE:P_ROW_SCALE + 6],
+                  out[AO_ACHIEVED:AO_ACHIEVED + 6])
+
+
+@njit
+def allocate_kernel(plan, tau, prev, has_prev, out):
+    """The allocation of one demand ``tau`` (6,) with the plan row ``plan`` into ``out``
+    (AO_SIZE,): unit scaling, [H; V] of the plan's method (heaviside / constrained: Eqs. 24-31;
+    pseudoinverse: Eq. 7; column elimination: Eqs. 36-37 with Table 2; two_fault: the
+    prioritised map), faulty fins zeroed, f_u = |(H, V)| per fin, common-scale saturation
+    (gain = min(m0, f_max / max f_u), computed without m0 f_u), forces, directions (Eqs. 38-39
+    as atan2), amplitudes (Eq. 32), achieved wrench (Eq. 5). ``prev`` (4,): previous
+    zero-directions, used when ``has_prev`` != 0 (else 0 is held). A saturated "constrained"
+    demand sets out[AO_NEED_LP] = 1.0 and returns (see allocate_lp)."""
+    out[AO_NEED_LP] = 0.0
+    u = out[AO_ACHIEVED:AO_ACHIEVED + 6]
+    x = out[AO_ZERO:AO_ZERO + 8]
+    m0 = unit_demand_kernel(plan, tau, u)
+    m0_safe = m0 if m0 > 0.0 else 1.0
+    method = plan[P_METHOD]
+    if method == METHOD_HEAVISIDE or method == METHOD_CONSTRAINED:
+        heaviside_x_kernel(u, x)
+    else:  # pseudoinverse (Eq. 7), column elimination (Eqs. 36-37, Table 2), two_fault
+        for i in range(8):
+            acc = 0.0
+            for j in range(6):
+                acc += u[j] * plan[P_X_MAP + 8 * j + i]
+            x[i] = acc
+    for i in range(4):
+        if plan[P_FAULT + i] != 0.0:
+            x[i] = 0.0
+            x[i + 4] = 0.0
+    f_u_max = _fin_norms(out)
+    f_max = plan[P_F_MAX]
+    saturated = f_u_max > f_max / m0_safe
+    if saturated:
+        if method == METHOD_CONSTRAINED:
+            out[AO_NEED_LP] = 1.0
+            out[AO_SAT] = 1.0
+            return
+        gain = f_max / (f_u_max if f_u_max > 0.0 else 1.0)
+        scale = max(gain / m0_safe, 5e-324)
+        out[AO_SAT] = 1.0
+    else:
+        gain = m0
+        scale = 1.0
+        out[AO_SAT] = 0.0
+    out[AO_SCALE] = scale
+    _finish(plan, gain, f_u_max, prev, has_prev, out)
+
+
+@njit
+def allocate_batch_kernel(plan, taus, prevs, outs):
+    """:func:`allocate_kernel` over n demands: taus (n, 6), prevs (n, 4), outs (n, AO_SIZE)."""
+    for n in range(taus.shape[0]):
+        allocate_kernel(plan, taus[n], prevs[n], 1.0, outs[n])
+
+
+@njit
+def allocate_finish_kernel(plan, x, gain, prev, has_prev, out):
+    """Forces, directions, amplitudes and wrench of the given x = [H; V] (8,) times ``gain``,
+    exactly as allocate_kernel finishes (used after the constrained LP, with gain 1). Leaves
+    out[AO_SAT], out[AO_SCALE], out[AO_NEED_LP] as they are."""
+    for i in range(8):
+        out[AO_ZERO + i] = x[i]
+    f_u_max = _fin_norms(out)
+    _finish(plan, gain, f_u_max, prev, has_prev, out)
+
+
+@njit
+def fault_bits(mask):
+    """The 4-bit fault mask of a (4,) 0/1 mask (nonzero = faulty): bit i for fin i (FR = bit 0)."""
+    bits = 0
+    for i in range(4):
+        if mask[i] != 0.0:
+            bits |= 1 << i
+    return bits
+
+
+@njit
+def plan_offset(fault_mask_bits):
+    """Offset of the plan of the fault set ``fault_mask_bits`` (bit i set = fin i faulty,
+    FR = bit 0 .. FL = bit 3) inside a plan set row; -1 for a set the allocation cannot handle
+    (three or four fins, or bits outside 0..15)."""
+    b = int(fault_mask_bits)
+    if b < 0 or b > 15:
+        return -1
+    k = _MASK_SLOT[b]
+    if k < 0:
+        return -1
+    return k * PLAN_SIZE
+
+
+@njit
+def _amplitude_loop(f, k_thrust, a_max, f_max, out):
+    for n in range(f.shape[0]):
+        fn = min(max(f[n], 0.0), f_max)
+        out[n] = _eq32(fn, k_thrust, a_max)
+
+
+@njit
+def _thrust_loop(a, k_thrust, out):
+    for n in range(a.shape[0]):
+        out[n] = 2.0 * k_thrust * math.sin(0.5 * a[n]) ** 2
+
+
+@njit
+def _wrench_loop(force, phi, row_scale, out):
+    for n in range(force.shape[0]):
+        wrench_kernel(force[n], phi[n], row_scale, out[n])
 
 
 # --------------------------------------------------------------------------------------------
-# Constrained allocation (beyond the paper)
+# Thrust model (drag model and Eq. 32)
+
+
+def thrust_from_amplitude(A, fin: FinParams = FinParams(), water: WaterParams = WaterParams()) -> np.ndarray:
+    """Mean thrust (N) of a fin flapping with amplitude A (rad): the drag model that Eq. 32
+    inverts, f = 2 C_d rho S_f (r_c omega)^2 (1 - cos A), evaluated as K 2 sin^2(A / 2) (same
+    value, no cancellation for small A). Even in A; meaningful for 0 <= A <= pi. Not clipped:
+    this is the model, the allocation never commands more than a_max."""
+    k, _, _ = _fin_model(fin, water)
+    a = _as_float_array(A, "A")
+    flat = np.ascontiguousarray(a).reshape(-1)
+    out = np.empty_like(flat)
+    _thrust_loop(flat, k, out)
+    return out.reshape(a.shape)
+
+
+def amplitude_from_thrust(f, fin: FinParams = FinParams(), water: WaterParams = WaterParams()) -> np.ndarray:
+    """Eq. 32: A = arccos(1 - f / (2 C_d rho S_f (r_c omega)^2)), in [0, a_max].
+
+    Evaluated as A = 2 arcsin(sqrt(f / (2 K))), the same function without arccos's loss of
+    precision near f = 0 (round trip exact to ~1e-16 rad). f is clipped to [0, max_thrust()]
+    first, so the amplitude never leaves [0, a_max]. The allocation kernels' Eq. 32."""
+    k, a_max, f_max = _fin_model(fin, water)
+    ff = _as_float_array(f, "f")
+    flat = np.ascontiguousarray(ff).reshape(-1)
+    out = np.empty_like(flat)
+    _amplitude_loop(flat, k, a_max, f_max, out)
+    return out.reshape(ff.shape)
+
+
+def max_thrust(fin: FinParams = FinParams(), water: WaterParams = WaterParams()) -> float:
+    """N, the thrust of one fin at A = a_max (about 9.23 N with Table 1 and a_max = 1.2 rad)."""
+    return _fin_model(fin, water)[2]
+
+
+# --------------------------------------------------------------------------------------------
+# Eq. 5
+
+
+def wrench_from_fins(force, zero_direction, params: AllocationParams = AllocationParams()) -> np.ndarray:
+    """Eq. 5, (..., 6): the body wrench [X, Y, Z, K, M, N] of fin forces f_i (N) along
+    zero-directions phi_i (rad), via H = f cos(phi), V = f sin(phi) and Eq. 6 (wrench_kernel)."""
+    f = _as_float_array(force, "force", 4)
+    phi = _as_float_array(zero_direction, "zero_direction", 4)
+    try:
+        shape = np.broadcast_shapes(f.shape[:-1], phi.shape[:-1])
+    except ValueError:
+        raise ConfigError(f"force shape {f.shape} does not broadcast with zero_direction shape {phi.shape}") from None
+    fb = np.ascontiguousarray(np.broadcast_to(f, shape + (4,))).reshape(-1, 4)
+    pb = np.ascontiguousarray(np.broadcast_to(phi, shape + (4,))).reshape(-1, 4)
+    out = np.empty((fb.shape[0], 6))
+    _wrench_loop(fb, pb, _row_scale(params), out)
+    return out.reshape(shape + (6,))
+
+
+# --------------------------------------------------------------------------------------------
+# Constrained allocation (beyond the paper): the LP of a saturated demand, in Python (SciPy)
 
 
 @functools.lru_cache(maxsize=16)
@@ -452,7 +779,7 @@ def _polygon_constraints(n_sides: int, f_max: float, n_extra: int) -> tuple[np.n
 
 
 def _constrained_one(
-    u: np.ndarray, m0: float, levels, params: AllocationParams, f_max: float
+    u: np.ndarray, m0: float, levels, polygon_sides: int, f_max: float
 ) -> tuple[np.ndarray, bool]:
     """One saturated demand tau_n = m0 * u: lexicographic linear programmes, then a small QP.
 
@@ -468,7 +795,7 @@ def _constrained_one(
     from scipy.optimize import linprog, nnls
 
     b = _B_SIGNS
-    g_ub, h_ub = _polygon_constraints(params.polygon_sides, f_max, 1)
+    g_ub, h_ub = _polygon_constraints(polygon_sides, f_max, 1)
     x_bounds = [(-f_max, f_max)] * 8
     dirs, norms = [], []
     for rows in levels:
@@ -500,13 +827,14 @@ def _constrained_one(
     for k, rows in enumerate(levels):
         achieved_n[list(rows)] = betas[k] * dirs[k]
     # Exact range part, null-space part from the LP: B x0 = achieved_n exactly.
-    pinv = _pinv(params)
+    pinv = _PINV
     x0 = pinv @ achieved_n + (x_lp - pinv @ (b @ x_lp))
     # Final QP over z = (a, c): x = x0 + N z, N = [n_h, n_v] (orthonormal null space of B).
     null = np.zeros((8, 2))
     null[:4, 0] = 0.5
     null[4:, 1] = np.array([1.0, -1.0, 1.0, -1.0]) * 0.5
-    x_ref = _x_heaviside(achieved_n, params, ())
+    x_ref = np.empty(8)
+    heaviside_x_kernel(achieved_n, x_ref)
     z_star = null.T @ (x_ref - x0)
     g8 = g_ub[:, :8]
     slack = h_ub - g8 @ x0
@@ -531,6 +859,152 @@ def _constrained_one(
     x = x0 + null @ z
     saturated = any(norms[k] > 0.0 and betas[k] < norms[k] * (1.0 - 1e-6) for k in range(len(levels)))
     return x, saturated
+
+
+def _levels_of_row(plan: np.ndarray) -> tuple[tuple[int, ...], ...]:
+    """The priority levels packed in a plan row (P_N_LEVELS, P_LEVEL_LEN, P_LEVEL_DOFS)."""
+    levels, k = [], 0
+    for n in range(int(plan[P_N_LEVELS])):
+        m = int(plan[P_LEVEL_LEN + n])
+        levels.append(tuple(int(plan[P_LEVEL_DOFS + k + j]) for j in range(m)))
+        k += m
+    return tuple(levels)
+
+
+def allocate_lp(plan: np.ndarray, tau: np.ndarray, prev: np.ndarray, has_prev: float, out: np.ndarray) -> None:
+    """Finish a demand that :func:`allocate_kernel` flagged with out[AO_NEED_LP] = 1 (a saturated
+    "constrained" demand): the prioritised linear programmes of :func:`_constrained_one` (SciPy,
+    ~10 ms), then :func:`allocate_finish_kernel` on their [H; V] with gain 1. Sets
+    out[AO_SAT] (some level not met in full), out[AO_SCALE] (= |tau_n achieved| / |tau_n|) and
+    out[AO_NEED_LP] = 0. Needs only the plan row (levels, polygon sides and f_max are in it)."""
+    u = np.empty(6)
+    m0 = float(unit_demand_kernel(plan, tau, u))
+    x, sat = _constrained_one(u, m0, _levels_of_row(plan), int(plan[P_POLYGON]), float(plan[P_F_MAX]))
+    # |tau_n achieved| / |tau_n| with tau_n = m0 u, ordered to avoid under/overflow
+    ratio = float(np.linalg.norm(_B_SIGNS @ x) / m0 / np.linalg.norm(u))
+    allocate_finish_kernel(plan, np.ascontiguousarray(x, dtype=float), 1.0, prev, has_prev, out)
+    out[AO_SAT] = 1.0 if sat else 0.0
+    out[AO_SCALE] = min(1.0, max(ratio, 5e-324)) if sat else 1.0
+    out[AO_NEED_LP] = 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# Plan: everything allocate() derives from its arguments other than the demand
+
+
+@dataclass(frozen=True)
+class AllocationPlan:
+    """What :func:`allocate` derives from ``faulty``, ``method``, ``priorities`` and the
+    parameters, validated once (see :func:`plan_allocation`). A caller that allocates one demand
+    per control tick with fixed settings (the controller) builds it once and calls
+    :func:`allocate_one`, which then does no validation and no cache look-ups; ``row`` is the
+    packed plan row the kernels read (:data:`PLAN`; do not mutate it, :func:`plan_row` gives a
+    copy)."""
+
+    used: str  # the method applied (AllocationResult.method)
+    fault_idx: tuple[int, ...]  # sorted indices of the faulty fins
+    levels: tuple[tuple[int, ...], ...]  # priorities of "constrained" / "two_fault", else ()
+    params: AllocationParams
+    k_thrust: float  # N, thrust constant K of Eq. 32
+    a_max: float  # rad
+    f_max: float  # N, max_thrust()
+    row_scale: np.ndarray  # (6,) [c psi_f, s psi_f, 1, M_Phi, M_theta, M_psi] (Eq. 6)
+    row: np.ndarray  # (PLAN_SIZE,) the plan row of the kernels
+    faulty: tuple[str, ...]  # names of the faulty fins (AllocationResult.faulty)
+
+
+def plan_allocation(
+    faulty=None,
+    *,
+    method: str = "heaviside",
+    priorities=None,
+    params: AllocationParams = AllocationParams(),
+    fin: FinParams = FinParams(),
+    water: WaterParams = WaterParams(),
+) -> AllocationPlan:
+    """The validated :class:`AllocationPlan` of :func:`allocate`'s arguments other than the
+    demand and the previous zero-directions (same meaning, same ConfigErrors, same order)."""
+    fault_idx = _parse_faulty(faulty)
+    k_thrust, a_max, f_max = _fin_model(fin, water)
+    _check_allocation_params(params)
+    if not isinstance(method, str) or method not in NOMINAL_METHODS:
+        raise ConfigError(f"method = {method!r}; allowed: {', '.join(NOMINAL_METHODS)}")
+    if len(fault_idx) == 1:
+        used = "column_elimination"
+    elif len(fault_idx) == 2:
+        used = "two_fault"
+    else:
+        used = method
+    levels = _parse_priorities(priorities, used) if used in DEFAULT_PRIORITIES else ()
+    if priorities is not None and used not in DEFAULT_PRIORITIES:
+        _parse_priorities(priorities, "constrained")  # still validated
+    row_scale = _row_scale(params)
+    # x_map[j, i]: x_i = sum_j u_j x_map[j, i] (the linear methods; heaviside's is constant)
+    x_map = np.zeros((6, 8))
+    if used == "pseudoinverse":  # Eq. 7
+        x_map[:] = _PINV.T
+    elif used == "column_elimination":  # Eqs. 36-37, Table 2
+        x_map[:, _fault_columns(fault_idx[0])] = _reduced_inverse(fault_idx[0]).T
+    elif used == "two_fault":
+        x_map[:] = _two_fault_map(fault_idx, levels).T
+    row = PLAN.pack(
+        method=METHOD_NAMES.index(used),
+        fault=[1.0 if i in fault_idx else 0.0 for i in range(4)],
+        row_scale=row_scale,
+        x_map=x_map,
+        k_thrust=k_thrust,
+        a_max=a_max,
+        f_max=f_max,
+        zero_force_tol=params.zero_force_tol,
+        polygon_sides=params.polygon_sides,
+        n_levels=len(levels),
+        level_len=[len(lv) for lv in levels] or [0],
+        level_dofs=[j for lv in levels for j in lv] or [0],
+    )
+    return AllocationPlan(used, fault_idx, levels, params, k_thrust, a_max, f_max, row_scale, row,
+                          tuple(FIN_NAMES[i] for i in fault_idx))
+
+
+def plan_row(plan: AllocationPlan) -> np.ndarray:
+    """The plan row (PLAN_SIZE,) of ``plan`` (a copy): what the kernels read (module docstring)."""
+    if not isinstance(plan, AllocationPlan):
+        raise ConfigError(f"plan must be an AllocationPlan, got {type(plan).__name__}")
+    return plan.row.copy()
+
+
+def plan_set_row(
+    method: str = "heaviside",
+    priorities=None,
+    params: AllocationParams = AllocationParams(),
+    fin: FinParams = FinParams(),
+    water: WaterParams = WaterParams(),
+) -> np.ndarray:
+    """(PLAN_SET_SIZE,): the plan rows of every fault set of :data:`FAULT_SETS` (none, each fin,
+    each pair: 11 plans), concatenated; the plan of fault bits b starts at plan_offset(b). Each
+    is :func:`plan_allocation` (``method`` for no fault, column elimination for one, two_fault
+    for two; ``priorities`` as there), validated here (ConfigError)."""
+    row = np.empty(PLAN_SET_SIZE)
+    for k, fault_set in enumerate(FAULT_SETS):
+        plan = plan_allocation([FIN_NAMES[i] for i in fault_set] or None, method=method, priorities=priorities,
+                               params=params, fin=fin, water=water)
+        row[k * PLAN_SIZE:(k + 1) * PLAN_SIZE] = plan.row
+    return row
+
+
+def result_from_out(plan: np.ndarray, out: np.ndarray) -> AllocationResult:
+    """The AllocationResult of one output row ``out`` (AO_SIZE,) of the plan row ``plan``
+    (views into ``out``; method and faulty fins from the plan)."""
+    fault_idx = tuple(i for i in range(4) if plan[P_FAULT + i] != 0.0)
+    return AllocationResult(
+        force=out[AO_FORCE:AO_FORCE + 4],
+        zero_direction=out[AO_ZERO:AO_ZERO + 4],
+        amplitude=out[AO_AMP:AO_AMP + 4],
+        saturated=np.asarray(out[AO_SAT] != 0.0),
+        scale=np.asarray(float(out[AO_SCALE])),
+        faulty=tuple(FIN_NAMES[i] for i in fault_idx),
+        method=METHOD_NAMES[int(plan[P_METHOD])],
+        achieved=out[AO_ACHIEVED:AO_ACHIEVED + 6],
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -563,7 +1037,8 @@ def allocate(
       WRENCH_NAMES; DOFs not listed form a last level. None: DEFAULT_PRIORITIES.
 
     Heaviside, pseudo-inverse, column elimination and two-fault allocations are followed by the
-    common-scale saturation described in the module docstring, fully vectorised.
+    common-scale saturation described in the module docstring; a batch is one compiled loop
+    (:func:`allocate_batch_kernel`).
 
     "constrained": respects a_max with priorities (default heave and yaw, then surge, then
     sway, roll, pitch). A demand the Heaviside allocation meets without saturation is returned
@@ -594,71 +1069,7 @@ def allocate(
     return _allocate_batch(plan, tau_a, prev)
 
 
-# --------------------------------------------------------------------------------------------
-# Plan: everything allocate() derives from its arguments other than the demand
-
-
-@dataclass(frozen=True)
-class AllocationPlan:
-    """What :func:`allocate` derives from ``faulty``, ``method``, ``priorities`` and the
-    parameters, validated once (see :func:`plan_allocation`). A caller that allocates one demand
-    per control tick with fixed settings (the controller plugin) builds it once and calls
-    :func:`allocate_one`, which then does no validation and no cache look-ups."""
-
-    used: str  # the method applied (AllocationResult.method)
-    fault_idx: tuple[int, ...]  # sorted indices of the faulty fins
-    levels: tuple[tuple[int, ...], ...]  # priorities of "constrained" / "two_fault", else ()
-    params: AllocationParams
-    k_thrust: float  # N, thrust constant K of Eq. 32
-    a_max: float  # rad
-    f_max: float  # N, max_thrust()
-    row_scale: np.ndarray  # (6,) [c psi_f, s psi_f, 1, M_Phi, M_theta, M_psi] (Eq. 6)
-    x_map_t: np.ndarray | None  # (6, 8) u -> [H; V] of the linear methods as x = u @ x_map_t
-    faulty: tuple[str, ...]  # names of the faulty fins (AllocationResult.faulty)
-
-
-def plan_allocation(
-    faulty=None,
-    *,
-    method: str = "heaviside",
-    priorities=None,
-    params: AllocationParams = AllocationParams(),
-    fin: FinParams = FinParams(),
-    water: WaterParams = WaterParams(),
-) -> AllocationPlan:
-    """The validated :class:`AllocationPlan` of :func:`allocate`'s arguments other than the
-    demand and the previous zero-directions (same meaning, same ConfigErrors, same order)."""
-    fault_idx = _parse_faulty(faulty)
-    k_thrust, a_max, f_max = _fin_model(fin, water)
-    _check_allocation_params(params)
-    if not isinstance(method, str) or method not in NOMINAL_METHODS:
-        raise ConfigError(f"method = {method!r}; allowed: {', '.join(NOMINAL_METHODS)}")
-    if len(fault_idx) == 1:
-        used = "column_elimination"
-    elif len(fault_idx) == 2:
-        used = "two_fault"
-    else:
-        used = method
-    levels = _parse_priorities(priorities, used) if used in DEFAULT_PRIORITIES else ()
-    if priorities is not None and used not in DEFAULT_PRIORITIES:
-        _parse_priorities(priorities, "constrained")  # still validated
-    # The same matrices (same objects, same memory layout) as the batch path multiplies by, so
-    # that a single demand and a batch round identically.
-    if used == "pseudoinverse":
-        x_map_t = _pinv(params).T
-    elif used == "column_elimination":
-        x_map_t = _reduced_inverse(fault_idx[0], params).T
-    elif used == "two_fault":
-        x_map_t = _two_fault_map(fault_idx, levels, params).T
-    else:  # heaviside, constrained: the piecewise-linear map of _x_heaviside
-        x_map_t = None
-    row_scale = _row_scale(params)
-    return AllocationPlan(used, fault_idx, levels, params, k_thrust, a_max, f_max, row_scale, x_map_t,
-                          tuple(FIN_NAMES[i] for i in fault_idx))
-
-
-
-_B_SIGNS_T = _readonly(_B_SIGNS.T)  # the (8, 6) view that _wrench multiplies by
+_ZERO4 = np.zeros(4)
 
 
 def allocate_one(plan: AllocationPlan, tau: np.ndarray, previous_zero_direction: np.ndarray | None = None
@@ -666,76 +1077,35 @@ def allocate_one(plan: AllocationPlan, tau: np.ndarray, previous_zero_direction:
     """:func:`allocate` of one demand with a prepared plan, unchecked: ``tau`` a finite (6,)
     float array, ``previous_zero_direction`` a finite (4,) float array or None.
 
-    The same computation as the batch path of :func:`allocate` (same result, bit for bit; a
-    saturated "constrained" demand is handed to it), written for one demand: the matrix products
-    and the functions whose NumPy and libm roundings differ (hypot, arctan2, arcsin) stay NumPy
-    calls on arrays of the same shapes; the scalar logic (saturation, zero forces, wrapping) is
-    done on Python floats, because NumPy's per-call cost dominates on arrays of 4 to 8 numbers."""
-    # Unit scaling (see _allocate_batch): tau = m0 * tau_u with |tau_u| <= 1.
-    m0 = max(map(abs, tau.tolist()))
-    m0_safe = m0 if m0 > 0.0 else 1.0
-    u = (tau / m0_safe) / plan.row_scale
-    used = plan.used
-    if plan.x_map_t is None:  # heaviside (and constrained below saturation): Eqs. 24-31
-        x_u = np.maximum(u, 0.0).dot(_HEAVI_POS) + np.minimum(u, 0.0).dot(_HEAVI_NEG)
-    elif used == "column_elimination":  # Eqs. 36-37, Table 2
-        x_u = np.zeros(8)
-        x_u[_fault_columns(plan.fault_idx[0])] = u.dot(plan.x_map_t)
-    else:  # pseudoinverse (Eq. 7), two_fault
-        x_u = u.dot(plan.x_map_t)
-    fault_idx = plan.fault_idx
-    for i in fault_idx:
-        x_u[i] = x_u[i + 4] = 0.0
-    x_h, x_v = x_u[:4], x_u[4:]
-    f_u = np.hypot(x_h, x_v).tolist()
-    f_u_max = max(f_u)
-    f_max = plan.f_max
-    # Common-scale saturation: gain = min(m0, f_max / max f_u), computed without m0 * f_u.
-    saturated = f_u_max > f_max / m0_safe
-    if saturated:
-        if used == "constrained":
-            return _allocate_batch(plan, tau, previous_zero_direction)
-        gain = f_max / (f_u_max if f_u_max > 0.0 else 1.0)
-        scale = max(gain / m0_safe, 5e-324)
+    :func:`allocate_kernel` on the plan's row (a saturated "constrained" demand then goes
+    through :func:`allocate_lp`), wrapped as an AllocationResult (arrays are views into one
+    fresh output row)."""
+    out = np.empty(AO_SIZE)
+    if previous_zero_direction is None:
+        prev, has_prev = _ZERO4, 0.0
     else:
-        gain, scale = m0, 1.0
-    angle = np.arctan2(x_v, x_h).tolist()
-    tol = plan.params.zero_force_tol * f_u_max
-    force, direction = [], []
-    for i, (f_i, a_i) in enumerate(zip(f_u, angle)):
-        f = min(f_i * gain, f_max)
-        if f_i <= tol or f <= 0.0 or i in fault_idx:  # zero force: keep the previous direction
-            force.append(0.0)
-            direction.append(0.0 if previous_zero_direction is None
-                             else _wrap_pi_float(float(previous_zero_direction[i])))
-        else:
-            force.append(f)
-            # atan2 is in [-pi, pi]: only -pi needs wrapping to (-pi, pi]
-            direction.append(a_i if a_i > -math.pi else _wrap_pi_float(a_i))
-    force_a = np.array(force)
-    half = np.arcsin(np.sqrt(force_a / (2.0 * plan.k_thrust)))  # Eq. 32 as 2 asin(sqrt(f / 2K))
-    a_max = plan.a_max
-    hv = np.array([f * math.cos(p) for f, p in zip(force, direction)]  # H = f cos(phi), V = f sin(phi)
-                  + [f * math.sin(p) for f, p in zip(force, direction)])
+        prev, has_prev = previous_zero_direction, 1.0
+    allocate_kernel(plan.row, tau, prev, has_prev, out)
+    if out[AO_NEED_LP] != 0.0:
+        allocate_lp(plan.row, tau, prev, has_prev, out)
     return AllocationResult(
-        force=force_a,
-        zero_direction=np.array(direction),
-        amplitude=np.array([min(2.0 * a, a_max) for a in half.tolist()]),
-        saturated=np.asarray(saturated, dtype=bool),
-        scale=np.asarray(scale, dtype=float),
+        force=out[AO_FORCE:AO_FORCE + 4],
+        zero_direction=out[AO_ZERO:AO_ZERO + 4],
+        amplitude=out[AO_AMP:AO_AMP + 4],
+        saturated=np.asarray(out[AO_SAT] != 0.0),
+        scale=np.asarray(float(out[AO_SCALE])),
         faulty=plan.faulty,
-        method=used,
-        achieved=hv.dot(_B_SIGNS_T) * plan.row_scale,  # Eq. 5
+        method=plan.used,
+        achieved=out[AO_ACHIEVED:AO_ACHIEVED + 6],
     )
 
 
 def _allocate_batch(plan: AllocationPlan, tau_a: np.ndarray, prev: np.ndarray | None) -> AllocationResult:
-    """:func:`allocate` of a demand (6,) or a batch (..., 6), vectorised (validated inputs)."""
-    used, fault_idx, levels, params = plan.used, plan.fault_idx, plan.levels, plan.params
-    k_thrust, a_max, f_max = plan.k_thrust, plan.a_max, plan.f_max
+    """:func:`allocate` of a batch (..., 6) of validated demands: :func:`allocate_batch_kernel`
+    over the flattened batch, then :func:`allocate_lp` for the demands it flags."""
     batch = tau_a.shape[:-1]
     if prev is None:
-        prev = np.zeros(4)
+        prev = _ZERO4
     else:
         try:
             batch = np.broadcast_shapes(batch, prev.shape[:-1])
@@ -743,70 +1113,22 @@ def _allocate_batch(plan: AllocationPlan, tau_a: np.ndarray, prev: np.ndarray | 
             raise ConfigError(
                 f"previous_zero_direction shape {prev.shape} does not broadcast with tau shape {tau_a.shape}"
             ) from None
-    tau_b = np.broadcast_to(tau_a, batch + (6,))
-    prev_b = _wrap_pi(np.broadcast_to(prev, batch + (4,)))
-
-    # Unit scaling: tau = m0 * tau_u with |tau_u| <= 1, so that no intermediate overflows or
-    # underflows for any finite demand (1e-320 ... 1.7e308); everything up to the saturation is
-    # positively homogeneous.
-    m0 = np.max(np.abs(tau_b), axis=-1)
-    m0_safe = np.where(m0 > 0.0, m0, 1.0)
-    u = (tau_b / m0_safe[..., None]) / _row_scale(params)
-
-    with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
-        if used == "two_fault":
-            x_u = u @ _two_fault_map(fault_idx, levels, params).T
-        elif used == "constrained":
-            x_u = _x_heaviside(u, params, fault_idx)
-        else:
-            x_u = _LINEAR_METHODS[used](u, params, fault_idx)
-        if fault_idx:
-            x_u[..., list(fault_idx)] = 0.0
-            x_u[..., [i + 4 for i in fault_idx]] = 0.0
-        f_u = np.hypot(x_u[..., :4], x_u[..., 4:])
-        f_u_max = np.max(f_u, axis=-1)
-        # Common-scale saturation: gain = min(m0, f_max / max f_u), computed without m0 * f_u.
-        saturated = f_u_max > f_max / m0_safe
-        gain = np.where(saturated, f_max / np.where(f_u_max > 0.0, f_u_max, 1.0), m0)
-        scale = np.where(saturated, np.maximum(gain / m0_safe, 5e-324), 1.0)
-
-        if used == "constrained" and np.any(saturated):
-            flat_idx = np.flatnonzero(saturated)
-            x_u = np.array(np.broadcast_to(x_u, batch + (8,)))
-            gain = np.array(np.broadcast_to(gain, batch), dtype=float)
-            sat_out = np.array(np.broadcast_to(saturated, batch))
-            scale = np.array(np.broadcast_to(scale, batch), dtype=float)
-            xf, gf, sf, cf = x_u.reshape(-1, 8), gain.reshape(-1), sat_out.reshape(-1), scale.reshape(-1)
-            uf, mf = u.reshape(-1, 6), m0.reshape(-1)
-            for j in flat_idx:
-                x, sat = _constrained_one(uf[j], float(mf[j]), levels, params, f_max)
-                xf[j], gf[j], sf[j] = x, 1.0, sat
-                # |tau_n achieved| / |tau_n| with tau_n = m0 u, ordered to avoid under/overflow
-                ratio = float(np.linalg.norm(_B_SIGNS @ x) / mf[j] / np.linalg.norm(uf[j]))
-                cf[j] = min(1.0, max(ratio, 5e-324)) if sat else 1.0
-            f_u = np.hypot(x_u[..., :4], x_u[..., 4:])
-            f_u_max = np.max(f_u, axis=-1)
-            saturated = sat_out
-
-        force = np.minimum(f_u * gain[..., None], f_max)
-        tol = params.zero_force_tol * f_u_max[..., None]
-        zero = (f_u <= tol) | (force <= 0.0)
-        if fault_idx:
-            zero[..., list(fault_idx)] = True
-        force = np.where(zero, 0.0, force)
-        direction = np.where(zero, prev_b, _wrap_pi(np.arctan2(x_u[..., 4:], x_u[..., :4])))
-        amplitude = np.minimum(2.0 * np.arcsin(np.sqrt(force / (2.0 * k_thrust))), a_max)
-        achieved = _wrench(force, direction, params)
-
+    taus = np.ascontiguousarray(np.broadcast_to(tau_a, batch + (6,)), dtype=float).reshape(-1, 6)
+    prevs = np.ascontiguousarray(np.broadcast_to(prev, batch + (4,)), dtype=float).reshape(-1, 4)
+    outs = np.empty((taus.shape[0], AO_SIZE))
+    allocate_batch_kernel(plan.row, taus, prevs, outs)
+    for j in np.flatnonzero(outs[:, AO_NEED_LP]):
+        allocate_lp(plan.row, taus[j], prevs[j], 1.0, outs[j])
+    outs = outs.reshape(batch + (AO_SIZE,))
     return AllocationResult(
-        force=force,
-        zero_direction=direction,
-        amplitude=amplitude,
-        saturated=np.asarray(saturated, dtype=bool),
-        scale=np.asarray(scale, dtype=float),
-        faulty=tuple(FIN_NAMES[i] for i in fault_idx),
-        method=used,
-        achieved=achieved,
+        force=outs[..., AO_FORCE:AO_FORCE + 4],
+        zero_direction=outs[..., AO_ZERO:AO_ZERO + 4],
+        amplitude=outs[..., AO_AMP:AO_AMP + 4],
+        saturated=np.asarray(outs[..., AO_SAT] != 0.0, dtype=bool),
+        scale=np.array(outs[..., AO_SCALE], dtype=float),
+        faulty=plan.faulty,
+        method=plan.used,
+        achieved=outs[..., AO_ACHIEVED:AO_ACHIEVED + 6],
     )
 
 
@@ -814,11 +1136,35 @@ __all__ = [
     "WRENCH_NAMES",
     "NOMINAL_METHODS",
     "DEFAULT_PRIORITIES",
+    "METHOD_NAMES",
+    "METHOD_HEAVISIDE",
+    "METHOD_PSEUDOINVERSE",
+    "METHOD_CONSTRAINED",
+    "METHOD_COLUMN_ELIMINATION",
+    "METHOD_TWO_FAULT",
+    "PLAN",
+    "PLAN_SIZE",
+    "ALLOC_OUT",
+    "AO_SIZE",
+    "FAULT_SETS",
+    "PLAN_SET_SIZE",
     "AllocationResult",
     "allocate",
     "AllocationPlan",
     "plan_allocation",
+    "plan_row",
+    "plan_set_row",
+    "plan_offset",
+    "fault_bits",
     "allocate_one",
+    "allocate_kernel",
+    "allocate_batch_kernel",
+    "allocate_finish_kernel",
+    "allocate_lp",
+    "unit_demand_kernel",
+    "heaviside_x_kernel",
+    "wrench_kernel",
+    "result_from_out",
     "allocation_matrix",
     "normalised_wrench",
     "heaviside_terms",
