@@ -1116,9 +1116,12 @@ def _allocate_batch(plan: AllocationPlan, tau_a: np.ndarray, prev: np.ndarray | 
     taus = np.ascontiguousarray(np.broadcast_to(tau_a, batch + (6,)), dtype=float).reshape(-1, 6)
     prevs = np.ascontiguousarray(np.broadcast_to(prev, batch + (4,)), dtype=float).reshape(-1, 4)
     outs = np.empty((taus.shape[0], AO_SIZE))
-    allocate_batch_kernel(plan.row, taus, prevs, outs)
-    for j in np.flatnonzero(outs[:, AO_NEED_LP]):
-        allocate_lp(plan.row, taus[j], prevs[j], 1.0, outs[j])
+    # (compiled kernels never warn; run as Python, NUMBA_DISABLE_JIT=1, NumPy scalars would warn
+    # where the kernels rely on IEEE overflow to inf, e.g. f_max / 5e-324)
+    with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
+        allocate_batch_kernel(plan.row, taus, prevs, outs)
+        for j in np.flatnonzero(outs[:, AO_NEED_LP]):
+            allocate_lp(plan.row, taus[j], prevs[j], 1.0, outs[j])
     outs = outs.reshape(batch + (AO_SIZE,))
     return AllocationResult(
         force=outs[..., AO_FORCE:AO_FORCE + 4],
