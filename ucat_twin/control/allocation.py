@@ -91,8 +91,10 @@ slicing ``row[plan_offset(bits):plan_offset(bits) + PLAN_SIZE]``.
 
 Floating-point order: the kernels sum in the order of the NumPy code they replaced
 (``u @ W`` products summed in ascending j; Eq. 5's rows as ((p0 + p4) + (p2 + p6)) +
-((p1 + p5) + (p3 + p7)), OpenBLAS's order for that product on this machine), so results are
-those of the former implementation to the ulp.
+((p1 + p5) + (p3 + p7)), OpenBLAS's order for that product on this machine): forces and scales
+are those of the former NumPy implementation bit for bit; zero-directions, amplitudes and the
+achieved wrench differ from it by an ulp at most (libm's atan2 / asin, which numba calls, vs
+NumPy's own SIMD versions).
 """
 
 from __future__ import annotations
