@@ -500,7 +500,7 @@ def test_lookahead_distance_reaches_the_guidance(tmp_path):
     f.write_text('name = "la"\nduration = 1.0\n[controller]\nlookahead_distance = 0.0\n')
     sc = load_scenario(f)
     assert sc.controller.lookahead_distance == 0.0
-    assert build_controller(sc).guidance.params.lookahead_distance == 0.0
+    assert build_controller(sc).guidance.config.lookahead_distance == 0.0
     default = load_scenario(SCENARIO_DIR / "nominal_smc.toml")
     assert default.controller.lookahead_distance == GuidanceParams().lookahead_distance
     f.write_text('name = "la"\n[controller]\nlookahead_distance = 7.0\n')

@@ -29,8 +29,25 @@ in a nominal SMC lap). Ties (|step| >= pi - TIE_TOLERANCE) therefore go the way 
 the fin's zero-direction 0 of its current turn (2 pi round(target / 2 pi)), i.e. through the
 fin's forward direction rather than through its backward one: the fin swings back and forth
 instead of winding.
-"""
 
+Compiled kernels (issue 10): the arithmetic is written once, as numba kernels over packed
+float64 rows (:mod:`ucat_twin.core.jit`); :class:`CommandFilter` validates and packs its
+configuration into ``params``, keeps its values in ``state`` and calls the kernels. One row
+holds FILTER_N = 4 channels (the fins FR, RR, RL, FL); the lockstep engine stacks N filters'
+rows into (N, size) arrays and calls the same kernels on row views (``adopt``).
+
+``FILTER_P`` (parameters), FILTER_P_SIZE = 3:
+    gamma_A (1/s) F_GAMMA_A = 0, gamma_phi (1/s) F_GAMMA_PHI = 1, dt (s) F_DT = 2.
+``FILTER_S`` (state, 4 channels each), FILTER_S_SIZE = 24:
+    amplitude F_AMP = 0, amplitude_rate F_AMP_RATE = 4, zero_direction (unwrapped) F_ZERO = 8,
+    zero_direction_rate F_ZERO_RATE = 12, target_amplitude F_TARGET_AMP = 16,
+    target_zero_direction (unwrapped) F_TARGET_ZERO = 20.
+
+Kernels: :func:`filter_reset_kernel`, :func:`filter_step_kernel` (one row of 4 channels),
+:func:`filter_step_rows_kernel` (m rows), :func:`short_way_kernel` (the wrap-around rule).
+A filter of another shape (n fins, or a batch (n_sims, 4)) keeps its channels in rows of 4,
+in C order, the last row padded with channels at rest on 0 (commands 0: they stay 0).
+"""
 
 from __future__ import annotations
 
@@ -39,19 +56,50 @@ import math
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.kinematics import wrap_pi as _wrap_pi, wrap_pi_float as _wrap_pi_float
+from ucat_twin.core.jit import njit
+from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FilterParams
 
 TIE_TOLERANCE = 1e-6
 """rad: a wrapped step within this of +-pi is a tie between the two ways round (see above)."""
 
+FILTER_N = 4
+"""Channels in one filter row (the four fins)."""
+FILTER_P = Layout(("gamma_a", 1), ("gamma_phi", 1), ("dt", 1))
+F_GAMMA_A = FILTER_P.offset("gamma_a")
+F_GAMMA_PHI = FILTER_P.offset("gamma_phi")
+F_DT = FILTER_P.offset("dt")
+FILTER_P_SIZE = FILTER_P.size
+FILTER_S = Layout(("amplitude", FILTER_N), ("amplitude_rate", FILTER_N), ("zero_direction", FILTER_N),
+                  ("zero_direction_rate", FILTER_N), ("target_amplitude", FILTER_N),
+                  ("target_zero_direction", FILTER_N))
+F_AMP = FILTER_S.offset("amplitude")
+F_AMP_RATE = FILTER_S.offset("amplitude_rate")
+F_ZERO = FILTER_S.offset("zero_direction")
+F_ZERO_RATE = FILTER_S.offset("zero_direction_rate")
+F_TARGET_AMP = FILTER_S.offset("target_amplitude")
+F_TARGET_ZERO = FILTER_S.offset("target_zero_direction")
+FILTER_S_SIZE = FILTER_S.size
+
+_STATE_FIELDS = ("amplitude", "amplitude_rate", "zero_direction", "zero_direction_rate", "target_amplitude",
+                 "target_zero_direction")
 
 
+# -- kernels ---------------------------------------------------------------------------------
+@njit
+def _wrap_pi(a):
+    """Angle wrapped to (-pi, pi] (core.kinematics.wrap_pi_float; numba's float % is Python's);
+    angles already inside are returned bit for bit."""
+    if -math.pi < a <= math.pi:
+        return a
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
-def _short_way_float(target: float, cmd: float) -> float:
+
+@njit
+def short_way_kernel(target, cmd):
     """The unwrapped new target: ``target`` moved the short way to the command angle ``cmd``;
     ties (a reversal by pi) go towards the zero-direction of the current turn."""
-    d = _wrap_pi_float(cmd - target)
+    d = _wrap_pi(cmd - target)
     if abs(d) >= math.pi - TIE_TOLERANCE:
         home = 2.0 * math.pi * round(target / (2.0 * math.pi))
         other = d - math.copysign(2.0 * math.pi, d)
@@ -60,17 +108,59 @@ def _short_way_float(target: float, cmd: float) -> float:
     return target + d
 
 
-def _short_way(target: np.ndarray, cmd: np.ndarray) -> np.ndarray:
-    """:func:`_short_way_float` on arrays (the batch path)."""
-    d = _wrap_pi(cmd - target)
-    tie = np.abs(d) >= np.pi - TIE_TOLERANCE
-    if np.any(tie):
-        home = 2.0 * np.pi * np.round(target / (2.0 * np.pi))
-        other = d - np.copysign(2.0 * np.pi, d)
-        d = np.where(tie & (np.abs(target + other - home) < np.abs(target + d - home)), other, d)
-    return target + d
+@njit
+def filter_reset_kernel(p, s, amplitude, zero_direction):
+    """At rest at amplitude (4,) and zero_direction (4,) (taken as given, unwrapped); the targets
+    are these values."""
+    for i in range(FILTER_N):
+        s[F_AMP + i] = amplitude[i]
+        s[F_AMP_RATE + i] = 0.0
+        s[F_ZERO + i] = zero_direction[i]
+        s[F_ZERO_RATE + i] = 0.0
+        s[F_TARGET_AMP + i] = amplitude[i]
+        s[F_TARGET_ZERO + i] = zero_direction[i]
 
 
+@njit
+def filter_step_kernel(p, s, a_cmd, phi_cmd, a_out, phi_out):
+    """One forward-Euler step of Eqs. 33-34 towards the commands a_cmd (4,), phi_cmd (4,) (rad,
+    wrapped or not); writes the filtered amplitude and (unwrapped) zero-direction into a_out (4,),
+    phi_out (4,). a_out / phi_out may be views of the state."""
+    dt = p[F_DT]
+    ga = p[F_GAMMA_A]
+    gp = p[F_GAMMA_PHI]
+    ca, gga = -2.0 * ga, ga * ga
+    cp, ggp = -2.0 * gp, gp * gp
+    for i in range(FILTER_N):
+        u = a_cmd[i]
+        # Short way: move the unwrapped target by the wrapped difference (ties: see module doc).
+        target = short_way_kernel(s[F_TARGET_ZERO + i], phi_cmd[i])
+        x = s[F_AMP + i]
+        v = s[F_AMP_RATE + i]
+        acc = ca * v - gga * (x - u)  # Eq. 33
+        amp = x + dt * v
+        s[F_AMP_RATE + i] = v + dt * acc
+        x = s[F_ZERO + i]
+        v = s[F_ZERO_RATE + i]
+        acc = cp * v - ggp * (x - target)  # Eq. 34
+        phi = x + dt * v
+        s[F_ZERO_RATE + i] = v + dt * acc
+        s[F_AMP + i] = amp
+        s[F_ZERO + i] = phi
+        s[F_TARGET_AMP + i] = u
+        s[F_TARGET_ZERO + i] = target
+        a_out[i] = amp
+        phi_out[i] = phi
+
+
+@njit
+def filter_step_rows_kernel(p, states, a_cmd, phi_cmd, a_out, phi_out):
+    """filter_step_kernel over m rows: states (m, FILTER_S_SIZE), the others (m, 4)."""
+    for r in range(states.shape[0]):
+        filter_step_kernel(p, states[r], a_cmd[r], phi_cmd[r], a_out[r], phi_out[r])
+
+
+# -- the class -------------------------------------------------------------------------------
 def _check_filter_params(params: FilterParams) -> None:
     if not isinstance(params, FilterParams):
         raise ConfigError(f"params must be a FilterParams, got {type(params).__name__}")
@@ -87,29 +177,81 @@ def _check_filter_params(params: FilterParams) -> None:
             )
 
 
+def _check_row(name: str, view, size: int) -> None:
+    if not isinstance(view, np.ndarray) or view.dtype != np.float64 or view.shape != (size,):
+        got = f"{view.dtype} {view.shape}" if isinstance(view, np.ndarray) else type(view).__name__
+        raise ConfigError(f"{name} must be a float64 array of shape ({size},), got {got}")
+
+
 class CommandFilter:
     """Eqs. 33-34 for ``n`` fins (or a batch: ``n`` may be a shape tuple, e.g. (n_sims, 4)).
 
-    State (arrays of shape (n,)): ``amplitude``, ``amplitude_rate``, ``zero_direction``
-    (unwrapped), ``zero_direction_rate``, ``target_zero_direction`` (the unwrapped command being
-    followed). ``reset`` puts the filter at rest; ``step`` advances it by one Euler step of
-    ``params.dt`` towards the commands and returns the filtered (amplitude, zero_direction).
+    State (arrays of the filter's shape, copies of the state rows' slots): ``amplitude``,
+    ``amplitude_rate``, ``zero_direction`` (unwrapped), ``zero_direction_rate``,
+    ``target_amplitude``, ``target_zero_direction`` (the unwrapped command being followed).
+    ``reset`` puts the filter at rest; ``step`` advances it by one Euler step of ``config.dt``
+    towards the commands and returns the filtered (amplitude, zero_direction).
+
+    ``config``: the FilterParams given; ``params`` (FILTER_P) and ``state``: the kernels' rows,
+    ``state`` (FILTER_S_SIZE,) for up to 4 channels, (m, FILTER_S_SIZE) rows of 4 channels for a
+    larger shape; :meth:`adopt` (one row only) moves them into views of the engine's arrays.
     """
 
     def __init__(self, params: FilterParams = FilterParams(), n: int | tuple[int, ...] = 4):
         _check_filter_params(params)
         if isinstance(n, (int, np.integer)) and not isinstance(n, bool):
             shape = (int(n),)
-        elif isinstance(n, tuple) and all(isinstance(k, (int, np.integer)) for k in n):
+        elif isinstance(n, tuple) and all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) for k in n):
             shape = tuple(int(k) for k in n)
         else:
             raise ConfigError(f"n = {n!r}; allowed: a positive integer or a tuple of them")
         if not shape or min(shape) < 1:
             raise ConfigError(f"n = {n!r}; allowed: a positive integer or a tuple of them")
-        self.params = params
+        self.config = params
         self.shape = shape
         self.n = shape[-1]
+        self._size = int(np.prod(shape))
+        self._rows = -(-self._size // FILTER_N)  # rows of 4 channels
+        self.params = FILTER_P.pack(gamma_a=params.gamma_a, gamma_phi=params.gamma_phi, dt=params.dt)
+        self.state = FILTER_S.zeros() if self._one_row else np.zeros((self._rows, FILTER_S_SIZE))
         self.reset()
+
+    @property
+    def _one_row(self) -> bool:
+        return len(self.shape) == 1 and self._size <= FILTER_N
+
+    def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
+        """Copy the rows into these views (FILTER_P_SIZE,), (FILTER_S_SIZE,) and use them from now
+        on (the engine's (N, size) arrays). Only for a filter of at most 4 channels (one row)."""
+        if not self._one_row:
+            raise ConfigError(f"CommandFilter.adopt: a filter of shape {self.shape} has {self._rows} rows; "
+                              f"allowed: shape (n,) with n <= {FILTER_N} (one row)")
+        _check_row("params_view", params_view, FILTER_P_SIZE)
+        _check_row("state_view", state_view, FILTER_S_SIZE)
+        params_view[:] = self.params
+        state_view[:] = self.state
+        self.params, self.state = params_view, state_view
+
+    # -- channels <-> rows of 4 ------------------------------------------------------------------
+    def _to_rows(self, a: np.ndarray) -> np.ndarray:
+        """(shape) -> (m, 4), padded with 0."""
+        out = np.zeros(self._rows * FILTER_N)
+        out[:self._size] = a.reshape(-1)
+        return out.reshape(self._rows, FILTER_N)
+
+    def _field(self, name: str) -> np.ndarray:
+        o = FILTER_S.offset(name)
+        if self._one_row:
+            return self.state[o:o + self._size].copy()
+        return self.state[:, o:o + FILTER_N].reshape(-1)[:self._size].reshape(self.shape)
+
+    amplitude = property(lambda self: self._field("amplitude"), doc="Filtered amplitude A_f (rad).")
+    amplitude_rate = property(lambda self: self._field("amplitude_rate"), doc="A_f' (rad/s).")
+    zero_direction = property(lambda self: self._field("zero_direction"), doc="Filtered zero-direction phi_f (rad, unwrapped).")
+    zero_direction_rate = property(lambda self: self._field("zero_direction_rate"), doc="phi_f' (rad/s).")
+    target_amplitude = property(lambda self: self._field("target_amplitude"), doc="The last amplitude command (rad).")
+    target_zero_direction = property(lambda self: self._field("target_zero_direction"),
+                                     doc="The unwrapped zero-direction command followed (rad).")
 
     def _vector(self, x, name: str) -> np.ndarray:
         try:
@@ -123,12 +265,13 @@ class CommandFilter:
 
     def reset(self, amplitude=None, zero_direction=None) -> None:
         """At rest at these values (default 0); zero_direction is taken as given (unwrapped)."""
-        self.amplitude = self._vector(0.0 if amplitude is None else amplitude, "amplitude")
-        self.zero_direction = self._vector(0.0 if zero_direction is None else zero_direction, "zero_direction")
-        self.amplitude_rate = np.zeros(self.shape)
-        self.zero_direction_rate = np.zeros(self.shape)
-        self.target_amplitude = self.amplitude.copy()
-        self.target_zero_direction = self.zero_direction.copy()
+        amp = self._to_rows(self._vector(0.0 if amplitude is None else amplitude, "amplitude"))
+        zero = self._to_rows(self._vector(0.0 if zero_direction is None else zero_direction, "zero_direction"))
+        if self._one_row:
+            filter_reset_kernel(self.params, self.state, amp[0], zero[0])
+        else:
+            for r in range(self._rows):
+                filter_reset_kernel(self.params, self.state[r], amp[r], zero[r])
 
     def step(self, amplitude_cmd, zero_direction_cmd) -> tuple[np.ndarray, np.ndarray]:
         """One forward-Euler step of Eqs. 33-34; returns copies of (amplitude, zero_direction)."""
@@ -138,47 +281,24 @@ class CommandFilter:
 
     def step_unchecked(self, a_cmd: np.ndarray, p_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`step` without input validation, for a caller whose commands are known to be
-        finite float arrays of the filter's shape (the controller plugin, once per tick)."""
-        if len(self.shape) == 1:
-            return self._step_floats(a_cmd, p_cmd)
-        self.target_amplitude = np.array(a_cmd, dtype=float)
-        # Short way: move the unwrapped target by the wrapped difference (ties: see module doc).
-        self.target_zero_direction = _short_way(self.target_zero_direction, p_cmd)
-        dt = self.params.dt
-        g = self.params.gamma_a
-        acc = -2.0 * g * self.amplitude_rate - g * g * (self.amplitude - a_cmd)  # Eq. 33
-        self.amplitude = self.amplitude + dt * self.amplitude_rate
-        self.amplitude_rate = self.amplitude_rate + dt * acc
-        g = self.params.gamma_phi
-        acc = -2.0 * g * self.zero_direction_rate - g * g * (self.zero_direction - self.target_zero_direction)  # Eq. 34
-        self.zero_direction = self.zero_direction + dt * self.zero_direction_rate
-        self.zero_direction_rate = self.zero_direction_rate + dt * acc
-        return self.amplitude.copy(), self.zero_direction.copy()
-
-    def _step_floats(self, a_cmd: np.ndarray, p_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The step above for one set of n fins, on Python floats: the same operations in the
-        same order (same results, bit for bit) without NumPy's per-call cost on 4-vectors."""
-        dt = self.params.dt
-        a_c = a_cmd.tolist()
-        # Short way: move the unwrapped target by the wrapped difference (ties: see module doc).
-        target = [_short_way_float(tz, p) for p, tz in zip(p_cmd.tolist(), self.target_zero_direction.tolist())]
-        g = self.params.gamma_a
-        amp, amp_rate = [], []
-        for x, v, u in zip(self.amplitude.tolist(), self.amplitude_rate.tolist(), a_c):
-            acc = -2.0 * g * v - g * g * (x - u)  # Eq. 33
-            amp.append(x + dt * v)
-            amp_rate.append(v + dt * acc)
-        g = self.params.gamma_phi
-        phi, phi_rate = [], []
-        for x, v, u in zip(self.zero_direction.tolist(), self.zero_direction_rate.tolist(), target):
-            acc = -2.0 * g * v - g * g * (x - u)  # Eq. 34
-            phi.append(x + dt * v)
-            phi_rate.append(v + dt * acc)
-        self.target_amplitude = np.array(a_c)
-        self.target_zero_direction = np.array(target)
-        self.amplitude, self.amplitude_rate = np.array(amp), np.array(amp_rate)
-        self.zero_direction, self.zero_direction_rate = np.array(phi), np.array(phi_rate)
-        return self.amplitude.copy(), self.zero_direction.copy()
+        finite float arrays of the filter's shape (the controller, once per tick)."""
+        if self.shape == (FILTER_N,):
+            a_out, phi_out = np.empty(FILTER_N), np.empty(FILTER_N)
+            filter_step_kernel(self.params, self.state, np.ascontiguousarray(a_cmd, dtype=float),
+                               np.ascontiguousarray(p_cmd, dtype=float), a_out, phi_out)
+            return a_out, phi_out
+        a_rows, p_rows = self._to_rows(np.asarray(a_cmd, dtype=float)), self._to_rows(np.asarray(p_cmd, dtype=float))
+        a_out, phi_out = np.empty_like(a_rows), np.empty_like(p_rows)
+        if self._one_row:
+            filter_step_kernel(self.params, self.state, a_rows[0], p_rows[0], a_out[0], phi_out[0])
+        else:
+            filter_step_rows_kernel(self.params, self.state, a_rows, p_rows, a_out, phi_out)
+        return (a_out.reshape(-1)[:self._size].reshape(self.shape).copy(),
+                phi_out.reshape(-1)[:self._size].reshape(self.shape).copy())
 
 
-__all__ = ["CommandFilter"]
+__all__ = [
+    "CommandFilter", "TIE_TOLERANCE", "FILTER_N", "FILTER_P", "FILTER_S", "FILTER_P_SIZE", "FILTER_S_SIZE",
+    "F_GAMMA_A", "F_GAMMA_PHI", "F_DT", "F_AMP", "F_AMP_RATE", "F_ZERO", "F_ZERO_RATE", "F_TARGET_AMP",
+    "F_TARGET_ZERO", "filter_reset_kernel", "filter_step_kernel", "filter_step_rows_kernel", "short_way_kernel",
+]

@@ -67,10 +67,10 @@ def reference_path_mj(sim, n: int = ELLIPSE_SEGMENTS) -> np.ndarray:
     from ucat_twin.control.guidance import Guidance
 
     guidance = getattr(sim.controller, "guidance", None)
-    if not isinstance(guidance, Guidance) or getattr(guidance, "_origin", None) is None:
+    if not isinstance(guidance, Guidance) or guidance.origin is None:
         guidance = Guidance(GuidanceParams(), dt=float(getattr(sim, "control_period", 0.01)))
         guidance.reset(sim.twin.true_state().eta)
-    p = guidance.params
+    p = guidance.config
     omega = p.omega_x if p.omega_x > 0 else 1.0
     tau = np.linspace(0.0, 2.0 * math.pi / omega, n + 1)
     x_p, y_p = guidance.setpoint_xy(tau)  # Eqs. 46-47
