@@ -185,3 +185,93 @@ def test_reversals_by_exactly_pi_swing_through_zero_and_never_wind_up():
     g.reset(zero_direction=[3.0])
     g.step([0.5], [-3.0])
     assert float(g.target_zero_direction[0]) == pytest.approx(2 * math.pi - 3.0)
+
+
+# -- the compiled kernels (issue 10) ------------------------------------------------------------
+from ucat_twin.control import filters as fm  # noqa: E402
+from ucat_twin.core.kinematics import wrap_pi_float  # noqa: E402
+
+
+def _commands(n: int, seed: int = 5):
+    """Amplitude and zero-direction commands with plain values, exact reversals by pi and
+    near-ties (within TIE_TOLERANCE of pi) mixed in."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        a = rng.uniform(0.0, 1.2, 4)
+        p = rng.uniform(-math.pi, math.pi, 4) if k % 3 else np.where(rng.random(4) < 0.5, math.pi / 2, -math.pi / 2)
+        out.append((a, p))
+    return out
+
+
+def test_adopted_filter_steps_bit_for_bit_like_an_unadopted_one():
+    alone, adopted = CommandFilter(), CommandFilter()
+    P = np.full((3, fm.FILTER_P_SIZE), 5.0)
+    S = np.full((3, fm.FILTER_S_SIZE), -2.0)
+    adopted.adopt(P[2], S[2])
+    for f in (alone, adopted):
+        f.reset(amplitude=[0.1, 0.2, 0.3, 0.4], zero_direction=[3.0, -3.0, 7.0, 0.0])
+    np.testing.assert_array_equal(S[2], alone.state)
+    for a, p in _commands(400):
+        a1, p1 = alone.step(a, p)
+        a2, p2 = adopted.step_unchecked(a, p)
+        np.testing.assert_array_equal(a1, a2)
+        np.testing.assert_array_equal(p1, p2)
+    np.testing.assert_array_equal(S[2], alone.state)
+    np.testing.assert_array_equal(P[2], alone.params)
+    assert np.all(S[:2] == -2.0) and np.all(P[:2] == 5.0)
+    np.testing.assert_array_equal(adopted.target_zero_direction, S[2, fm.F_TARGET_ZERO:fm.F_TARGET_ZERO + 4])
+    with pytest.raises(ConfigError, match=r"shape \(3, 4\) has 3 rows; allowed: shape \(n,\) with n <= 4"):
+        CommandFilter(n=(3, 4)).adopt(np.zeros(3), np.zeros(24))
+
+
+def test_filter_step_kernel_first_steps_by_hand():
+    # gamma_A = 10, gamma_phi = 3, dt = 0.01, from rest at 0 towards amplitude 1 and direction 0.5:
+    # step 1: A = 0, A' = dt gamma_A^2 = 1;  phi = 0, phi' = dt gamma_phi^2 0.5 = 0.045
+    # step 2: A = 0.01, A' = 1 + dt (-2 * 10 * 1 - 100 * (0 - 1)) = 1.8
+    #         phi = 0.00045, phi' = 0.045 + dt (-6 * 0.045 - 9 * (0 - 0.5)) = 0.0873
+    p = fm.FILTER_P.pack(gamma_a=10.0, gamma_phi=3.0, dt=0.01)
+    s = fm.FILTER_S.zeros()
+    fm.filter_reset_kernel(p, s, np.zeros(4), np.zeros(4))
+    a_out, phi_out = np.empty(4), np.empty(4)
+    cmd_a, cmd_p = np.full(4, 1.0), np.full(4, 0.5)
+    fm.filter_step_kernel(p, s, cmd_a, cmd_p, a_out, phi_out)
+    assert (a_out[0], s[fm.F_AMP_RATE]) == pytest.approx((0.0, 1.0), abs=1e-15)
+    assert (phi_out[0], s[fm.F_ZERO_RATE]) == pytest.approx((0.0, 0.045), abs=1e-15)
+    fm.filter_step_kernel(p, s, cmd_a, cmd_p, a_out, phi_out)
+    assert (a_out[3], s[fm.F_AMP_RATE + 3]) == pytest.approx((0.01, 1.8), abs=1e-15)
+    assert (phi_out[3], s[fm.F_ZERO_RATE + 3]) == pytest.approx((0.00045, 0.0873), abs=1e-15)
+    np.testing.assert_array_equal(s[fm.F_TARGET_AMP:fm.F_TARGET_AMP + 4], 1.0)
+    np.testing.assert_array_equal(s[fm.F_AMP:fm.F_AMP + 4], a_out)  # the state holds the output
+
+
+def test_rows_kernel_is_the_row_kernel_over_rows():
+    f = CommandFilter(n=(2, 4))
+    rows = [CommandFilter(), CommandFilter()]
+    z0 = np.array([[0.0, 1.0, -2.0, 3.0], [6.0, -6.0, 0.5, -0.5]])
+    f.reset(zero_direction=z0)
+    for i, r in enumerate(rows):
+        r.reset(zero_direction=z0[i])
+    cmds = _commands(200, seed=8)
+    for (a, p), (b, q) in zip(cmds[:100], cmds[100:]):
+        out_a, out_p = f.step(np.stack([a, b]), np.stack([p, q]))
+        np.testing.assert_array_equal(out_a, np.stack([rows[0].step(a, p)[0], rows[1].step(b, q)[0]]))
+        np.testing.assert_array_equal(out_p, np.stack([rows[0].zero_direction, rows[1].zero_direction]))
+    # a filter of one fin is a row with three channels at rest on 0
+    one = CommandFilter(n=1)
+    one.step([0.7], [2.0])
+    assert one.amplitude.shape == (1,) and np.all(one.state[[1, 2, 3, 5, 6, 7]] == 0.0)
+
+
+def test_short_way_kernel_and_wrap_by_hand():
+    sw = fm.short_way_kernel
+    assert sw(3.0, -3.0) == pytest.approx(2 * math.pi - 3.0, abs=1e-15)  # across pi, 0.283 rad
+    assert sw(math.pi / 2, -math.pi / 2) == -math.pi / 2  # a tie in turn 0: through 0
+    assert sw(-math.pi / 2, math.pi / 2) == math.pi / 2
+    # a tie in the turn around 2 pi (target 2 pi + pi/2): back through 2 pi, not on to 3 pi
+    assert sw(2 * math.pi + math.pi / 2, -math.pi / 2) == pytest.approx(2 * math.pi - math.pi / 2, abs=1e-14)
+    assert sw(7.0, 7.0 - 2 * math.pi) == 7.0  # the same angle: stays
+    # the kernels' wrap is core.kinematics.wrap_pi_float bit for bit (numba's % is Python's)
+    rng = np.random.default_rng(2)
+    for a in np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0]]):
+        assert fm._wrap_pi(float(a)) == wrap_pi_float(float(a))

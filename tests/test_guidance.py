@@ -198,3 +198,160 @@ def test_reference_fields_are_six_vectors():
     assert isinstance(r, Reference)
     for a in (r.eta_p, r.eta_d, r.eta_d_dot, r.eta_d_ddot):
         assert a.shape == (6,)
+
+
+# -- the compiled kernels (issue 10) ------------------------------------------------------------
+from ucat_twin.control import guidance as gm  # noqa: E402
+from ucat_twin.core.kinematics import wrap_angle_float  # noqa: E402
+
+
+def _robot_path(n: int, seed: int = 4) -> list[np.ndarray]:
+    """Poses near the ellipse's start with some noise (a robot that does not sit on eta_d)."""
+    rng = np.random.default_rng(seed)
+    return [np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0]) + 0.05 * rng.standard_normal(6) for _ in range(n)]
+
+
+@pytest.mark.parametrize("heading", ["los", "paper", "tangent"])
+def test_adopted_guidance_steps_bit_for_bit_like_an_unadopted_one(heading):
+    eta0 = np.array([0.2, -0.1, 0.25, 0.0, 0.0, 2.0])
+    alone, adopted = Guidance(heading=heading), Guidance(heading=heading)
+    P = np.full((3, gm.GUIDANCE_P_SIZE), 7.0)  # the engine's (N, size) arrays; rows 0 and 2 are others'
+    S = np.full((3, gm.GUIDANCE_S_SIZE), -3.0)
+    adopted.adopt(P[1], S[1])
+    np.testing.assert_array_equal(P[1], alone.params)
+    for g in (alone, adopted):
+        g.reset(eta0, t0=1.0)
+    assert np.shares_memory(adopted.state, S) and np.shares_memory(adopted.params, P)
+    for k, eta in enumerate(_robot_path(300)):
+        t = 1.0 + 0.01 * k + (0.02 if k > 150 else 0.0)  # a jump of two ticks on the way
+        r1, r2 = alone.step(t, eta), adopted.step(t, eta)
+        for f in ("eta_p", "eta_d", "eta_d_dot", "eta_d_ddot"):
+            np.testing.assert_array_equal(getattr(r1, f), getattr(r2, f))
+    np.testing.assert_array_equal(S[1], alone.state)  # the engine's row holds the state
+    assert np.all(P[[0, 2]] == 7.0) and np.all(S[[0, 2]] == -3.0)  # the neighbours untouched
+    assert adopted.x_i == 0.2 and adopted.heading == heading and adopted.dt == 0.01
+    np.testing.assert_array_equal(adopted.filter.position, S[1, gm.G_POS:gm.G_POS + 6])
+    with pytest.raises(ConfigError, match=r"state_view must be a float64 array of shape \(30,\)"):
+        Guidance().adopt(np.zeros(gm.GUIDANCE_P_SIZE), np.zeros(29))
+
+
+def test_step_kernel_on_raw_rows_equals_the_class_and_reports_bad_calls():
+    g = Guidance()
+    p, s = g.params.copy(), g.state.copy()
+    ref = np.empty(gm.R_SIZE)
+    assert gm.guidance_step_kernel(p, s, 0.0, np.zeros(6), ref) == gm.GUIDANCE_NOT_RESET
+    eta0 = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 1.0])
+    g.reset(eta0)
+    gm.guidance_reset_kernel(p, s, eta0, math.nan)  # NaN: the time origin is the first step's
+    np.testing.assert_array_equal(s, g.state)
+    for k, eta in enumerate(_robot_path(50)):
+        assert gm.guidance_step_kernel(p, s, 3.0 + 0.01 * k, eta, ref) == gm.GUIDANCE_OK
+        np.testing.assert_array_equal(ref, g.step(3.0 + 0.01 * k, eta).row())
+    np.testing.assert_array_equal(s, g.state)
+    assert s[gm.G_T0] == 3.0 and s[gm.G_HAVE_TIME] == 1.0
+    before = s.copy()
+    assert gm.guidance_step_kernel(p, s, 1.0, np.zeros(6), ref) == gm.GUIDANCE_TIME_BACKWARDS
+    np.testing.assert_array_equal(s, before)  # a refused step changes nothing
+
+
+def test_reference_row_round_trip_and_layout():
+    assert (gm.R_ETA_P, gm.R_ETA_D, gm.R_ETA_D_DOT, gm.R_ETA_D_DDOT, gm.R_SIZE) == (0, 6, 12, 18, 24)
+    row = np.arange(24.0)
+    r = Reference.from_row(row)
+    np.testing.assert_array_equal(r.eta_d_dot, np.arange(12.0, 18.0))
+    np.testing.assert_array_equal(r.row(), row)
+    row[0] = 99.0
+    assert r.eta_p[0] == 0.0  # from_row copies
+    with pytest.raises(ConfigError, match=r"REF row must have shape \(24,\)"):
+        Reference.from_row(np.zeros(23))
+
+
+def test_steps_between_calls_round_half_to_even_like_python():
+    # (t - t_state) / dt = 2.5 exactly: Python's round gives 2 (half to even), so does the kernel
+    g = Guidance(GuidanceParams(zeta=0.0, gamma=0.5), dt=0.5)
+    g.reset(np.zeros(6), t0=0.0)
+    g.step(0.0, np.zeros(6))
+    g.step(1.25, np.zeros(6))
+    assert g.state[gm.G_T_STATE] == 1.0
+    g.step(3.0, np.zeros(6))  # 1.75 / 0.5 = 3.5 -> 4 steps
+    assert g.state[gm.G_T_STATE] == 3.0
+
+
+def test_lookahead_weights_and_one_step_lookahead_by_hand():
+    # zeta = dt: x_d(t + dt) = x_d + dt x_d' exactly (the weight of x_p(t) is b[0] = 0)
+    g = Guidance(GuidanceParams(zeta=0.01), dt=0.01)
+    assert g.lookahead_steps == 1
+    np.testing.assert_array_equal(g.params[gm.G_AHEAD_STATE:gm.G_AHEAD_STATE + 2], [1.0, 0.01])
+    assert g.params[gm.G_AHEAD_INPUT] == 0.0
+    # N = 20: a constant set-point on the filter at rest stays there: a0 + sum(w) = 1; the rest of
+    # the row beyond N is zero
+    g = Guidance()
+    a0 = g.params[gm.G_AHEAD_STATE]
+    w = g.params[gm.G_AHEAD_INPUT:gm.G_AHEAD_INPUT + 20]
+    assert a0 + w.sum() == pytest.approx(1.0, abs=1e-14)
+    assert np.all(g.params[gm.G_AHEAD_INPUT + 20:] == 0.0) and np.all(w[:-1] > 0.0)
+    # the last set-point does not reach the position yet (b[0] = 0); the one before by
+    # (A b)[0] = dt * gamma^2 dt = 0.0025
+    assert w[-1] == 0.0 and w[-2] == pytest.approx(0.0025, abs=1e-17)
+    with pytest.raises(ConfigError, match="GuidanceParams.zeta = 0.2 s is 2000 control steps .* at most 512 steps"):
+        Guidance(dt=1e-4)
+
+
+def test_los_heading_is_atan2_to_the_aim_point_of_an_independent_filter_run_ahead():
+    g = Guidance(heading="los")
+    g.reset(np.zeros(6))
+    path = _robot_path(400, seed=9)
+    for k, eta in enumerate(path[:-1]):
+        r = g.step(k * DT, eta)
+    t = (len(path) - 1) * DT
+    eta = path[-1]
+    pos, vel = g.filter.position[:2], g.filter.velocity[:2]
+    held_psi = r.eta_p[5]
+    # the filter's next step uses the held set-point (x_p, y_p at the previous tick) ...
+    acc = -10.0 * vel - 25.0 * (pos - r.eta_p[:2])
+    x, v = pos + DT * vel, vel + DT * acc
+    # ... then 20 steps ahead with the set-points of Eqs. 46-47 at t, t + dt, ..., t + 19 dt
+    for k in range(20):
+        tk = t + k * DT
+        xp = np.array([1.2 * (1.0 - math.cos(0.06 * tk)), 0.75 * math.sin(0.06 * tk)])
+        x, v = x + DT * v, v + DT * (-10.0 * v - 25.0 * (x - xp))
+    ta = t + 0.2
+    tangent = np.array([1.2 * 0.06 * math.sin(0.06 * ta), 0.75 * 0.06 * math.cos(0.06 * ta)])
+    aim = x + 0.56 * tangent / np.linalg.norm(tangent)
+    raw = math.atan2(aim[1] - eta[1], aim[0] - eta[0])
+    expected = held_psi + wrap_angle_float(raw - held_psi)
+    assert g.step(t, eta).eta_p[5] == pytest.approx(expected, abs=1e-12)
+
+
+def test_setpoint_xy_accepts_any_shape():
+    g = Guidance()
+    g.reset(np.array([1.0, 2.0, 0.3, 0.0, 0.0, 0.0]))
+    tau = np.array([[0.0, 10.0], [20.0, 30.0]])
+    x, y = g.setpoint_xy(tau)
+    assert x.shape == (2, 2)
+    np.testing.assert_allclose(x, 1.0 + 1.2 * (1.0 - np.cos(0.06 * tau)), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(y, 2.0 + 0.75 * np.sin(0.06 * tau), rtol=0, atol=1e-15)
+    assert isinstance(g.setpoint_xy(5.0)[0], np.ndarray)
+
+
+def test_reference_filter_rows_adopt_and_limits():
+    f, h = ReferenceFilter(gamma=5.0, dt=0.01, n=2), ReferenceFilter(gamma=5.0, dt=0.01, n=2)
+    P, S = np.zeros((2, gm.RF_P_SIZE)), np.zeros((2, gm.RF_S_SIZE))
+    h.adopt(P[0], S[0])
+    for x in (f, h):
+        x.reset([1.0, -1.0], velocity=[0.5, 0.0])
+        for k in range(30):
+            x.step([0.1 * k, 2.0])
+    np.testing.assert_array_equal(S[0], f.state)
+    np.testing.assert_array_equal(h.acceleration([0.0, 0.0]), f.acceleration([0.0, 0.0]))
+    assert np.all(S[0, [2, 3, 4, 5, 8, 9, 10, 11]] == 0.0)  # channels beyond n stay 0
+    with pytest.raises(ConfigError, match=r"n must be an integer in \[1, 6\], got 7"):
+        ReferenceFilter(n=7)
+    with pytest.raises(ConfigError, match="eta_p must have 2 elements"):
+        f.step([1.0])
+
+
+def test_kernel_wrap_is_core_wrap_angle_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for a in np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 5 * math.pi, 0.0]]):
+        assert gm._wrap_angle(float(a)) == wrap_angle_float(float(a))

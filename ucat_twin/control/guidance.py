@@ -64,19 +64,21 @@ Rows (offsets are module constants; sizes are fixed, whatever the configuration)
     gamma (1/s) RF_GAMMA = 0, dt (s) RF_DT = 1, n (channels, 1..RF_N_MAX = 6) RF_N = 2.
 ``RFILTER_S`` (its state), RF_S_SIZE = 12:
     position (6) RF_POS = 0, velocity (6) RF_VEL = 6 (channels >= n unused, kept 0).
-``GUIDANCE_P`` (:class:`Guidance` parameters), GUIDANCE_P_SIZE = 16 + GUIDANCE_LOOKAHEAD_MAX:
+``GUIDANCE_P`` (:class:`Guidance` parameters), GUIDANCE_P_SIZE = 15 + GUIDANCE_LOOKAHEAD_MAX = 527:
     the RFILTER_P block first (G_GAMMA = RF_GAMMA, G_DT = RF_DT, G_N = RF_N, n = 6), then
-    l_x G_LX, omega_x G_OMEGA_X, l_y G_LY, omega_y G_OMEGA_Y, zeta G_ZETA, z_p G_ZP,
-    lookahead_distance G_DELTA, min_aim_distance G_MIN_AIM, heading code G_HEADING
-    (HEADING_LOS = 0, HEADING_PAPER = 1, HEADING_TANGENT = 2), look-ahead steps N = round(zeta / dt)
-    G_AHEAD_N (0..GUIDANCE_LOOKAHEAD_MAX = 512), the row of A^N giving the position G_AHEAD_STATE (2),
-    the weights of x_p[k], k < N, G_AHEAD_INPUT (GUIDANCE_LOOKAHEAD_MAX; zeros beyond N).
-``GUIDANCE_S`` (its state), GUIDANCE_S_SIZE = 32:
-    the RFILTER_S block first (G_POS = RF_POS, G_VEL = RF_VEL: eta_d, eta_d'), then origin (6)
-    G_ORIGIN (the pose given to reset: x_i = origin[0], y_i = origin[1]), the set-point eta_p (6)
-    of the last step G_ETA_P (held over the filter's next steps), psi_p G_PSI_P (unwrapped),
-    the ellipse's time origin t0 G_T0, the filter's time G_T_STATE, and flags (1.0 / 0.0):
-    G_HAVE_ORIGIN (reset done), G_HAVE_TIME (t0 and t_state known), G_HAVE_ETA_P (a step done).
+    l_x G_LX = 3, omega_x G_OMEGA_X = 4, l_y G_LY = 5, omega_y G_OMEGA_Y = 6, zeta G_ZETA = 7,
+    z_p G_ZP = 8, lookahead_distance G_DELTA = 9, min_aim_distance G_MIN_AIM = 10, heading code
+    G_HEADING = 11 (HEADING_LOS = 0, HEADING_PAPER = 1, HEADING_TANGENT = 2), look-ahead steps
+    N = round(zeta / dt) G_AHEAD_N = 12 (0..GUIDANCE_LOOKAHEAD_MAX = 512), the row of A^N giving the position
+    G_AHEAD_STATE = 13 (2), the weights of x_p[k], k < N, G_AHEAD_INPUT = 15 (GUIDANCE_LOOKAHEAD_MAX;
+    zeros beyond N).
+``GUIDANCE_S`` (its state), GUIDANCE_S_SIZE = 30:
+    the RFILTER_S block first (G_POS = RF_POS = 0, G_VEL = RF_VEL = 6: eta_d, eta_d'), then
+    origin (6) G_ORIGIN = 12 (the pose given to reset: x_i = origin[0], y_i = origin[1]), the
+    set-point eta_p (6) of the last step G_ETA_P = 18 (held over the filter's next steps), psi_p
+    G_PSI_P = 24 (unwrapped), the ellipse's time origin t0 G_T0 = 25, the filter's time
+    G_T_STATE = 26, and flags (1.0 / 0.0): G_HAVE_ORIGIN = 27 (reset done), G_HAVE_TIME = 28
+    (t0 and t_state known), G_HAVE_ETA_P = 29 (a step done).
 
 Kernels: :func:`reference_filter_acceleration_kernel`, :func:`reference_filter_step_kernel`,
 :func:`reference_filter_reset_kernel` (one filter's rows; the guidance passes its own rows, whose
