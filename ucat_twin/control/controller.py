@@ -41,10 +41,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ucat_twin.control import allocation as _alloc
-from ucat_twin.control.allocation import AO_SIZE, AO_ZERO, AO_AMP, AO_NEED_LP, AllocationResult, allocate, allocate_kernel, plan_offset, plan_set_row
+from ucat_twin.control.allocation import (AO_AMP, AO_NEED_LP, AO_SIZE, AO_ZERO, PLAN_SET_SIZE, PLAN_SIZE, AllocationResult,
+                                          allocate, allocate_kernel, allocate_lp, plan_offset, plan_set_row,
+                                          result_from_out)
 from ucat_twin.control.laws import make_controller
-from ucat_twin.control.laws.base import LAW_P_SIZE, LAW_S_SIZE, ControlLaw, law_step_kernel
+from ucat_twin.control.laws.base import LAW_P_SIZE, LAW_S_SIZE, ControlLaw
+from ucat_twin.control.laws.kernels import law_step_kernel
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.control.fault_detector import DET_P_SIZE, DET_S_SIZE, FaultDetector, detector_update_kernel
 from ucat_twin.control.filters import FILTER_P_SIZE, FILTER_S_SIZE, CommandFilter, filter_step_kernel
@@ -102,7 +104,7 @@ def _check_time(name: str, value, *, positive: bool) -> float:
 
 # --- packed rows of the controller kernel (ucat_twin.core.layout) -------------------------------
 CTRL_P = Layout(("omega", 1), ("mode", 1), ("law_compiled", 1), ("guidance", GUIDANCE_P_SIZE), ("law", LAW_P_SIZE),
-                ("filter", FILTER_P_SIZE), ("detector", DET_P_SIZE), ("plans", _alloc.PLAN_SET_SIZE))
+                ("filter", FILTER_P_SIZE), ("detector", DET_P_SIZE), ("plans", PLAN_SET_SIZE))
 """Controller parameters: omega (rad/s, Eq. 4), fault mode (0 known, 1 detector), whether the law
 is compiled (1) or a Python ControlLaw (0), then the rows of guidance, law, command filters,
 detector and the allocation plans of every fault set (control.allocation.plan_set_row)."""
@@ -141,7 +143,7 @@ _P_G_END, _P_LAW_END, _P_F_END, _P_DET_END = (CP_G + GUIDANCE_P_SIZE, CP_LAW + L
                                             CP_DET + DET_P_SIZE)
 _S_G_END, _S_LAW_END, _S_F_END, _S_DET_END = (CS_G + GUIDANCE_S_SIZE, CS_LAW + LAW_S_SIZE, CS_F + FILTER_S_SIZE,
                                             CS_DET + DET_S_SIZE)
-_PLAN_SIZE = _alloc.PLAN_SIZE
+_PLAN_SIZE = PLAN_SIZE
 
 
 @njit
@@ -328,7 +330,6 @@ class FaultTolerantController:
                                       **(detector_options or {}))
         self.faults: dict[str, FaultSpec] = {}
         """Faults accepted by :meth:`notify_fault`: fin -> FaultSpec (kept in detector mode too)."""
-        self._plans: dict[tuple[str, ...], object] = {}  # faulty fins -> AllocationPlan (LP path, info)
 
         compiled = bool(getattr(type(self.controller), "compiled", False))
         p = CTRL_P.zeros()
@@ -371,10 +372,10 @@ class FaultTolerantController:
         if not math.isfinite(r[I_T]):
             return None
         faulty = self.allocation_faulty
-        a = r[I_ALLOC:I_ALLOC + AO_SIZE]
+        a = r[I_ALLOC:I_ALLOC + AO_SIZE].copy()
         return ControllerInfo(
             t=float(r[I_T]), ref=Reference.from_row(r[I_REF:I_REF + R_SIZE]), tau=r[I_TAU:I_TAU + 6].copy(),
-            allocation=_alloc.result_from_row(a, faulty, self._plan(faulty).used),
+            allocation=result_from_out(self._plan_row(), a),
             amplitude_cmd=r[I_AMP_CMD:I_AMP_CMD + 4].copy(), zero_direction_cmd=r[I_ZERO_CMD:I_ZERO_CMD + 4].copy(),
             amplitude_f=r[I_AMP_F:I_AMP_F + 4].copy(), zero_direction_f=r[I_ZERO_F:I_ZERO_F + 4].copy(),
             faulty=faulty, detected=self.detected, residual=r[I_RESIDUAL:I_RESIDUAL + 4].copy(),
@@ -393,18 +394,16 @@ class FaultTolerantController:
         order = sorted((t, i) for i, t in enumerate(d) if not math.isnan(t))
         return {FIN_NAMES[i]: float(t) for t, i in order}
 
+    def _plan_row(self) -> np.ndarray:
+        """The allocation plan row of the current fault set (a view of params)."""
+        mask = sum(1 << i for i, v in enumerate(self.state[CS_FAULTY:CS_FAULTY + 4].tolist()) if v != 0.0)
+        off = CP_PLANS + int(plan_offset(mask))
+        return self.params[off:off + _PLAN_SIZE]
+
     @property
     def _pending(self) -> dict[str, float]:
         p = self.state[CS_PENDING:CS_PENDING + 4].tolist()
         return {FIN_NAMES[i]: t for i, t in enumerate(p) if t != math.inf}
-
-    def _plan(self, faulty: tuple[str, ...]):
-        plan = self._plans.get(faulty)
-        if plan is None:
-            plan = _alloc.plan_allocation(list(faulty) or None, method=self.allocation_method,
-                                          params=self.alloc_params, fin=self.fin, water=self.water)
-            self._plans[faulty] = plan
-        return plan
 
     # -- life cycle ------------------------------------------------------------------------
     def reset(self, meas: Measurement) -> None:
@@ -421,7 +420,7 @@ class FaultTolerantController:
         self.detector.reset()
         for fin in self.allocation_faulty:  # a detection stays a detection
             if fin in detected:
-                self.detector.mark_detected(fin, detected[fin])
+                self.detector.detected[fin] = detected[fin]
         self.info_row[I_T] = math.nan
         self._ready = True
 
@@ -458,10 +457,8 @@ class FaultTolerantController:
                 if status == ST_OK:
                     controller_finish_kernel(p, s, r)
             elif status == ST_LP:
-                faulty = self.allocation_faulty
-                res = _alloc.solve_saturated(self._plan(faulty), r[I_TAU:I_TAU + 6].copy(),
-                                             s[CS_PREV_ZERO:CS_PREV_ZERO + 4].copy())
-                _alloc.result_to_row(res, r[I_ALLOC:I_ALLOC + AO_SIZE])
+                allocate_lp(self._plan_row(), r[I_TAU:I_TAU + 6].copy(), s[CS_PREV_ZERO:CS_PREV_ZERO + 4].copy(), 1.0,
+                            r[I_ALLOC:I_ALLOC + AO_SIZE])
                 controller_finish_kernel(p, s, r)
                 status = ST_OK
             elif status == ST_BAD_TAU:

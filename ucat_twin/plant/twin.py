@@ -130,10 +130,14 @@ class Twin:
         scene: bool | str = True,
         model_path: str | Path | None = None,
         clamped: bool = False,
+        model: mujoco.MjModel | None = None,
     ):
         """``scene``: True or "pool" (the pool), "open_water", or False (the robot alone);
         ``clamped=True`` holds the hull in its initial pose by a stiff weld to the anchor (a
-        thrust-measuring rig, like a load cell): :meth:`rig_wrench_body` reads what the robot exerts."""
+        thrust-measuring rig, like a load cell): :meth:`rig_wrench_body` reads what the robot exerts.
+        ``model``: a model compiled from the same arguments (:attr:`model_key`), shared with other
+        twins of a lockstep batch (ucat_twin.sim.engine), which then gives each twin its own
+        per-sim model fields (:meth:`bind_model_fields`)."""
         self.hull, self.fin, self.water, self.sim = hull, fin, water, sim
         self.n_substeps = self._check_periods(sim)
         self.control_period = float(sim.control_period)
@@ -149,9 +153,15 @@ class Twin:
             else:
                 eta0 = DEFAULT_ETA0
         self._eta0 = _finite_vector("eta0", eta0, 6)
-        self.model: mujoco.MjModel = mdl.build_model(hull=hull, fin=fin, water=water, sim=sim, scene=scene,
-                                                     model_path=model_path, rig=clamped)
+        key_args = dict(hull=hull, fin=fin, water=water, sim=sim, scene=scene, model_path=model_path, rig=clamped)
+        self.model_key = mdl.model_key(**key_args)
+        """What the model is compiled from (ucat_twin.plant.mjcf.model_key): twins with equal keys
+        can share one compiled model."""
+        self.model: mujoco.MjModel = mdl.compiled_model(**key_args) if model is None else model
         m = self.model
+        # the model fields a fault or the current changes: the model's own, or the sim's expanded
+        # fields of a lockstep batch (bind_model_fields)
+        self._gainprm, self._biasprm, self._wind = m.actuator_gainprm, m.actuator_biasprm, m.opt.wind
         self.data: mujoco.MjData = mujoco.MjData(m)
         d = self.data
 
@@ -316,7 +326,7 @@ class Twin:
         c = _finite_vector("current", current_ned, 3)
         self.current = c
         w = world_ned_to_mj(c)
-        self.model.opt.wind[:] = w
+        self._wind[:] = w
         self.params[PP_CURRENT:PP_CURRENT + 3] = c
         self.params[PP_HAS_CURRENT] = 1.0 if np.any(c != 0.0) else 0.0
 
@@ -339,11 +349,10 @@ class Twin:
         fin, kind, effectiveness = fault.fin, fault.kind, fault.effectiveness
         i = fin_index(fin)
         self.heal(fin)
-        m = self.model
         if kind == "dead":
             for a in (self._servo[i], self._damper[i]):
-                m.actuator_gainprm[a, :3] = 0.0
-                m.actuator_biasprm[a, :3] = 0.0
+                self._gainprm[a, :3] = 0.0
+                self._biasprm[a, :3] = 0.0
             # the drag model is the thrust of a *driven* fin: a limp one, swung by the rocking hull,
             # meets only MuJoCo's fluid forces on its blade (which the twin computes anyway)
             self.state[PS_EFF + i] = 0.0
@@ -364,12 +373,11 @@ class Twin:
             except ValueError as e:
                 raise ConfigError(str(e)) from None
             names = [fin] if fin in self.faults else []
-        m = self.model
         for name in names:
             i = fin_index(name)
             for a in (self._servo[i], self._damper[i]):
-                m.actuator_gainprm[a, :3] = self._gain0[0][a]
-                m.actuator_biasprm[a, :3] = self._gain0[1][a]
+                self._gainprm[a, :3] = self._gain0[0][a]
+                self._biasprm[a, :3] = self._gain0[1][a]
             self.state[PS_EFF + i] = 1.0
             self.state[PS_STUCK + i] = 0.0
             del self.faults[name]
@@ -407,22 +415,34 @@ class Twin:
 
     def _raise_divergence(self) -> None:
         d = self.data
-        t = self.t
-        for name, arr in (("qpos", d.qpos), ("qvel", d.qvel), ("qacc", d.qacc)):
-            if not np.isfinite(arr).all():
-                raise PhysicsError(f"non-finite {name} at t={t:.3f} s: the simulation diverged", t=t, quantity=name)
-        wn = d.warning.number
-        changed = np.flatnonzero(wn != self._warn0)
-        if not changed.size:
-            raise PhysicsError(f"non-finite state at t={t:.3f} s: the simulation diverged", t=t, quantity="state")
-        k = int(changed[0])
-        self._warn0 = wn.copy()
-        name = _WARNING_NAMES[k] if k < len(_WARNING_NAMES) else f"warning {k}"
-        raise PhysicsError(
-            f"MuJoCo warning {name} at t={t:.3f} s: the physics diverged (MuJoCo reset its state)",
-            t=t,
-            quantity=name,
-        )
+        err = divergence_error(self.t, (("qpos", d.qpos), ("qvel", d.qvel), ("qacc", d.qacc)), d.warning.number,
+                               self._warn0)
+        self._warn0 = d.warning.number.copy()
+        raise err
+
+    # ------------------------------------------------------------------ lockstep batches
+    def bind_model_fields(self, gainprm: np.ndarray, biasprm: np.ndarray, wind: np.ndarray) -> None:
+        """Use the given arrays (this sim's expanded ``actuator_gainprm``, ``actuator_biasprm``
+        and ``opt.wind`` of a mujoco.batch.Batch) for faults and the current from now on, with
+        this twin's values written in (healthy gains, faults so far, its current)."""
+        gainprm[:] = self._gainprm
+        biasprm[:] = self._biasprm
+        wind[:] = world_ned_to_mj(self.current)
+        self._gainprm, self._biasprm, self._wind = gainprm, biasprm, wind
+
+    def capture_state(self) -> None:
+        """Keep this twin's MuJoCo integration state (mjSTATE_INTEGRATION) for a batch, taken now,
+        while the shared model holds this twin's own current (set by its constructor)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        row = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, row, spec)
+        self._state_row = row
+        self.data = None  # a batch steps its own state rows; the MjData is not needed any more
+
+    def release_state(self) -> np.ndarray:
+        """The state captured by :meth:`capture_state` (handed to the batch once)."""
+        row, self._state_row = self._state_row, None
+        return row
 
     @property
     def realised_amplitude(self) -> np.ndarray:
@@ -454,4 +474,20 @@ class Twin:
         return -np.concatenate([vec_to_ned(self._rig[3:]), vec_to_ned(self._rig[:3])])
 
 
-__all__ = ["Twin", "FAULT_KINDS", "DEFAULT_ETA0"]
+def divergence_error(t: float, arrays, warn: np.ndarray, warn0: np.ndarray) -> PhysicsError:
+    """The PhysicsError of a diverged tick ending at time t (s): the first non-finite array of
+    ``arrays`` ((name, array) pairs), else the first MuJoCo warning counter that changed (MuJoCo
+    resets the data on a bad qacc), else a non-finite state read."""
+    for name, arr in arrays:
+        if not np.isfinite(arr).all():
+            return PhysicsError(f"non-finite {name} at t={t:.3f} s: the simulation diverged", t=t, quantity=name)
+    changed = np.flatnonzero(np.asarray(warn).reshape(-1) != np.asarray(warn0).reshape(-1))
+    if not changed.size:
+        return PhysicsError(f"non-finite state at t={t:.3f} s: the simulation diverged", t=t, quantity="state")
+    k = int(changed[0])
+    name = _WARNING_NAMES[k] if k < len(_WARNING_NAMES) else f"warning {k}"
+    return PhysicsError(f"MuJoCo warning {name} at t={t:.3f} s: the physics diverged (MuJoCo reset its state)",
+                        t=t, quantity=name)
+
+
+__all__ = ["Twin", "divergence_error", "FAULT_KINDS", "DEFAULT_ETA0"]

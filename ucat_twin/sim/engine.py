@@ -46,12 +46,14 @@ from ucat_twin.control.allocation import AO_FORCE, AO_SAT, AO_SCALE
 from ucat_twin.control.guidance import R_ETA_D
 from ucat_twin.core.errors import ConfigError, PhysicsError
 from ucat_twin.core.jit import njit
-from ucat_twin.core.types import M_SIZE
+from ucat_twin.core.params import FIN_NAMES
+from ucat_twin.core.types import M_SIZE, measurement_row
 from ucat_twin.plant import kernels as pk
 from ucat_twin.plant.mjc import MJ_STEP, pointers
-from ucat_twin.plant.sensors import sensors_kernel
+from ucat_twin.plant.sensors import SENS_PER_TICK_MAX, SP_IDEAL, SS_CURSOR, sensors_kernel
+from ucat_twin.plant.twin import divergence_error
 from ucat_twin.sim import runlog as rl
-from ucat_twin.sim.metrics import ACC_SIZE, metrics_accumulate_kernel
+from ucat_twin.sim.metrics import MA_SIZE, metrics_accumulate_kernel, metrics_reset_kernel
 
 LOG_MODES: tuple[str, ...] = ("full", "decimated", "none")
 """What an engine keeps per sim: every tick's log row, every ``decimate``-th row, or only the
@@ -90,19 +92,25 @@ def _log_row(k1, T, ps, info, cs, fault_code, row):
         row[rl.L_AMP_REAL + i] = ps[pk.PS_AMP_REAL + i]
         row[rl.L_ZERO_REAL + i] = ps[pk.PS_MEAN_REAL + i]
         row[rl.L_THRUST + i] = ps[pk.PS_THRUST + i]
-        row[rl.L_FORCE + i] = info[I_ALLOC + AO_FORCE + i]
+        row[rl.L_FORCE_ALLOC + i] = info[I_ALLOC + AO_FORCE + i]
         row[rl.L_FAULT + i] = fault_code[i]
         row[rl.L_ALLOC_FAULTY + i] = cs[CS_FAULTY + i]
-    row[rl.L_SAT] = info[I_ALLOC + AO_SAT]
+    row[rl.L_SATURATED] = info[I_ALLOC + AO_SAT]
     row[rl.L_SCALE] = info[I_ALLOC + AO_SCALE]
 
 
 @njit
-def _pre_one(i, k, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
-    """Tick k of sim i up to the physics: sensors, controller, fin drive and wrench."""
+def _pre_one(i, k, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
+    """Tick k of sim i up to the physics: sensors (once per tick: MT[i] is the tick MEAS[i] was
+    taken at), controller, fin drive and wrench."""
     t = k * T
-    if sensors_kernel(SP[i], SS[i], t, PS[i], ZB[i], MEAS[i]) != 0:
-        return E_REFILL
+    if MT[i] != k:
+        if SP[i, SP_IDEAL] == 0.0 and SS[i, SS_CURSOR] > ZB.shape[1] - SENS_PER_TICK_MAX:
+            return E_REFILL  # Python tops up the sim's normals (SensorModel.refill) and calls again
+        ps = PS[i]
+        sensors_kernel(SP[i], SS[i], t, ps[pk.PS_ETA:pk.PS_ETA + 6], ps[pk.PS_NU:pk.PS_NU + 6],
+                       ps[pk.PS_FIN:pk.PS_FIN + 4], ZB[i], MEAS[i])
+        MT[i] = k
     st = controller_step_kernel(CP[i], CS[i], t, MEAS[i], INFO[i])
     if st != ST_OK:
         return E_HOOK + st  # the controller's status: Python finishes the tick (Engine._hooks)
@@ -115,11 +123,13 @@ def _pre_one(i, k, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
 def _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row):
     """After the physics of tick k: divergence, plant state and thrust, log row, metrics."""
     code = E_OK
-    if pk.diverged(qvel[i], warn[i], warn0[i]):
+    ps = PS[i]
+    if pk.diverged_one_kernel(qvel[i], warn[i], warn0[i]) != 0:
         code = E_DIVERGED
-    else:
-        pk.plant_post_kernel(PP[i], PS[i], k + 1, qpos[i], qvel[i], mocap[i])
-    _log_row(k + 1, T, PS[i], INFO[i], CS[i], FC[i], row)
+        ps[pk.PS_TICK] = k + 1  # the state stays the last good one
+    elif pk.plant_post_kernel(PP[i], ps, k, qpos[i], qvel[i], mocap[i]) != 0:
+        code = E_DIVERGED
+    _log_row(k + 1, T, ps, INFO[i], CS[i], FC[i], row)
     metrics_accumulate_kernel(ACC[i], row)
     if log_every > 0 and k % log_every == 0:
         r = k // log_every
@@ -129,13 +139,13 @@ def _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mo
 
 
 @njit
-def tick_pre_kernel(k, T, active, status, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
+def tick_pre_kernel(k, T, active, status, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
     """Tick k up to the physics for every active sim; status[i] = E_* (E_HOOK/E_REFILL: Python
     must finish sim i's tick). Returns the number of sims that need Python."""
     n = 0
     for i in range(active.shape[0]):
         if active[i]:
-            status[i] = _pre_one(i, k, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc)
+            status[i] = _pre_one(i, k, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc)
             if status[i] != E_OK:
                 n += 1
     return n
@@ -157,14 +167,14 @@ def tick_post_kernel(k, T, active, status, PP, PS, CS, INFO, FC, ACC, LOG, log_e
 
 
 @njit
-def run_single_kernel(step, mp, dp, nsub, k0, k1, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, FC, ACC, LOG,
+def run_single_kernel(step, mp, dp, nsub, k0, k1, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, FC, ACC, LOG,
                       log_every, act, ctrl, xfrc, qpos, qvel, mocap, warn, warn0, row, out):
     """Ticks k0 .. k1 - 1 of one sim (row 0 of the arrays) entirely compiled, the physics through
     MuJoCo's C mj_step (``step``, ucat_twin.plant.mjc) on the model/data at mp/dp. Stops early at
     a tick that needs Python (before its physics) or after a divergence; out = [next tick, code]."""
     k = k0
     while k < k1:
-        code = _pre_one(0, k, T, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc)
+        code = _pre_one(0, k, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc)
         if code != E_OK:
             out[0], out[1] = k, code
             return
@@ -253,15 +263,18 @@ class Engine:
         self.CS = np.zeros((n, CS_SIZE))
         self.INFO = np.zeros((n, I_SIZE))
         self.MEAS = np.zeros((n, M_SIZE))
-        self.ACC = np.zeros((n, ACC_SIZE))
+        self.ACC = np.zeros((n, MA_SIZE))
         self.FC = np.zeros((n, 4))
+        self.MT = np.full(n, -1, dtype=np.int64)
         for i, (tw, c) in enumerate(zip(self.twins, self.controllers)):
             tw.adopt(self.PP[i], self.PS[i])
             tw.sensors.adopt(self.SP[i], self.SS[i], self.ZB[i])
             c.adopt(self.CP[i], self.CS[i], self.INFO[i])
-            c.reset(tw.measure())
-        from ucat_twin.sim.metrics import metrics_reset_kernel
-
+            meas = tw.measure()  # tick 0's measurement: the controller starts from it and tick 0 uses it
+            c.reset(meas)
+            self.MEAS[i] = measurement_row(meas)
+            self.MT[i] = tw._tick
+            self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
         for i in range(n):
             metrics_reset_kernel(self.ACC[i])
         max_ticks = int(self.n_ticks.max())
@@ -307,7 +320,7 @@ class Engine:
                 tw.bind_model_fields(gain[i], bias[i], wind[i])  # faults and current write the sim's own fields
             self.qpos, self.qvel, self.act, self.ctrl = (b.bind(f) for f in ("qpos", "qvel", "act", "ctrl"))
             self.xfrc, self.mocap = b.bind("xfrc_applied"), b.bind("mocap_pos")
-            self.warn = b.warning.reshape(n, -1)
+            self.warn = b.warning[:, :, 1]  # mjWarningStat = {lastinfo, number}: the counters, a live view
         self.warn0 = self.warn.copy()
 
     def get_data(self, i: int) -> mujoco.MjData:
@@ -332,13 +345,13 @@ class Engine:
         tw = self.twins[i]
         self.controllers[i].notify_fault(fault, self.tick_count * self.T)
         tw.inject_fault(fault)
-        self.FC[i, :] = [FAULT_CODE[tw.faults.get(n)] for n in ("FR", "RR", "RL", "FL")]
+        self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
 
     def heal(self, i: int, fin: str | None = None) -> None:
         self.controllers[i].heal(fin)
         self.twins[i].heal(fin)
         tw = self.twins[i]
-        self.FC[i, :] = [FAULT_CODE[tw.faults.get(n)] for n in ("FR", "RR", "RL", "FL")]
+        self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
 
     def _apply_due_faults(self, k: int) -> None:
         from ucat_twin.control.controller import FaultRefused
@@ -375,7 +388,10 @@ class Engine:
 
     def _diverged(self, i: int, k: int) -> None:
         t = (k + 1) * self.T
-        self.errors[i] = self.twins[i].divergence_error(t, self.qpos[i], self.qvel[i], self.warn[i], self.warn0[i])
+        arrays = [("qpos", self.qpos[i]), ("qvel", self.qvel[i])]
+        if not self.batched:
+            arrays.append(("qacc", self.twins[0].data.qacc))
+        self.errors[i] = divergence_error(t, arrays, self.warn[i], self.warn0[i])
         self.active[i] = False
 
     def tick(self) -> None:
@@ -383,7 +399,7 @@ class Engine:
         k = self.tick_count
         self._apply_due_faults(k)
         act = self.active
-        if tick_pre_kernel(k, self.T, act, self.status, self.SP, self.SS, self.ZB, self.PP, self.PS, self.CP,
+        if tick_pre_kernel(k, self.T, act, self.status, self.MT, self.SP, self.SS, self.ZB, self.PP, self.PS, self.CP,
                            self.CS, self.MEAS, self.INFO, self.act, self.ctrl, self.xfrc):
             self._hooks(k)
         if self.batched:
@@ -417,7 +433,7 @@ class Engine:
             if stop <= k:
                 stop = k + 1
             out = np.zeros(2, dtype=np.int64)
-            run_single_kernel(MJ_STEP, *self._ptrs, self.nsub, k, stop, self.T, self.SP, self.SS, self.ZB, self.PP,
+            run_single_kernel(MJ_STEP, *self._ptrs, self.nsub, k, stop, self.T, self.MT, self.SP, self.SS, self.ZB, self.PP,
                               self.PS, self.CP, self.CS, self.MEAS, self.INFO, self.FC, self.ACC, self.LOG,
                               self.log_every, self.act, self.ctrl, self.xfrc, self.qpos, self.qvel, self.mocap,
                               self.warn, self.warn0, self._row, out)
@@ -467,7 +483,7 @@ class Engine:
 def _pre_single(engine: Engine, i: int, k: int) -> int:
     """Tick k of sim i up to the physics (after a noise refill)."""
     e = engine
-    return int(_pre_one(i, k, e.T, e.SP, e.SS, e.ZB, e.PP, e.PS, e.CP, e.CS, e.MEAS, e.INFO, e.act, e.ctrl, e.xfrc))
+    return int(_pre_one(i, k, e.T, e.MT, e.SP, e.SS, e.ZB, e.PP, e.PS, e.CP, e.CS, e.MEAS, e.INFO, e.act, e.ctrl, e.xfrc))
 
 
 __all__ = ["Engine", "LOG_MODES", "DEFAULT_DECIMATE", "FAULT_CODE", "check_log_mode", "tick_pre_kernel", "tick_post_kernel",

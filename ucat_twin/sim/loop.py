@@ -46,10 +46,11 @@ class RunResult:
         return self.error is None
 
 
-def build_twin(scenario, *, scene: bool = True, parameters=None):
+def build_twin(scenario, *, scene: bool = True, parameters=None, model=None):
     """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
     by the scenario's fields). ``parameters``: a ucat_twin.core.paramsets.ParameterSet to use instead
-    of the scenario's named set (sensitivity studies: a set with varied uncertain values)."""
+    of the scenario's named set (sensitivity studies: a set with varied uncertain values).
+    ``model``: an MjModel compiled from the same arguments, to share (lockstep batches)."""
     from ucat_twin.plant.twin import Twin
 
     s = scenario
@@ -68,6 +69,7 @@ def build_twin(scenario, *, scene: bool = True, parameters=None):
         eta0=eta0,
         scene=s.scene.kind if scene else False,  # the scenario's [scene] kind; False: the robot alone
         model_path=s.model.path,
+        model=model,  # a lockstep batch's shared model (ucat_twin.sim.engine), compiled from the same key
     )
 
 
