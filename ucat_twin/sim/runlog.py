@@ -7,6 +7,18 @@ Columns (units SI, Fossen frames, fins FR, RR, RL, FL):
   [rad] (realised over the last cycle), thrust_F [N] (applied mean thrust), force_alloc_F [N]
   (allocated force), fault_F (0 healthy, 1 dead, 2 stuck, 3 partial), alloc_faulty_F (1 when the
   allocation treats the fin as failed); saturated (0/1), scale (common force scale factor).
+
+Row layout for kernels (:data:`LOG`, a :class:`~ucat_twin.core.layout.Layout` over the same
+columns, in the same order): one log row is a float64 (L_SIZE,) = (59,) array, fields at
+
+  L_T = 0 (1), L_ETA = 1 (6), L_ETA_D = 7 (6), L_NU = 13 (6), L_TAU = 19 (6),
+  L_AMP_CMD = 25 (4), L_ZERO_CMD = 29 (4), L_AMP_REAL = 33 (4), L_ZERO_REAL = 37 (4),
+  L_THRUST = 41 (4), L_FORCE_ALLOC = 45 (4), L_FAULT = 49 (4), L_ALLOC_FAULTY = 53 (4),
+  L_SATURATED = 57 (1), L_SCALE = 58 (1); L_SIZE = 59.
+
+The lockstep engine fills such rows in a kernel (into a scratch row every tick for the running
+metrics, :mod:`ucat_twin.sim.metrics`, and into a preallocated (capacity, L_SIZE) array when a
+log is kept), and hands the array to :meth:`RunLog.over`, which wraps it without copying.
 """
 
 from __future__ import annotations
@@ -17,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ucat_twin.core.io import atomic_path
+from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import DOF_NAMES, FIN_NAMES, NU_NAMES
 
 _VECTOR_FIELDS: list[tuple[str, list[str]]] = [
@@ -45,23 +58,86 @@ for _name, _cols in _VECTOR_FIELDS:
     _i += len(_cols)
 del _i
 
+LOG = Layout(*((name, len(cols)) for name, cols in _VECTOR_FIELDS))
+"""One log row: the fields of :data:`COLUMNS`, in order (module docstring)."""
+L_T = LOG.offset("t")
+L_ETA = LOG.offset("eta")
+L_ETA_D = LOG.offset("eta_d")
+L_NU = LOG.offset("nu")
+L_TAU = LOG.offset("tau")
+L_AMP_CMD = LOG.offset("amplitude_cmd")
+L_ZERO_CMD = LOG.offset("zero_direction_cmd")
+L_AMP_REAL = LOG.offset("amplitude_real")
+L_ZERO_REAL = LOG.offset("zero_direction_real")
+L_THRUST = LOG.offset("thrust")
+L_FORCE_ALLOC = LOG.offset("force_alloc")
+L_FAULT = LOG.offset("fault")
+L_ALLOC_FAULTY = LOG.offset("alloc_faulty")
+L_SATURATED = LOG.offset("saturated")
+L_SCALE = LOG.offset("scale")
+L_SIZE = LOG.size
+assert L_SIZE == len(COLUMNS) and all(LOG.slice(n) == sl for n, sl in _SLICES.items())
+
 
 class RunLog:
-    """A preallocated (rows, columns) float array filled one row per control tick."""
+    """A preallocated (rows, columns) float array filled one row per control tick.
+
+    ``RunLog(capacity)`` owns its array and grows it on :meth:`append`. ``RunLog.over(array,
+    counter)`` wraps an array someone else fills (the engine's kernels), without copying; the
+    number of rows filled is then read from ``counter[0]`` at every access (see :meth:`over`)."""
 
     columns = COLUMNS
 
     def __init__(self, capacity: int = 1024):
-        self._data = np.zeros((max(int(capacity), 1), len(COLUMNS)))
-        self.n = 0
+        self._data = np.zeros((max(int(capacity), 1), L_SIZE))
+        self._n = 0
+        self._counter: np.ndarray | None = None
+
+    @classmethod
+    def over(cls, array: np.ndarray, counter: np.ndarray | None = None, n: int = 0) -> "RunLog":
+        """A log over ``array`` (capacity, L_SIZE) float64, shared, not copied: rows written into
+        ``array`` by anyone are the log's rows. The row count is ``counter[0]`` when ``counter``
+        (a 1-element int or float array, e.g. a view ``counts[i:i + 1]`` of the engine's per-sim
+        counts, which its kernel increments) is given, else the attribute ``n`` (initially
+        ``n``), which the owner sets. :meth:`append` writes into the same array (and advances the
+        counter) until it is full; beyond that the log grows into a copy of its own."""
+        a = array
+        if not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.ndim != 2 or a.shape[1] != L_SIZE:
+            raise ValueError(f"RunLog.over needs a (capacity, {L_SIZE}) float64 array, got "
+                             f"{getattr(a, 'shape', None)} {getattr(a, 'dtype', type(a).__name__)}")
+        if counter is not None and (not isinstance(counter, np.ndarray) or counter.shape != (1,)):
+            raise ValueError(f"RunLog.over: counter must be a 1-element array, got {counter!r}")
+        log = cls.__new__(cls)
+        log._data = a
+        log._counter = counter
+        log._n = 0
+        log.n = int(n) if counter is None else int(counter[0])
+        return log
+
+    @property
+    def n(self) -> int:
+        """Rows filled (read from the counter of :meth:`over` when there is one)."""
+        return self._n if self._counter is None else int(self._counter[0])
+
+    @n.setter
+    def n(self, value: int) -> None:
+        value = int(value)
+        if not 0 <= value <= self._data.shape[0]:
+            raise ValueError(f"RunLog.n = {value} outside 0..{self._data.shape[0]} (the capacity)")
+        if self._counter is None:
+            self._n = value
+        else:
+            self._counter[0] = value
 
     def append(self, **values) -> None:
-        if self.n >= self._data.shape[0]:
+        n = self.n
+        if n >= self._data.shape[0]:
             self._data = np.concatenate([self._data, np.zeros_like(self._data)])
-        row = self._data[self.n]
+            self._counter, self._n = None, n  # a copy of its own from now on
+        row = self._data[n]
         for name, value in values.items():
             row[_SLICES[name]] = value
-        self.n += 1
+        self.n = n + 1
 
     @property
     def data(self) -> np.ndarray:
@@ -104,3 +180,8 @@ class RunLog:
         log._data[: len(data)] = data
         log.n = len(data)
         return log
+
+
+__all__ = ["COLUMNS", "LOG", "L_T", "L_ETA", "L_ETA_D", "L_NU", "L_TAU", "L_AMP_CMD", "L_ZERO_CMD", "L_AMP_REAL",
+           "L_ZERO_REAL", "L_THRUST", "L_FORCE_ALLOC", "L_FAULT", "L_ALLOC_FAULTY", "L_SATURATED", "L_SCALE",
+           "L_SIZE", "RunLog"]
