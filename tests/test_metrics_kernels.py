@@ -208,14 +208,15 @@ def test_accumulating_row_by_row_equals_the_rows_kernel_bit_for_bit():
 
 
 def test_compensated_sums_hold_their_accuracy_over_a_long_run():
-    # 10^6 rows of the same error 0.1 m: the plain running sum drifts by ~1e-11 relative, the
-    # compensated one gives 0.1 to a few ulps
-    rows = np.zeros((1_000_000, L_SIZE))
+    # 10^6 rows of the same error 0.1 m: a plain running sum of 0.01 gives an RMS 8.6e-12 relative
+    # off; the compensated sums give 0.1 to an ulp or two
+    rows = np.zeros((1000, L_SIZE))
     rows[:, L_ETA_D] = 0.1
     acc = metrics_acc()
-    metrics_accumulate_rows_kernel(acc, rows)
+    for _ in range(1000):
+        metrics_accumulate_rows_kernel(acc, rows)
     m = metrics_from_acc(acc, _scenario())
-    assert abs(m["rms"]["x"] - 0.1) <= 4e-16 and m["ticks"] == 1_000_000
+    assert abs(m["rms"]["x"] - 0.1) <= 4e-17 and m["ticks"] == 1_000_000
 
 
 # -- the log layout ----------------------------------------------------------------------------------
