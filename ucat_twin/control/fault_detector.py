@@ -156,17 +156,28 @@ def detector_update_kernel(p, s, t, residual, amplitude, fired_out):
     for i in range(4):
         if s[DS_DETECTED + i] != 0.0:
             n_detected += 1
+    # window sums in slot order (as np.add.reduce(ring, axis=0)), the four fins side by side
+    r0 = r1 = r2 = r3 = 0.0
+    a0 = a1 = a2 = a3 = 0.0
+    for j in range(n_w):
+        b = DS_R2 + 4 * j
+        r0 += s[b]
+        r1 += s[b + 1]
+        r2 += s[b + 2]
+        r3 += s[b + 3]
+        b = DS_A2 + 4 * j
+        a0 += s[b]
+        a1 += s[b + 1]
+        a2 += s[b + 2]
+        a3 += s[b + 3]
     n_fired = 0
     for i in range(4):
         c = s[DS_COUNT + i] + 1.0
         if c > n_w:
             c = float(n_w)
         s[DS_COUNT + i] = c
-        sr = 0.0
-        sa = 0.0
-        for j in range(n_w):  # in slot order, as np.add.reduce(ring, axis=0)
-            sr += s[DS_R2 + 4 * j + i]
-            sa += s[DS_A2 + 4 * j + i]
+        sr = r0 if i == 0 else (r1 if i == 1 else (r2 if i == 2 else r3))
+        sa = a0 if i == 0 else (a1 if i == 1 else (a2 if i == 2 else a3))
         rms = math.sqrt(sr / n_w)
         limit = th + rel * math.sqrt((sa / n_w) / 2.0)
         s[DS_RMS + i] = rms
