@@ -12,8 +12,8 @@ from ucat_twin.core.jit import njit
 from ucat_twin.core.params import FIN_NAMES
 from ucat_twin.sim import runlog as rl
 from ucat_twin.sim.metrics import (MA_DEPTH_MAX, MA_DEPTH_MIN, MA_FINITE, MA_LAST_T, MA_ROWS, MA_SIZE, METRIC_ACC,
-                                   compute_metrics, metrics_acc, metrics_accumulate_kernel,
-                                   metrics_accumulate_rows_kernel, metrics_from_acc)
+                                   compute_metrics, metrics_acc, metrics_accumulate_batch_kernel,
+                                   metrics_accumulate_kernel, metrics_accumulate_rows_kernel, metrics_from_acc)
 from ucat_twin.sim.runlog import COLUMNS, L_ETA, L_ETA_D, L_SATURATED, L_SCALE, L_SIZE, L_T, L_THRUST, RunLog
 
 
@@ -205,6 +205,22 @@ def test_accumulating_row_by_row_equals_the_rows_kernel_bit_for_bit():
     metrics_accumulate_rows_kernel(c, log.data[400:])
     assert np.array_equal(a, b) and np.array_equal(a, c)
     assert a.shape == (MA_SIZE,) == (METRIC_ACC.size,)
+
+
+def test_batch_tick_kernel_equals_each_sim_alone_and_skips_stopped_sims():
+    logs = [_synthetic_log(300, 20 + i, bad_rows=3) for i in range(3)]
+    accs = np.stack([metrics_acc() for _ in range(3)])
+    active = np.array([1.0, 1.0, 1.0])
+    for k in range(300):
+        if k == 200:
+            active[1] = 0.0  # sim 1 diverged at tick 199 and stopped: ticks 0..199 only
+        rows = np.stack([log.data[k] for log in logs])
+        metrics_accumulate_batch_kernel(accs, rows, active)
+    for i, log in enumerate(logs):
+        alone = metrics_acc()
+        metrics_accumulate_rows_kernel(alone, log.data[:200] if i == 1 else log.data)
+        assert np.array_equal(accs[i], alone), i
+    assert accs[1, MA_ROWS] == 200 and accs[0, MA_ROWS] == 300
 
 
 def test_compensated_sums_hold_their_accuracy_over_a_long_run():

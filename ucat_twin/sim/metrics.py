@@ -4,7 +4,8 @@ One implementation for a logged run and for a batch that keeps no log: a running
 ``METRIC_ACC`` that :func:`metrics_accumulate_kernel` updates with one log row (the row layout
 :data:`ucat_twin.sim.runlog.LOG`), and :func:`metrics_from_acc` that turns it into the
 ``metrics.json`` dict. :func:`compute_metrics` (a logged run) loops the same kernel over the
-log's rows (:func:`metrics_accumulate_rows_kernel`).
+log's rows (:func:`metrics_accumulate_rows_kernel`); a batch's tick is
+:func:`metrics_accumulate_batch_kernel` over (N, ...) rows.
 
 Counting rule (as the metrics have always been counted): every row counts as a tick and its ``t``
 is the run's duration so far; only *finite* rows (every one of the L_SIZE columns finite) enter
@@ -155,6 +156,18 @@ def metrics_accumulate_rows_kernel(acc, rows):
     return n_finite
 
 
+@njit
+def metrics_accumulate_batch_kernel(accs, rows, active):
+    """One tick of a batch: :func:`metrics_accumulate_kernel` (accs[i], rows[i]) for every sim i
+    with active[i] != 0 (accs (N, MA_SIZE), rows (N, L_SIZE), active (N,)); a stopped sim's
+    accumulator is left alone. Returns the number of active sims whose row was finite."""
+    n_finite = 0
+    for i in range(accs.shape[0]):
+        if active[i] != 0:
+            n_finite += metrics_accumulate_kernel(accs[i], rows[i])
+    return n_finite
+
+
 # -- Python side ----------------------------------------------------------------------------------
 def metrics_acc() -> np.ndarray:
     """A fresh, empty accumulator row (MA_SIZE,)."""
@@ -245,4 +258,5 @@ def tracking_errors(log) -> dict[str, np.ndarray]:
 __all__ = ["METRIC_ACC", "MA_ROWS", "MA_FINITE", "MA_LAST_T", "MA_SUM", "MA_COMP", "MA_MAX_ABS", "MA_DEPTH_MIN",
            "MA_DEPTH_MAX", "MA_SIZE", "MS_X", "MS_Y", "MS_Z", "MS_PSI", "MS_POS", "MS_SAT", "MS_SCALE", "MS_THRUST",
            "N_SUMS", "metrics_reset_kernel", "metrics_accumulate_kernel", "metrics_accumulate_rows_kernel",
+           "metrics_accumulate_batch_kernel",
            "metrics_acc", "metrics_from_acc", "compute_metrics", "rms", "tracking_errors"]
