@@ -71,11 +71,12 @@ def test_interrupted_render_keeps_the_earlier_good_file_and_leaves_no_temporary(
 
 def test_interrupted_run_writes_nothing_half(tmp_path):
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--out", str(out)],
-                         cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a long run (a lap takes well under a second of wall time on the compiled engine)
+    p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--duration", "3000", "--out",
+                          str(out)], cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # the CLI creates the output folder once the scenario is loaded, just before the lap starts
     assert _wait_for(out.exists, 120), "the run never started"
-    time.sleep(1.0)  # a part of the lap
+    time.sleep(1.0)  # a part of the run
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err

@@ -235,22 +235,22 @@ def test_a_signal_swallowed_in_a_del_still_ends_the_run(tmp_path, capsys, monkey
     __del__ ("Exception ignored"; seen once in 50 loaded runs, in importlib's module-lock
     callback): the command must still stop, print one line and write nothing."""
     from ucat_twin.app import cli
-    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.engine import Engine
 
     class Collected:
         def __del__(self):
             cli._raise_terminated(signal.SIGTERM, None)  # the real handler, where Python swallows it
 
-    real_tick = Simulation.tick
+    real_run_until = Engine.run_until
 
-    def tick(self):
-        real_tick(self)
-        if self.tick_count == 5:
+    def run_until(self, k_end):
+        real_run_until(self, k_end)
+        if self.tick_count == 100:  # after the first compiled stretch (sim.loop.CHUNK_TICKS)
             Collected()  # dropped at once: __del__ runs here
 
-    monkeypatch.setattr(Simulation, "tick", tick)
+    monkeypatch.setattr(Engine, "run_until", run_until)
     out = tmp_path / "out"
-    assert main(["run", "nominal_smc", "--duration", "1", "--out", str(out)]) == 128 + signal.SIGTERM
+    assert main(["run", "nominal_smc", "--duration", "3", "--out", str(out)]) == 128 + signal.SIGTERM
     err = capsys.readouterr().err
     assert _one_error_line(err) == f"terminated by signal {int(signal.SIGTERM)}" and "Exception ignored" not in err
     assert _files(out) == []

@@ -53,6 +53,7 @@ from ucat_twin.plant.mjc import MJ_STEP, pointers
 from ucat_twin.plant.sensors import SENS_PER_TICK_MAX, SP_IDEAL, SS_CURSOR, sensors_kernel
 from ucat_twin.plant.twin import divergence_error
 from ucat_twin.sim import runlog as rl
+from ucat_twin.sim.build import build_controller, build_twin
 from ucat_twin.sim.metrics import MA_SIZE, metrics_accumulate_kernel, metrics_reset_kernel
 
 LOG_MODES: tuple[str, ...] = ("full", "decimated", "none")
@@ -209,8 +210,6 @@ class Engine:
 
     def __init__(self, scenarios, *, parameters=None, log: str = "full", decimate: int = DEFAULT_DECIMATE,
                  nthread: int = 1, scene: bool = True, twins=None, controllers=None):
-        from ucat_twin.sim.loop import build_controller, build_twin
-
         self.scenarios = list(scenarios)
         n = len(self.scenarios)
         if n < 1:
@@ -258,7 +257,7 @@ class Engine:
         self.PS = np.zeros((n, tw0.state.size))
         self.SP = np.zeros((n, tw0.sensors.params.size))
         self.SS = np.zeros((n, tw0.sensors.state.size))
-        self.ZB = np.zeros((n, tw0.sensors.zbuf.size))
+        self.ZB = np.zeros((n, tw0.sensors.z_buf.size))
         self.CP = np.zeros((n, CP_SIZE))
         self.CS = np.zeros((n, CS_SIZE))
         self.INFO = np.zeros((n, I_SIZE))
@@ -470,7 +469,7 @@ class Engine:
         if self.log_mode == "none":
             return rl.RunLog.over(self.LOG[i, :0])
         rows = (int(self.ticks_done[i]) + self.log_every - 1) // self.log_every
-        return rl.RunLog.over(self.LOG[i, :rows])
+        return rl.RunLog.over(self.LOG[i, :rows], n=rows)
 
     def metrics(self, i: int) -> dict:
         from ucat_twin.sim.metrics import metrics_from_acc

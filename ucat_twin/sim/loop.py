@@ -1,11 +1,11 @@
-"""The simulation loop: the one place that owns stepping.
+"""A scenario's run: a batch of one of the lockstep engine (ucat_twin.sim.engine).
 
-Per control tick (``SimParams.control_period``, 10 ms by default)::
+Per control tick (``SimParams.control_period``, 10 ms by default), in compiled kernels::
 
-    meas = twin.measure()                 # sensors (ideal or noisy, seeded)
-    cmd  = controller.step(t, meas)       # guidance -> control law -> allocation -> filters
-    twin.command(cmd); twin.advance()     # n physics substeps, thrust from realised fin motion
-    log one row                           # t, eta, eta_d, nu, per-fin commands/realised/thrust
+    measurement row = sensors(true state)        # ideal or noisy, seeded
+    command = controller(t, measurement)         # guidance -> control law -> allocation -> filters
+    fin drive + wrench; n physics substeps       # thrust from the realised fin motion
+    log row, running metrics
 
 A fault (one validated :class:`~ucat_twin.core.types.FaultSpec`, from the scenario's schedule, a
 viewer key or user code) goes through :meth:`Simulation.fail`: the controller is asked first
@@ -14,20 +14,19 @@ changed second, only when the controller accepted, so the two never disagree. In
 "known" mode the controller then switches to the fault-tolerant allocation after the detection
 delay. The loop knows nothing of rendering: renderers and the viewer call
 :meth:`Simulation.tick` and read the state, so a run gives the same numbers with or without
-frames.
+frames (and :meth:`Simulation.run` without ``on_tick`` runs compiled between events, with the
+same kernels, bit for bit).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable
 
-import numpy as np
-
 from ucat_twin.core.errors import ConfigError, PhysicsError
-from ucat_twin.core.types import FaultSpec, FinCommand
-from ucat_twin.core.paramsets import parameter_set  # at import: its SciPy import precedes any run output
-from ucat_twin.core.params import FIN_NAMES, FilterParams, FinParams, GuidanceParams, HullParams, SimParams
+from ucat_twin.core.types import FaultSpec
+from ucat_twin.sim.build import build_controller, build_twin
+from ucat_twin.sim.engine import DEFAULT_DECIMATE, Engine
 from ucat_twin.sim.runlog import RunLog
 
 
@@ -46,59 +45,6 @@ class RunResult:
         return self.error is None
 
 
-def build_twin(scenario, *, scene: bool = True, parameters=None, model=None):
-    """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
-    by the scenario's fields). ``parameters``: a ucat_twin.core.paramsets.ParameterSet to use instead
-    of the scenario's named set (sensitivity studies: a set with varied uncertain values).
-    ``model``: an MjModel compiled from the same arguments, to share (lockstep batches)."""
-    from ucat_twin.plant.twin import Twin
-
-    s = scenario
-    pset = parameters if parameters is not None else parameter_set(s.model.parameters)  # [model] parameters
-    hull = replace(pset.hull, net_buoyancy=s.water.net_buoyancy)
-    fin = replace(pset.fin, a_max=s.controller.a_max)
-    sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
-    eta0 = None if s.initial.eta is None else np.asarray(s.initial.eta, dtype=float)
-    return Twin(
-        hull=hull,
-        fin=fin,
-        sim=sim,
-        sensors=s.sensors,  # the [sensors] section is a SensorParams
-        current=tuple(s.water.current),
-        seed=s.seed,
-        eta0=eta0,
-        scene=s.scene.kind if scene else False,  # the scenario's [scene] kind; False: the robot alone
-        model_path=s.model.path,
-        model=model,  # a lockstep batch's shared model (ucat_twin.sim.engine), compiled from the same key
-    )
-
-
-def build_controller(scenario):
-    """The fault-tolerant controller that a scenario describes; every period in it (control law,
-    guidance, command filters, detector) is the scenario's control period."""
-    from ucat_twin.control.controller import FaultTolerantController
-    from ucat_twin.control.guidance import Guidance
-
-    s = scenario
-    c = s.controller
-    options: dict = {"dofs": tuple(c.dofs)}
-    if c.type == "open_loop":
-        options = {"tau": tuple(c.tau)}
-    fin = replace(FinParams(), a_max=c.a_max)
-    return FaultTolerantController(
-        c.type,
-        controller_options=options,
-        guidance=Guidance(replace(GuidanceParams(), lookahead_distance=c.lookahead_distance),
-                          dt=s.sim.control_period, heading=c.heading),
-        allocation_method=c.allocation,
-        fin=fin,
-        filter_params=replace(FilterParams(), dt=s.sim.control_period),
-        control_period=s.sim.control_period,
-        fault_mode=s.fault_handling.mode,
-        detection_delay=s.fault_handling.detection_delay,
-    )
-
-
 class Simulation:
     """A scenario being run: a batch of one of the lockstep engine (:mod:`ucat_twin.sim.engine`).
 
@@ -110,8 +56,6 @@ class Simulation:
 
     def __init__(self, scenario, *, scene: bool = True, twin=None, controller=None, log: str = "full",
                  decimate: int | None = None):
-        from ucat_twin.sim.engine import DEFAULT_DECIMATE, Engine
-
         self.scenario = scenario
         twin = twin if twin is not None else build_twin(scenario, scene=scene)
         controller = controller if controller is not None else build_controller(scenario)

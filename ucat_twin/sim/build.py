@@ -1,0 +1,66 @@
+"""What a scenario describes, built: its twin (plant) and its fault-tolerant controller."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ucat_twin.core.paramsets import parameter_set  # at import: its SciPy import precedes any run output
+from ucat_twin.core.params import FilterParams, FinParams, GuidanceParams, SimParams
+
+
+def build_twin(scenario, *, scene: bool = True, parameters=None, model=None):
+    """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
+    by the scenario's fields). ``parameters``: a ucat_twin.core.paramsets.ParameterSet to use instead
+    of the scenario's named set (sensitivity studies: a set with varied uncertain values).
+    ``model``: an MjModel compiled from the same arguments, to share (lockstep batches)."""
+    from ucat_twin.plant.twin import Twin
+
+    s = scenario
+    pset = parameters if parameters is not None else parameter_set(s.model.parameters)  # [model] parameters
+    hull = replace(pset.hull, net_buoyancy=s.water.net_buoyancy)
+    fin = replace(pset.fin, a_max=s.controller.a_max)
+    sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
+    eta0 = None if s.initial.eta is None else np.asarray(s.initial.eta, dtype=float)
+    return Twin(
+        hull=hull,
+        fin=fin,
+        sim=sim,
+        sensors=s.sensors,  # the [sensors] section is a SensorParams
+        current=tuple(s.water.current),
+        seed=s.seed,
+        eta0=eta0,
+        scene=s.scene.kind if scene else False,  # the scenario's [scene] kind; False: the robot alone
+        model_path=s.model.path,
+        model=model,  # a lockstep batch's shared model (ucat_twin.sim.engine), compiled from the same key
+    )
+
+
+def build_controller(scenario):
+    """The fault-tolerant controller that a scenario describes; every period in it (control law,
+    guidance, command filters, detector) is the scenario's control period."""
+    from ucat_twin.control.controller import FaultTolerantController
+    from ucat_twin.control.guidance import Guidance
+
+    s = scenario
+    c = s.controller
+    options: dict = {"dofs": tuple(c.dofs)}
+    if c.type == "open_loop":
+        options = {"tau": tuple(c.tau)}
+    fin = replace(FinParams(), a_max=c.a_max)
+    return FaultTolerantController(
+        c.type,
+        controller_options=options,
+        guidance=Guidance(replace(GuidanceParams(), lookahead_distance=c.lookahead_distance),
+                          dt=s.sim.control_period, heading=c.heading),
+        allocation_method=c.allocation,
+        fin=fin,
+        filter_params=replace(FilterParams(), dt=s.sim.control_period),
+        control_period=s.sim.control_period,
+        fault_mode=s.fault_handling.mode,
+        detection_delay=s.fault_handling.detection_delay,
+    )
+
+
+__all__ = ["build_twin", "build_controller"]
