@@ -271,7 +271,9 @@ def test_short_way_kernel_and_wrap_by_hand():
     # a tie in the turn around 2 pi (target 2 pi + pi/2): back through 2 pi, not on to 3 pi
     assert sw(2 * math.pi + math.pi / 2, -math.pi / 2) == pytest.approx(2 * math.pi - math.pi / 2, abs=1e-14)
     assert sw(7.0, 7.0 - 2 * math.pi) == 7.0  # the same angle: stays
-    # the kernels' wrap is core.kinematics.wrap_pi_float bit for bit (numba's % is Python's)
+    # the kernels' wrap (core.kinematics.wrap_pi_float, compiled) is NumPy's wrap_pi bit for bit
+    from ucat_twin.core.kinematics import wrap_pi
+
     rng = np.random.default_rng(2)
-    for a in np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0]]):
-        assert fm._wrap_pi(float(a)) == wrap_pi_float(float(a))
+    vals = np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0]])
+    assert [wrap_pi_float(float(a)) for a in vals] == wrap_pi(vals).tolist()

@@ -352,6 +352,8 @@ def test_reference_filter_rows_adopt_and_limits():
 
 
 def test_kernel_wrap_is_core_wrap_angle_bit_for_bit():
+    from ucat_twin.core.kinematics import wrap_angle
+
     rng = np.random.default_rng(3)
-    for a in np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 5 * math.pi, 0.0]]):
-        assert gm._wrap_angle(float(a)) == wrap_angle_float(float(a))
+    vals = np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 5 * math.pi, 0.0]])
+    assert [wrap_angle_float(float(a)) for a in vals] == wrap_angle(vals).tolist()  # compiled = NumPy

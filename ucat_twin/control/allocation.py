@@ -108,6 +108,7 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
+from ucat_twin.core.kinematics import wrap_pi_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FinParams, WaterParams, thrust_constant
 
@@ -493,14 +494,6 @@ _HEAVI_NEG = _readonly(-_heaviside_literal(-_EYE6))  # (6, 8): x of tau_n = -e_j
 
 
 @njit
-def _wrap_pi_k(a):
-    """Angle wrapped to (-pi, pi], as core.kinematics.wrap_pi_float (inside values bit for bit)."""
-    if -math.pi < a <= math.pi:
-        return a
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
-
-
-@njit
 def _eq32(f, k_thrust, a_max):
     """Eq. 32, A = arccos(1 - f / K) evaluated as 2 asin(sqrt(f / 2K)) (no loss near f = 0),
     capped at a_max; f in [0, f_max]."""
@@ -585,11 +578,11 @@ def _finish(plan, gain, f_u_max, prev, has_prev, out):
         f = min(f_i * gain, f_max)
         if f_i <= tol or f <= 0.0 or plan[P_FAULT + i] != 0.0:  # zero force: keep the previous direction
             out[AO_FORCE + i] = 0.0
-            out[AO_ZERO + i] = _wrap_pi_k(prev[i]) if has_prev != 0 else 0.0
+            out[AO_ZERO + i] = wrap_pi_float(prev[i]) if has_prev != 0 else 0.0
         else:
             out[AO_FORCE + i] = f
             a = math.atan2(v, h)  # Eqs. 16-19, 24-27, 39 read as atan2; in [-pi, pi]
-            out[AO_ZERO + i] = a if a > -math.pi else _wrap_pi_k(a)
+            out[AO_ZERO + i] = a if a > -math.pi else wrap_pi_float(a)
         out[AO_AMP + i] = _eq32(out[AO_FORCE + i], k_thrust, a_max)
     wrench_kernel(out[AO_FORCE:AO_FORCE + 4], out[AO_ZERO:AO_ZERO + 4], plan[P_ROW_SCALE:P_ROW_SCALE + 6],
                   out[AO_ACHIEVED:AO_ACHIEVED + 6])

@@ -53,8 +53,9 @@ from ucat_twin.control.filters import FILTER_P_SIZE, FILTER_S_SIZE, CommandFilte
 from ucat_twin.control.guidance import GUIDANCE_P_SIZE, GUIDANCE_S_SIZE, R_SIZE, Guidance, Reference, guidance_step_kernel
 from ucat_twin.core.constants import FAULT_KINDS, SWITCHING_KINDS
 from ucat_twin.core.jit import njit
+from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout
-from ucat_twin.core.types import M_FIN, M_SIZE, FaultSpec, FinCommand, Measurement, measurement_from_row, measurement_row
+from ucat_twin.core.types import M_FIN, FaultSpec, FinCommand, Measurement, measurement_from_row, measurement_row
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FilterParams, FinParams, WaterParams, fin_index
 
 FAULT_MODES: tuple[str, ...] = ("known", "detector")
@@ -147,12 +148,6 @@ _PLAN_SIZE = PLAN_SIZE
 
 
 @njit
-def _wrap(a):
-    """wrap to [-pi, pi), ucat_twin.core.kinematics.wrap_angle_float."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@njit
 def _n_faulty(cs):
     n = 0
     for i in range(4):
@@ -181,7 +176,7 @@ def controller_begin_kernel(cp, cs, t, meas, info):
     info[I_T] = t
     s_wt = math.sin(cp[CP_OMEGA] * t)
     for i in range(4):  # residual = wrap(measured angle - Eq. 4 target of the last command)
-        info[I_RESIDUAL + i] = _wrap(meas[M_FIN + i] - (cs[CS_LAST_AMP + i] * s_wt + cs[CS_LAST_ZERO + i]))
+        info[I_RESIDUAL + i] = wrap_angle_float(meas[M_FIN + i] - (cs[CS_LAST_AMP + i] * s_wt + cs[CS_LAST_ZERO + i]))
     while True:
         best, t_best = -1, math.inf
         for i in range(4):

@@ -63,6 +63,7 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
+from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES, FinParams, fin_index
 
@@ -97,8 +98,6 @@ DS_R2 = DET_S.offset("r2")
 DS_A2 = DET_S.offset("a2")
 DET_S_SIZE = DET_S.size
 
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
 
 
 def _positive(name: str, value, *, allow_zero: bool = False) -> float:
@@ -145,7 +144,7 @@ def detector_update_kernel(p, s, t, residual, amplitude, fired_out):
     n_w = int(p[DP_N_WINDOW])
     k = int(s[DS_SLOT])
     for i in range(4):
-        r = (residual[i] + _PI) % _TWO_PI - _PI
+        r = wrap_angle_float(residual[i])
         s[DS_R2 + 4 * k + i] = r * r
         a = amplitude[i]
         s[DS_A2 + 4 * k + i] = a * a

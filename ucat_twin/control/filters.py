@@ -57,6 +57,7 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
+from ucat_twin.core.kinematics import wrap_pi_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FilterParams
 
@@ -87,19 +88,10 @@ _STATE_FIELDS = ("amplitude", "amplitude_rate", "zero_direction", "zero_directio
 
 # -- kernels ---------------------------------------------------------------------------------
 @njit
-def _wrap_pi(a):
-    """Angle wrapped to (-pi, pi] (core.kinematics.wrap_pi_float; numba's float % is Python's);
-    angles already inside are returned bit for bit."""
-    if -math.pi < a <= math.pi:
-        return a
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
-
-
-@njit
 def short_way_kernel(target, cmd):
     """The unwrapped new target: ``target`` moved the short way to the command angle ``cmd``;
     ties (a reversal by pi) go towards the zero-direction of the current turn."""
-    d = _wrap_pi(cmd - target)
+    d = wrap_pi_float(cmd - target)
     if abs(d) >= math.pi - TIE_TOLERANCE:
         home = 2.0 * math.pi * round(target / (2.0 * math.pi))
         other = d - math.copysign(2.0 * math.pi, d)

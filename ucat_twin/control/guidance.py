@@ -100,6 +100,7 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
+from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import GuidanceParams
 
@@ -213,10 +214,6 @@ class Reference:
 
 
 # -- kernels ---------------------------------------------------------------------------------
-@njit
-def _wrap_angle(a):
-    """Angle wrapped to [-pi, pi) (core.kinematics.wrap_angle_float; numba's float % is Python's)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @njit
@@ -358,7 +355,7 @@ def _heading(p, s, tau, eta, x_p, y_p):
     if math.hypot(dx, dy) <= p[G_MIN_AIM]:
         return psi_prev
     raw = math.atan2(dy, dx)  # Eq. 49 (reading chosen by the heading code)
-    return psi_prev + _wrap_angle(raw - psi_prev)
+    return psi_prev + wrap_angle_float(raw - psi_prev)
 
 
 @njit

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from ucat_twin.core.jit import njit
+
 
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
     """R(eta) of Eq. 2 (corrected), body -> NED: R = Rz(psi) Ry(theta) Rx(phi)."""
@@ -78,9 +80,10 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+@njit
 def wrap_angle_float(a: float) -> float:
-    """:func:`wrap_angle` of one Python float, the same value bit for bit (Python's float % has
-    NumPy's floor-mod rule, both built on fmod), without NumPy's per-call cost on a scalar."""
+    """:func:`wrap_angle` of one float, the same value bit for bit (Python's and numba's float %
+    have NumPy's floor-mod rule, all built on fmod); compiled, so kernels call it too."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -91,6 +94,8 @@ def wrap_pi(a) -> np.ndarray:
     return np.where((a > -np.pi) & (a <= np.pi), a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
 
 
+@njit
 def wrap_pi_float(a: float) -> float:
-    """:func:`wrap_pi` of one float, the same value (Python's % is NumPy's floor mod)."""
+    """:func:`wrap_pi` of one float, the same value (Python's % is NumPy's floor mod); compiled,
+    so kernels call it too."""
     return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)

@@ -39,6 +39,7 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
+from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.types import M_ETA, M_FIN, M_FRESH, M_NU, M_SIZE, Measurement, measurement_from_row
 
@@ -105,8 +106,6 @@ SENS_PER_TICK_MAX = 17
 SENS_ZBUF = 1024
 """Length of a simulation's buffer of pre-drawn standard normals."""
 
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
 
 
 @njit
@@ -153,7 +152,7 @@ def sensors_kernel(sp, ss, t, eta, nu, fin_angle, z_buf, meas_out) -> int:
     if s > 0:
         for j in range(3):
             a = eta[3 + j] + (0.0 + s * z_buf[c + j])
-            meas_out[M_ETA + 3 + j] = (a + _PI) % _TWO_PI - _PI  # wrap_angle, [-pi, pi)
+            meas_out[M_ETA + 3 + j] = wrap_angle_float(a)  # [-pi, pi)
         c += 3
     else:
         for j in range(3):

@@ -371,8 +371,6 @@ class Engine:
     def _hooks(self, k: int) -> None:
         """Finish, in Python, the ticks the pre kernel handed back (noise refills, Python laws,
         LPs), then their fin drive."""
-        from ucat_twin.control.controller import controller_step_kernel as _ctrl
-
         t = k * self.T
         for i in np.flatnonzero(self.active & (self.status != E_OK)):
             st = int(self.status[i])

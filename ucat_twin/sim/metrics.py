@@ -58,7 +58,7 @@ import math
 import numpy as np
 
 from ucat_twin.core.jit import njit
-from ucat_twin.core.kinematics import wrap_angle
+from ucat_twin.core.kinematics import wrap_angle, wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES
 from ucat_twin.sim.runlog import L_ETA, L_ETA_D, L_SATURATED, L_SCALE, L_SIZE, L_T, L_THRUST
@@ -78,8 +78,6 @@ MA_DEPTH_MIN = METRIC_ACC.offset("depth_min")
 MA_DEPTH_MAX = METRIC_ACC.offset("depth_max")
 MA_SIZE = METRIC_ACC.size
 
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
 
 
 # -- kernels ------------------------------------------------------------------------------------
@@ -124,7 +122,7 @@ def metrics_accumulate_kernel(acc, row):
     ex = row[L_ETA_D] - row[L_ETA]
     ey = row[L_ETA_D + 1] - row[L_ETA + 1]
     ez = row[L_ETA_D + 2] - row[L_ETA + 2]
-    epsi = (row[L_ETA_D + 5] - row[L_ETA + 5] + _PI) % _TWO_PI - _PI
+    epsi = wrap_angle_float(row[L_ETA_D + 5] - row[L_ETA + 5])
     _add(acc, MS_X, ex * ex)
     _add(acc, MS_Y, ey * ey)
     _add(acc, MS_Z, ez * ez)

@@ -78,6 +78,12 @@ MAX_TIMESTEP = _SIM.timestep
 """s, the largest physics timestep a scenario may ask for (Twin: the issue requires <= 2 ms)."""
 MIN_TIMESTEP = 1e-5
 """s, the smallest physics timestep (Twin: a guard against runs that would never end)."""
+MIN_CONTROL_PERIOD = 0.001
+"""s, the shortest control period: the compiled kernels keep fixed-size rows, and the longest
+per-tick windows they hold are one fin cycle (2 pi / omega = 0.5 s: the thrust lock-in,
+ucat_twin.plant.kernels.PLANT_MAX_WINDOW, and the fault detector's window,
+ucat_twin.control.fault_detector.DET_MAX_WINDOW, 512 ticks each) and the guidance look-ahead
+(zeta = 0.2 s, ucat_twin.control.guidance.GUIDANCE_LOOKAHEAD_MAX = 512 ticks): 0.5 s / 512 = 0.98 ms."""
 MAX_CONTROL_PERIOD = 1.0 / max(_FILT.gamma_a, _FILT.gamma_phi, _GUID.gamma)
 """s, the longest control period, 1 / max(gamma_A, gamma_phi, gamma) = 0.1 s: the Euler steps of
 Eqs. 33-34 and 45 run at the control period and stay free of overshoot only for gamma dt <= 1 (Twin;
@@ -718,15 +724,15 @@ def _build_seed(ck: "_Checker") -> int:
 
 def _build_sim(ck: "_Checker") -> SimSection:
     timestep = ck.num_field("sim.timestep", _SIM.timestep, MIN_TIMESTEP, MAX_TIMESTEP)
-    control_period = ck.num_field("sim.control_period", _SIM.control_period, 0.0, MAX_CONTROL_PERIOD,
-                                  lo_open=True)
+    control_period = ck.num_field("sim.control_period", _SIM.control_period, MIN_CONTROL_PERIOD, MAX_CONTROL_PERIOD)
     ratio = control_period / timestep
     n_sub = round(ratio)
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(ratio, 1.0):
         raise ck.fail("sim.control_period",
                       f"not a whole multiple of sim.timestep = {timestep:g} s "
                       f"(control_period / timestep = {ratio:.6g})",
-                      control_period, f"k * {timestep:g} s for a whole k >= 1, at most {MAX_CONTROL_PERIOD:g} s")
+                      control_period, f"k * {timestep:g} s for a whole k >= 1, in [{MIN_CONTROL_PERIOD:g}, "
+                                      f"{MAX_CONTROL_PERIOD:g}] s")
     return SimSection(timestep=timestep, control_period=control_period)
 
 

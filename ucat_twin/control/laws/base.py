@@ -51,6 +51,7 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
+from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.types import Measurement, measurement_row
 from ucat_twin.core.params import DOF_NAMES, NU_NAMES
@@ -106,11 +107,8 @@ def reference_row(ref, out: np.ndarray | None = None) -> np.ndarray:
 
 
 # --- kernels shared by the laws ----------------------------------------------------------------
-@njit
-def wrap_angle_kernel(a):
-    """One angle wrapped to [-pi, pi), the value of :func:`ucat_twin.core.kinematics.wrap_angle`
-    (Python's and numba's float % are the floor mod NumPy uses)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+wrap_angle_kernel = wrap_angle_float
+"""One angle wrapped to [-pi, pi) (ucat_twin.core.kinematics.wrap_angle_float, compiled)."""
 
 
 @njit
