@@ -202,3 +202,36 @@ def _sc_period(period):
 
     sc = _sc("nominal_smc", 1.0)
     return replace(sc, sim=replace(sc.sim, control_period=period))
+
+
+def test_cli_run_log_modes(tmp_path):
+    """``ucat-twin run --log``: the same metrics.json in every mode; log.csv full, decimated or empty."""
+    from ucat_twin.app.cli import main
+    from ucat_twin.sim.runlog import RunLog
+
+    texts, logs = {}, {}
+    for mode in ("full", "decimated", "none"):
+        out = tmp_path / mode
+        assert main(["run", "fr_fails_mid_smc", "--duration", "31", "--log", mode, "--out", str(out)]) == 0
+        texts[mode] = (out / "fr_fails_mid_smc" / "metrics.json").read_text()
+        logs[mode] = RunLog.read_csv(out / "fr_fails_mid_smc" / "log.csv")
+    assert texts["full"] == texts["decimated"] == texts["none"]
+    assert len(logs["full"]) == 3100 and len(logs["none"]) == 0
+    np.testing.assert_array_equal(logs["decimated"].data, logs["full"].data[::10])
+    with pytest.raises(SystemExit) as info:
+        main(["run", "nominal_smc", "--log", "some", "--out", str(tmp_path / "x")])
+    assert info.value.code == 2
+
+
+def test_python_law_and_constrained_allocation_run_through_the_hooks():
+    """A sim whose law is Python (not compiled) or whose "constrained" allocation saturates
+    leaves the compiled stretch for that tick only; the run equals tick-by-tick stepping."""
+    from dataclasses import replace
+
+    sc = _sc("nominal_smc", 3.0)
+    sc = replace(sc, controller=replace(sc.controller, allocation="constrained"))
+    fast = Simulation(sc).run()
+    assert fast.complete and fast.metrics["saturation_fraction"] > 0.0  # the LP path was taken
+    slow = Simulation(sc)
+    res = slow.run(on_tick=lambda s: None)
+    np.testing.assert_array_equal(fast.log.data, res.log.data)

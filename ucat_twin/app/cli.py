@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from ucat_twin.core.constants import CAMERAS, RENDER_SIZE_MAX, RENDER_SIZE_MIN
+from ucat_twin.core.constants import CAMERAS, DEFAULT_DECIMATE, LOG_MODES, RENDER_SIZE_MAX, RENDER_SIZE_MIN
 from ucat_twin.sim.runfolder import LOG_FILE, METRICS_FILE, RUNS_SUBDIR, is_run_folder
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
@@ -80,7 +80,7 @@ def load_scenarios(args_list, duration=None, seed=None):
     return out
 
 
-def prepare_scenarios(scenarios, *, keep: bool):
+def prepare_scenarios(scenarios, *, keep: bool, log: str = "full"):
     """Build every scenario's Simulation (robot model, pool, controller) before anything is
     written, so a broken ``[model] path`` of any of them stops the command first (one line,
     exit 2). ``keep``: return the Simulations (run uses them); else only the scenarios with
@@ -90,7 +90,7 @@ def prepare_scenarios(scenarios, *, keep: bool):
     sims = []
     for sc in scenarios:
         if keep:
-            sims.append(prepare(sc))
+            sims.append(prepare(sc, log=log))
         elif sc.model.path is not None:
             prepare(sc)
     return sims
@@ -203,6 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example: ucat-twin run nominal_smc fr_smc --out runs/ --duration 30")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="a scenario file or name (see list)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="output folder (default runs/)")
+    p.add_argument("--log", choices=LOG_MODES, default="full",
+                   help=f"{LOG_FILE}: every control tick (full, default), every {DEFAULT_DECIMATE}th (decimated), "
+                   f"or the header only (none); {METRICS_FILE} is the same in every mode")
     _add_run_options(p)
     p.set_defaults(func=cmd_run)
 
@@ -331,7 +334,7 @@ def cmd_run(args) -> int:
     from ucat_twin.core.io import remove_empty_dirs
 
     scenarios = load_scenarios(args.scenarios, args.duration, args.seed)
-    sims = prepare_scenarios(scenarios, keep=True)  # all input validated before anything is written
+    sims = prepare_scenarios(scenarios, keep=True, log=args.log)  # all input validated before anything is written
     out = args.out
     created = check_writable_dir(out)
     rc = EXIT_OK

@@ -33,3 +33,12 @@ __all__ = ["CAMERAS", "CHASE_CAMERA", "FAULT_KINDS", "RENDER_SIZE_MAX", "RENDER_
 SCENE_KINDS: tuple[str, ...] = ("pool", "open_water")
 __all__ += ["SCENE_KINDS"]
 __all__ += ["RENDER_FPS_MAX", "RENDER_FPS_MIN"]
+
+
+LOG_MODES: tuple[str, ...] = ("full", "decimated", "none")
+"""What a run keeps of its control-rate log (ucat_twin.sim.engine): every tick's row, every
+DEFAULT_DECIMATE-th row, or none (the running metrics only, as campaigns do)."""
+DEFAULT_DECIMATE = 10
+"""Rows kept by the "decimated" log: one every 10 ticks (0.1 s at the default 10 ms period)."""
+
+__all__ += ["LOG_MODES", "DEFAULT_DECIMATE"]

@@ -44,6 +44,7 @@ from ucat_twin.control.controller import (CP_SIZE, CS_FAULTY, CS_SIZE, I_ALLOC, 
                                           I_ZERO_F, ST_OK, controller_step_kernel)
 from ucat_twin.control.allocation import AO_FORCE, AO_SAT, AO_SCALE
 from ucat_twin.control.guidance import R_ETA_D
+from ucat_twin.core.constants import DEFAULT_DECIMATE, LOG_MODES
 from ucat_twin.core.errors import ConfigError, PhysicsError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.params import FIN_NAMES
@@ -56,11 +57,6 @@ from ucat_twin.sim import runlog as rl
 from ucat_twin.sim.build import build_controller, build_twin
 from ucat_twin.sim.metrics import MA_SIZE, metrics_accumulate_kernel, metrics_reset_kernel
 
-LOG_MODES: tuple[str, ...] = ("full", "decimated", "none")
-"""What an engine keeps per sim: every tick's log row, every ``decimate``-th row, or only the
-running metrics (campaigns)."""
-DEFAULT_DECIMATE = 10
-"""Rows kept by ``log="decimated"``: one every 10 ticks (0.1 s at the default 10 ms period)."""
 FAULT_CODE = {None: 0, "dead": 1, "stuck": 2, "partial": 3}
 """The log's fault_F column: 0 healthy, 1 dead, 2 stuck, 3 partial."""
 

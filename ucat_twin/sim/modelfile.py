@@ -119,16 +119,17 @@ def model_error(scenario, cause: object) -> ScenarioError:
     return err
 
 
-def prepare(scenario, *, scene: bool = True):
+def prepare(scenario, *, scene: bool = True, log: str = "full"):
     """The Simulation of ``scenario``, built and so validated down to the compiled model; a
-    problem of a ``[model] path`` file is a ScenarioError naming the scenario file and field."""
+    problem of a ``[model] path`` file is a ScenarioError naming the scenario file and field.
+    ``log``: the engine's log mode (ucat_twin.sim.engine.LOG_MODES)."""
     from ucat_twin.sim.loop import Simulation
 
     if scenario.model.path is None:
-        return Simulation(scenario, scene=scene)
+        return Simulation(scenario, scene=scene, log=log)
     try:
         check_model_file(scenario.model.path)
-        return Simulation(scenario, scene=scene)
+        return Simulation(scenario, scene=scene, log=log)
     except (KeyboardInterrupt, SystemExit):
         raise
     except Exception as err:  # MuJoCo's parser and compiler raise ValueError, FatalError, ...

@@ -175,7 +175,13 @@ class RunLog:
             header = fh.readline().strip().split(",")
         if header != COLUMNS:
             raise ValueError(f"{path}: not a ucat-twin run log (columns differ)")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        import warnings
+
+        with warnings.catch_warnings():  # a log of no rows (``run --log none``) is a valid, empty log
+            warnings.filterwarnings("ignore", message=".*input contained no data.*")
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        if data.size == 0:
+            data = np.zeros((0, L_SIZE))
         log = cls(capacity=len(data))
         log._data[: len(data)] = data
         log.n = len(data)
