@@ -87,12 +87,21 @@ turns the other way round and the runs separate (measured: 3e-14 m apart until 3
 
 
 def test_tie_break_is_where_the_runs_part():
-    sc = _sc("fr_detector_smc", 33.5)
-    log = Simulation(sc).run().log
-    ref = Simulation(_sc("fr_detector_smc", 33.0)).run().log
-    assert np.max(np.abs(log["eta"][: len(ref), :3] - ref["eta"][:, :3])) == 0.0  # self-consistent
+    """The documented tie: fr_detector_smc follows the reference to 1e-9 m over 30 s, and at
+    t = 33.06 s the allocation reverses fin RL's zero-direction by pi (to rounding), which the
+    command filter's tie rule then decides."""
+    sc = _sc("fr_detector_smc", 33.2)
+    sim = Simulation(sc)
+    cmd = []
+    sim.run(on_tick=lambda s: cmd.append((s.controller.info.t, s.controller.info.zero_direction_cmd[2])))
     n30 = len(REF_NPZ[sc.name + "/t"])
-    assert np.max(np.abs(log["eta"][:n30, :3] - REF_NPZ[sc.name + "/eta"][:, :3])) <= 1e-9
+    assert np.max(np.abs(sim.log["eta"][:n30, :3] - REF_NPZ[sc.name + "/eta"][:, :3])) <= 1e-9
+    t, z = np.array(cmd).T
+    jumps = np.abs(np.diff(z))
+    jumps[t[1:] < 31.0] = 0.0  # after the detector's switch at 30.55 s
+    k = int(np.argmax(jumps))
+    assert t[k + 1] == pytest.approx(TIE_BREAKS[sc.name][0], abs=0.011)
+    assert jumps[k] == pytest.approx(math.pi, abs=1e-6)
 
 
 BATCH = ["nominal_smc", "nominal_pid", "fr_smc", "rl_pid", "fr_fails_mid_smc", "fr_detector_smc",
