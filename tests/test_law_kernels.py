@@ -137,6 +137,12 @@ def test_shared_kernels_against_their_definitions():
         ang = rng.uniform(-3, 3, 3)
         cs = [f(a) for a in ang for f in (math.cos, math.sin)]
         jacobian_inverse_kernel(*cs, out, 3)  # at an offset
+        from ucat_twin.core.kinematics import rotation, t_inverse
+
+        want = np.zeros((6, 6))
+        want[:3, :3] = rotation(*ang).T  # Eq. 3 (corrected): blockdiag(R^T, T^-1)
+        want[3:, 3:] = t_inverse(ang[0], ang[1])
+        np.testing.assert_allclose(out[3:].reshape(6, 6), want, rtol=0, atol=1e-15)
         assert np.array_equal(out[3:].reshape(6, 6), jacobian_inverse_cs(*cs))
         eta_d, eta = rng.normal(size=6) * 5, rng.normal(size=6) * 5
         e = np.empty(6)

@@ -57,22 +57,36 @@ def jacobian_inverse(eta: np.ndarray) -> np.ndarray:
                                math.cos(psi), math.sin(psi))
 
 
+@njit
+def jacobian_inverse_kernel(cf, sf, ct, st, cp, sp, out, o):
+    """J(eta)^-1 = blockdiag(R^T, T^-1) (Eq. 3, corrected) into out[o:o+36], row-major, from the
+    cosines and sines of phi, theta, psi (the control laws compute them once per tick). The same
+    entries, bit for bit, as ``rotation(...).T`` and ``t_inverse(...)``: R^T's rows are R's
+    columns (Eq. 2, corrected)."""
+    for k in range(36):
+        out[o + k] = 0.0
+    out[o + 0] = cp * ct
+    out[o + 1] = sp * ct
+    out[o + 2] = -st
+    out[o + 6] = -sp * cf + cp * st * sf
+    out[o + 7] = cp * cf + sf * st * sp
+    out[o + 8] = ct * sf
+    out[o + 12] = sp * sf + cp * cf * st
+    out[o + 13] = -cp * sf + st * sp * cf
+    out[o + 14] = ct * cf
+    out[o + 21] = 1.0
+    out[o + 23] = -st
+    out[o + 28] = cf
+    out[o + 29] = ct * sf
+    out[o + 34] = -sf
+    out[o + 35] = ct * cf
+
+
 def jacobian_inverse_cs(cf: float, sf: float, ct: float, st: float, cp: float, sp: float) -> np.ndarray:
-    """J(eta)^-1 = blockdiag(R^T, T^-1) (Eq. 3, corrected) from the cosines and sines of phi,
-    theta, psi (the control laws compute them once per tick). Same entries, bit for bit, as
-    ``rotation(...).T`` and ``t_inverse(...)`` (math.cos/sin round like np.cos/sin on a scalar):
-    R^T's rows are R's columns (Eq. 2, corrected)."""
-    # One np.array of 36 floats: much cheaper than zeros + two block assignments.
-    return np.array(
-        [
-            cp * ct, sp * ct, -st, 0.0, 0.0, 0.0,
-            -sp * cf + cp * st * sf, cp * cf + sf * st * sp, ct * sf, 0.0, 0.0, 0.0,
-            sp * sf + cp * cf * st, -cp * sf + st * sp * cf, ct * cf, 0.0, 0.0, 0.0,
-            0.0, 0.0, 0.0, 1.0, 0.0, -st,
-            0.0, 0.0, 0.0, 0.0, cf, ct * sf,
-            0.0, 0.0, 0.0, 0.0, -sf, ct * cf,
-        ]
-    ).reshape(6, 6)
+    """J(eta)^-1 (6, 6) from the cosines and sines of phi, theta, psi: :func:`jacobian_inverse_kernel`."""
+    out = np.empty(36)
+    jacobian_inverse_kernel(cf, sf, ct, st, cp, sp, out, 0)
+    return out.reshape(6, 6)
 
 
 def wrap_angle(a):

@@ -51,7 +51,7 @@ import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
-from ucat_twin.core.kinematics import wrap_angle_float
+from ucat_twin.core.kinematics import jacobian_inverse_kernel, wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.types import Measurement, measurement_row
 from ucat_twin.core.params import DOF_NAMES, NU_NAMES
@@ -127,30 +127,6 @@ def pose_error_at_kernel(eta_d, od, eta, oe, out, oo):
         out[oo + i] = eta_d[od + i] - eta[oe + i]
     for i in range(3, 6):
         out[oo + i] = wrap_angle_kernel(eta_d[od + i] - eta[oe + i])
-
-
-@njit
-def jacobian_inverse_kernel(cf, sf, ct, st, cp, sp, out, o):
-    """J(eta)^-1 = blockdiag(R^T, T^-1) (Eq. 3, corrected) into out[o:o+36], row-major, from the
-    cosines and sines of phi, theta, psi; the entries of
-    :func:`ucat_twin.core.kinematics.jacobian_inverse_cs`, bit for bit."""
-    for k in range(36):
-        out[o + k] = 0.0
-    out[o + 0] = cp * ct
-    out[o + 1] = sp * ct
-    out[o + 2] = -st
-    out[o + 6] = -sp * cf + cp * st * sf
-    out[o + 7] = cp * cf + sf * st * sp
-    out[o + 8] = ct * sf
-    out[o + 12] = sp * sf + cp * cf * st
-    out[o + 13] = -cp * sf + st * sp * cf
-    out[o + 14] = ct * cf
-    out[o + 21] = 1.0
-    out[o + 23] = -st
-    out[o + 28] = cf
-    out[o + 29] = ct * sf
-    out[o + 34] = -sf
-    out[o + 35] = ct * cf
 
 
 @njit
