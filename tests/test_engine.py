@@ -244,3 +244,26 @@ def test_python_law_and_constrained_allocation_run_through_the_hooks():
     slow = Simulation(sc)
     res = slow.run(on_tick=lambda s: None)
     np.testing.assert_array_equal(fast.log.data, res.log.data)
+
+
+def test_kernels_as_python_give_the_compiled_numbers():
+    """NUMBA_DISABLE_JIT=1 runs the same kernels as plain Python, and they give the compiled
+    numbers to round-off (measured over this second: 13 of 5900 entries differ, by <= 4e-15;
+    CPython's math.hypot is its own, not libm's, which numba calls), so the kernels, not the
+    compiler, define the results."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json; from ucat_twin.sim.engine import Engine; from ucat_twin.sim.scenario import "
+            "load_scenario, SCENARIO_DIR as D\n"
+            "s = [load_scenario(D / f'{n}.toml').with_overrides(duration=1.0) for n in ('fr_smc', 'camera_10hz_smc')]\n"
+            "e = Engine(s); e.run(); print(json.dumps([e.log(i).data.tolist() for i in range(2)]))")
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    as_python = json.loads(p.stdout.strip().splitlines()[-1])
+    eng = Engine([_sc("fr_smc", 1.0), _sc("camera_10hz_smc", 1.0)])
+    eng.run()
+    for i in range(2):
+        np.testing.assert_allclose(eng.log(i).data, np.array(as_python[i]), rtol=1e-12, atol=1e-12)
