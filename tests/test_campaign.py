@@ -199,6 +199,109 @@ def test_campaign_row_equals_the_same_scenario_run_alone(grid_run):
     assert row["rms_position"] == alone["rms_position"] and row["rms_psi"] == alone["rms"]["psi"]
 
 
+def _alone(task) -> dict:
+    """The sample run by itself, as ``ucat-twin run`` would (a Simulation: a batch of one)."""
+    from ucat_twin.core.paramsets import vary
+    from ucat_twin.sim.loop import build_twin
+
+    sc = scenario_from_dict(task.scenario)
+    twin = build_twin(sc, parameters=vary(sc.model.parameters, **task.plant)) if task.plant else None
+    return Simulation(sc, twin=twin).run().metrics
+
+
+def _plant_tasks(tmp_path, n: int = 2):
+    camp = load_campaign(_write(tmp_path, f"""
+        base = ["nominal_smc"]
+        duration = 1.0
+        [axes.plant.drag_surge]
+        scale = [0.5, 2.0]
+        steps = {n}
+        """, "plants.toml"))
+    return camp.tasks()
+
+
+def test_twin_model_key_is_the_built_twins_without_compiling(tmp_path):
+    from ucat_twin.core.paramsets import vary
+    from ucat_twin.sim.build import build_twin, twin_model_key
+
+    names = ["nominal_pid", "nominal_smc", "rl_smc", "cross_current_smc", "open_loop_surge_open_water",
+             "camera_10hz_smc"]
+    for name in names:
+        sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+        assert twin_model_key(sc) == build_twin(sc).model_key, name
+        assert twin_model_key(sc, scene=False) == build_twin(sc, scene=False).model_key, name
+    sc = load_scenario(SCENARIO_DIR / "nominal_smc.toml")
+    pset = vary("derived", **_plant_tasks(tmp_path)[0].plant)
+    assert twin_model_key(sc, parameters=pset) == build_twin(sc, parameters=pset).model_key
+    # the plant, the net buoyancy and the time step change the model; faults, current and seed do not
+    assert twin_model_key(sc, parameters=pset) != twin_model_key(sc)
+    other = sc.to_dict()
+    other["water"]["net_buoyancy"] = other["water"]["net_buoyancy"] + 0.01
+    assert twin_model_key(scenario_from_dict(other)) != twin_model_key(sc)
+    assert twin_model_key(load_scenario(SCENARIO_DIR / "rl_smc.toml")) == twin_model_key(sc)
+    assert twin_model_key(load_scenario(SCENARIO_DIR / "cross_current_smc.toml")) == twin_model_key(sc)
+
+
+def test_run_samples_batches_each_plant_and_every_row_equals_its_run_alone(tmp_path):
+    grid = load_campaign(_write(tmp_path, GRID.replace("duration = 3.0", "duration = 2.0"))).tasks()
+    plants = _plant_tasks(tmp_path)
+    broken = SampleTask(index=99, key="broken", base="nominal_smc", point={}, controller="smc",
+                        scenario=plants[0].scenario, plant={"drag_surge": -1.0})  # outside its range
+    tasks = [grid[0], plants[0], broken] + grid[1:7] + [plants[1]] + grid[7:]
+    from ucat_twin.campaign.runner import engine_group, prepare
+
+    assert len({engine_group(*prepare(t)) for t in tasks if t is not broken}) == 3  # the grid's plant and two more
+    rows = run_samples(tasks, batch_max=5)  # the grid's 12 samples as batches of 4
+    assert [r["key"] for r in rows] == [t.key for t in tasks]
+    bad = rows[2]
+    assert bad["state"] == STATE_ERROR and "drag_surge" in bad["error"] and bad["metrics"] is None
+    for t, r in zip(tasks, rows):
+        if t is broken:
+            continue
+        assert r["state"] == STATE_DONE and r["error"] is None and r["simulated_s"] == pytest.approx(t.scenario["duration"])
+        assert r["wall_s"] > 0.0
+        # bit for bit: a batch gives each sim its result alone
+        assert _jsonable(r["metrics"]) == _jsonable(_alone(t)), t.point
+
+
+def test_a_batch_that_fails_runs_again_sample_by_sample(tmp_path, monkeypatch):
+    """A crash inside a batch (here an exception raised by a stand-in for an unforeseen fault while
+    stepping, for one sample's seed) costs only that sample: the others still get their rows."""
+    import ucat_twin.sim.engine as engine_module
+
+    class Crashing(engine_module.Engine):
+        def run(self):
+            if any(sc.seed == 13 for sc in self.scenarios):
+                raise RuntimeError("stepping failed")
+            super().run()
+
+    monkeypatch.setattr(engine_module, "Engine", Crashing)
+    camp = load_campaign(_write(tmp_path, 'base = ["nominal_pid"]\nduration = 0.5\n[axes.seed]\nvalues = [12, 13, 14]\n'))
+    tasks = camp.tasks()
+    rows = run_samples(tasks)
+    assert [r["state"] for r in rows] == [STATE_DONE, STATE_ERROR, STATE_DONE]
+    assert "RuntimeError: stepping failed" in rows[1]["error"]
+    monkeypatch.undo()
+    assert _jsonable(rows[0]["metrics"]) == _jsonable(_alone(tasks[0]))
+
+
+def test_chunks_keep_a_plant_together(tmp_path):
+    from ucat_twin.campaign.driver import default_chunk, plan_chunks
+
+    grid = load_campaign(_write(tmp_path, GRID)).tasks()  # 12 samples of one plant
+    plants = _plant_tasks(tmp_path, n=3)  # three plants, one sample each
+    tasks = [plants[0]] + grid[:5] + [plants[1]] + grid[5:] + [plants[2]]
+    chunks = plan_chunks(tasks, 5)
+    assert sorted(t.key for c in chunks for t in c) == sorted(t.key for t in tasks)
+    assert all(1 <= len(c) <= 5 for c in chunks)
+    keys = {t.key for t in grid}
+    grid_chunks = [c for c in chunks if any(t.key in keys for t in c)]
+    assert [len(c) for c in grid_chunks] == [4, 4, 4] and all(t.key in keys for c in grid_chunks for t in c)
+    assert sum(len(c) for c in chunks if c not in grid_chunks) == 3  # the three one-sample plants packed together
+    assert [t.index for c in grid_chunks for t in c] == [t.index for t in grid]  # design order within a plant
+    assert default_chunk(1000, 2) == 64 and default_chunk(12, 2) == 2 and default_chunk(1, 8) == 1
+
+
 def test_csv_export_and_report(grid_run):
     path, out, _ = grid_run
     with open(out / CSV_FILE, newline="") as fh:

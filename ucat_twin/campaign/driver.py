@@ -3,13 +3,13 @@
 One code path: a ``distributed.Client``, either on an embedded ``LocalCluster`` (default: one
 worker process per core, ``processes=True``, ``threads_per_worker=1``) or on an existing
 scheduler (``scheduler="tcp://host:8786"``, e.g. a lab cluster or a SLURM allocation through
-dask-jobqueue; its workers need ucat_twin installed). A task is a chunk of samples, run by
-:func:`ucat_twin.campaign.runner.run_samples`; each finished chunk is written to the store in
-one transaction as it arrives, so that an interrupted campaign keeps what it finished and a
-second run with the same output folder runs only the missing samples. A chunk whose task fails
-(a worker lost more often than Dask's retries allow, an exception outside the runner) is
-recorded as state ``error`` for each of its samples, with the error text, and the campaign goes
-on.
+dask-jobqueue; its workers need ucat_twin installed). A task is a chunk of samples, of one plant
+where possible (:func:`plan_chunks`), run by :func:`ucat_twin.campaign.runner.run_samples` as
+lockstep batches; each finished chunk is written to the store in one transaction as it arrives,
+so that an interrupted campaign keeps what it finished and a second run with the same output
+folder runs only the missing samples. A chunk whose task fails (a worker lost more often than
+Dask's retries allow, an exception outside the runner) is recorded as state ``error`` for each
+of its samples, with the error text, and the campaign goes on.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ucat_twin.campaign.runner import STATE_DONE, STATE_ERROR, code_version, run_samples
+from ucat_twin.campaign.runner import BATCH_MAX, STATE_DONE, STATE_ERROR, code_version, run_samples, task_group
 from ucat_twin.campaign.store import Store
 
 
@@ -51,10 +51,39 @@ class CampaignRun:
 
 
 def default_chunk(n: int, workers: int) -> int:
-    """Samples per task: about eight tasks per worker (balance), at most 4 samples, a few seconds of
-    work per task today (progress, and little lost with a lost worker; Dask's overhead per task is
-    milliseconds). A lockstep engine would want larger chunks: one batch per task."""
-    return max(1, min(4, math.ceil(n / max(1, 8 * workers))))
+    """Samples per task: about four tasks per worker (balance: the last task's tail is at most a
+    quarter of a worker's share), at most one lockstep batch (runner.BATCH_MAX, 64 sims: about
+    20 s of one core for one-lap runs, little lost with a lost worker, and a progress step)."""
+    return max(1, min(BATCH_MAX, math.ceil(n / max(1, 4 * workers))))
+
+
+def plan_chunks(tasks, size: int) -> list[list]:
+    """The tasks in chunks of at most ``size``, samples of one engine group together
+    (runner.task_group: one plant, control period and time step): the tasks sorted by group (in
+    design order within one), whole groups packed into a chunk while they fit, a group larger than
+    ``size`` split evenly, so that each chunk runs as few, large lockstep batches as possible."""
+    by_group: dict[str, list] = {}
+    for t in tasks:
+        by_group.setdefault(task_group(t), []).append(t)
+    chunks: list[list] = []
+    cur: list = []
+    for g in sorted(by_group):
+        members = by_group[g]
+        if len(members) > size:
+            if cur:
+                chunks.append(cur)
+                cur = []
+            n = math.ceil(len(members) / size)
+            bounds = [round(b * len(members) / n) for b in range(n + 1)]
+            chunks.extend(members[a:b] for a, b in zip(bounds, bounds[1:]))
+            continue
+        if cur and len(cur) + len(members) > size:
+            chunks.append(cur)
+            cur = []
+        cur.extend(members)
+    if cur:
+        chunks.append(cur)
+    return chunks
 
 
 @contextlib.contextmanager
@@ -109,7 +138,7 @@ def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: in
             run.workers = n_workers
             store.begin_invocation(code_version(), len(missing), where)
             size = chunk or default_chunk(len(missing), n_workers)
-            chunks = [missing[i:i + size] for i in range(0, len(missing), size)]
+            chunks = plan_chunks(missing, size)
             from distributed import as_completed
 
             futures = client.map(run_samples, chunks, pure=False)
@@ -150,4 +179,4 @@ def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: in
         store.close()
 
 
-__all__ = ["CampaignRun", "default_chunk", "open_client", "run_campaign"]
+__all__ = ["CampaignRun", "default_chunk", "open_client", "plan_chunks", "run_campaign"]

@@ -2,15 +2,20 @@
 
 Everything else in the campaign (the design, the store, the Dask driver, the maps) sees only
 this function: a list of :class:`~ucat_twin.campaign.spec.SampleTask` in, one row (a plain dict)
-per task out, in the same order. Today it builds each sample's scenario (and, for plant axes, its
-parameter set with the sample's uncertain values, ``core.paramsets.vary``) and runs it through
-:class:`ucat_twin.sim.loop.Simulation` (with the pool scene, as ``ucat-twin run``), one sample after
-the other, keeping the metrics (``RunResult.metrics``) and dropping the log. The lockstep engine of issue 10 will replace this
-body (one batch of twins stepped together per call) without changing its callers.
+per task out, in the same order. It builds each sample's scenario (and, for plant axes, its
+parameter set with the sample's uncertain values, ``core.paramsets.vary``), groups the samples
+by what a lockstep engine must share (:func:`engine_group`: the model key of the twin each would
+build, from :func:`ucat_twin.sim.build.twin_model_key`, the control period and the time step),
+and runs each group as lockstep batches of at most :data:`BATCH_MAX` sims
+(:class:`ucat_twin.sim.engine.Engine`, ``log="none"``: the running metrics only, with the pool
+scene as ``ucat-twin run``). A batch gives each sim the result it has alone, bit for bit, so a
+row is the metrics of the same scenario run by ``ucat-twin run``.
 
 A sample never raises: a run that diverges is a result (``complete`` False in its metrics,
-state ``done``); any other exception is recorded as state ``error`` with its one-line text, and
-the next sample runs.
+state ``done``); a sample whose scenario or parameters are invalid is recorded as state
+``error`` with its one-line text, and the others run. A batch that fails as a whole (its twins
+do not build together, an exception while stepping) is run again sample by sample, so that only
+the sample at fault gets an ``error`` row and no other group or sample is lost.
 """
 
 from __future__ import annotations
@@ -51,37 +56,124 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())[:2000]
 
 
-def run_sample(task) -> dict:
-    """Run one sample; its row (never raises except for KeyboardInterrupt/SystemExit)."""
-    from ucat_twin.sim.loop import Simulation, build_twin
+BATCH_MAX = 64
+"""Most sims one lockstep engine steps (a larger group runs as several batches): per-sim
+throughput is flat from about 16 sims on (measured here: 0.78 of the floor at 64 and at 256
+sims, a full lap), and a smaller batch keeps less work in one piece (a lost worker, a batch run
+again sample by sample)."""
+
+
+def _error_text(exc: BaseException) -> str:
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
+    return _one_line(f"{type(exc).__name__}: {exc}{where}")
+
+
+def _error_row(task, text: str, wall_s: float = 0.0) -> dict:
+    return {"key": task.key, "index": task.index, "code_version": code_version(), "state": STATE_ERROR,
+            "metrics": None, "error": text, "simulated_s": 0.0, "wall_s": wall_s}
+
+
+def prepare(task):
+    """A task's validated scenario and parameter set (None: the scenario's named set); raises the
+    ScenarioError/ValueError of an invalid sample."""
     from ucat_twin.sim.scenario import scenario_from_dict
 
-    t0 = time.perf_counter()
-    row = {"key": task.key, "index": task.index, "code_version": code_version()}
+    sc = scenario_from_dict(task.scenario, source=f"sample {task.index}")
+    plant = getattr(task, "plant", None)
+    pset = None
+    if plant:  # the scenario's parameter set with the sample's uncertain values
+        from ucat_twin.core.paramsets import vary
+
+        pset = vary(sc.model.parameters, **plant)
+    return sc, pset
+
+
+def engine_group(scenario, parameters=None) -> tuple:
+    """What samples must share to be stepped by one lockstep engine: the model key of the twin
+    (ucat_twin.sim.build.twin_model_key, with the pool scene), the control period and the time step."""
+    from ucat_twin.sim.build import twin_model_key
+
+    return (twin_model_key(scenario, parameters=parameters), float(scenario.sim.control_period),
+            float(scenario.sim.timestep))
+
+
+def task_group(task) -> str:
+    """A sortable form of the task's :func:`engine_group` (the driver sorts by it so that a chunk
+    holds samples of one plant); an invalid sample gets "" (its error is recorded when it runs)."""
     try:
-        sc = scenario_from_dict(task.scenario, source=f"sample {task.index}")
-        plant = getattr(task, "plant", None)
-        if plant:  # the scenario's parameter set with the sample's uncertain values
-            from ucat_twin.core.paramsets import vary
+        return repr(engine_group(*prepare(task)))
+    except Exception:
+        return ""
 
-            result = Simulation(sc, twin=build_twin(sc, parameters=vary(sc.model.parameters, **plant))).run()
-        else:
-            result = Simulation(sc).run()
-        m = result.metrics
-        row.update(state=STATE_DONE, metrics=m, error=None if result.complete else _one_line(result.error),
-                   simulated_s=float(m.get("duration_s") or 0.0))
+
+def _run_batch(tasks, scenarios, psets) -> list[dict]:
+    """One lockstep engine over samples of one group; their rows (raises if the batch fails)."""
+    from ucat_twin.sim.engine import Engine
+
+    t0 = time.perf_counter()
+    engine = Engine(scenarios, parameters=psets, log="none")
+    engine.run()
+    wall = time.perf_counter() - t0
+    ticks = engine.ticks_done.astype(float)
+    share = ticks / ticks.sum() if ticks.sum() > 0 else [1.0 / len(tasks)] * len(tasks)
+    rows = []
+    for i, task in enumerate(tasks):
+        m = engine.metrics(i)
+        err = engine.errors[i]
+        rows.append({"key": task.key, "index": task.index, "code_version": code_version(), "state": STATE_DONE,
+                     "metrics": m, "error": None if err is None else _one_line(err),
+                     "simulated_s": float(m.get("duration_s") or 0.0),
+                     "wall_s": wall * float(share[i])})  # the batch's wall time, shared by simulated ticks
+    return rows
+
+
+def run_samples(tasks, batch_max: int = BATCH_MAX) -> list[dict]:
+    """Run a chunk of samples in lockstep batches; one row per task, in order (module docstring).
+    ``wall_s`` of a batched row is its share (by simulated ticks) of the batch's wall time."""
+    tasks = list(tasks)
+    rows: list[dict | None] = [None] * len(tasks)
+    groups: dict[tuple, list[tuple[int, object, object]]] = {}
+    for i, task in enumerate(tasks):
+        t0 = time.perf_counter()
+        try:
+            sc, pset = prepare(task)
+            key = engine_group(sc, pset)
+        except Exception as exc:  # recorded, not fatal to the campaign
+            rows[i] = _error_row(task, _error_text(exc), time.perf_counter() - t0)
+            continue
+        groups.setdefault(key, []).append((i, sc, pset))
+    for members in groups.values():
+        n_batches = -(-len(members) // batch_max)  # even batches: 88 sims at most 64 -> 44 + 44
+        bounds = [round(b * len(members) / n_batches) for b in range(n_batches + 1)]
+        for j0, j1 in zip(bounds, bounds[1:]):
+            part = members[j0:j1]
+            idx = [i for i, _, _ in part]
+            t0 = time.perf_counter()
+            try:
+                got = _run_batch([tasks[i] for i in idx], [sc for _, sc, _ in part], [p for _, _, p in part])
+            except Exception as exc:
+                if len(part) == 1:  # recorded, not fatal to the campaign
+                    got = [_error_row(tasks[idx[0]], _error_text(exc), time.perf_counter() - t0)]
+                else:  # the batch failed as a whole: its samples alone, so that only the culprit fails
+                    got = [_run_alone(tasks[i], sc, p) for i, sc, p in part]
+            for i, row in zip(idx, got):
+                rows[i] = row
+    return rows
+
+
+def _run_alone(task, scenario, pset) -> dict:
+    t0 = time.perf_counter()
+    try:
+        return _run_batch([task], [scenario], [pset])[0]
     except Exception as exc:  # recorded, not fatal to the campaign
-        tb = traceback.extract_tb(exc.__traceback__)
-        where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
-        row.update(state=STATE_ERROR, metrics=None, error=_one_line(f"{type(exc).__name__}: {exc}{where}"),
-                   simulated_s=0.0)
-    row["wall_s"] = time.perf_counter() - t0
-    return row
+        return _error_row(task, _error_text(exc), time.perf_counter() - t0)
 
 
-def run_samples(tasks) -> list[dict]:
-    """Run a chunk of samples; one row per task, in order (see the module docstring)."""
-    return [run_sample(t) for t in tasks]
+def run_sample(task) -> dict:
+    """Run one sample; its row (never raises except for KeyboardInterrupt/SystemExit)."""
+    return run_samples([task])[0]
 
 
-__all__ = ["STATE_DONE", "STATE_ERROR", "code_version", "run_sample", "run_samples"]
+__all__ = ["BATCH_MAX", "STATE_DONE", "STATE_ERROR", "code_version", "engine_group", "prepare", "run_sample",
+           "run_samples", "task_group"]

@@ -7,23 +7,18 @@ from dataclasses import replace
 import numpy as np
 
 from ucat_twin.core.paramsets import parameter_set  # at import: its SciPy import precedes any run output
-from ucat_twin.core.params import FilterParams, FinParams, GuidanceParams, SimParams
+from ucat_twin.core.params import FilterParams, FinParams, GuidanceParams, SimParams, WaterParams
 
 
-def build_twin(scenario, *, scene: bool = True, parameters=None, model=None):
-    """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
-    by the scenario's fields). ``parameters``: a ucat_twin.core.paramsets.ParameterSet to use instead
-    of the scenario's named set (sensitivity studies: a set with varied uncertain values).
-    ``model``: an MjModel compiled from the same arguments, to share (lockstep batches)."""
-    from ucat_twin.plant.twin import Twin
-
+def _twin_arguments(scenario, *, scene: bool = True, parameters=None) -> dict:
+    """The Twin keyword arguments that a scenario describes (build_twin's, without ``model``)."""
     s = scenario
     pset = parameters if parameters is not None else parameter_set(s.model.parameters)  # [model] parameters
     hull = replace(pset.hull, net_buoyancy=s.water.net_buoyancy)
     fin = replace(pset.fin, a_max=s.controller.a_max)
     sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
     eta0 = None if s.initial.eta is None else np.asarray(s.initial.eta, dtype=float)
-    return Twin(
+    return dict(
         hull=hull,
         fin=fin,
         sim=sim,
@@ -33,8 +28,31 @@ def build_twin(scenario, *, scene: bool = True, parameters=None, model=None):
         eta0=eta0,
         scene=s.scene.kind if scene else False,  # the scenario's [scene] kind; False: the robot alone
         model_path=s.model.path,
-        model=model,  # a lockstep batch's shared model (ucat_twin.sim.engine), compiled from the same key
     )
+
+
+def build_twin(scenario, *, scene: bool = True, parameters=None, model=None):
+    """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
+    by the scenario's fields). ``parameters``: a ucat_twin.core.paramsets.ParameterSet to use instead
+    of the scenario's named set (sensitivity studies: a set with varied uncertain values).
+    ``model``: an MjModel compiled from the same arguments, to share (lockstep batches)."""
+    from ucat_twin.plant.twin import Twin
+
+    # model: a lockstep batch's shared model (ucat_twin.sim.engine), compiled from the same key
+    return Twin(**_twin_arguments(scenario, scene=scene, parameters=parameters), model=model)
+
+
+def twin_model_key(scenario, *, scene: bool = True, parameters=None) -> str:
+    """The :attr:`Twin.model_key <ucat_twin.plant.twin.Twin.model_key>` of the twin that
+    ``build_twin(scenario, scene=scene, parameters=parameters)`` would build, without compiling
+    anything: scenarios with equal keys (and equal control periods) can share one lockstep engine
+    (the campaign runner groups its samples by it)."""
+    from ucat_twin.plant.mjcf import model_key
+
+    a = _twin_arguments(scenario, scene=scene, parameters=parameters)
+    # Twin's key arguments (Twin.__init__: key_args) with build_twin's water (the default) and no rig
+    return model_key(hull=a["hull"], fin=a["fin"], water=WaterParams(), sim=a["sim"], scene=a["scene"],
+                     model_path=a["model_path"], rig=False)
 
 
 def build_controller(scenario):
@@ -63,4 +81,4 @@ def build_controller(scenario):
     )
 
 
-__all__ = ["build_twin", "build_controller"]
+__all__ = ["build_twin", "build_controller", "twin_model_key"]
