@@ -299,7 +299,8 @@ def test_chunks_keep_a_plant_together(tmp_path):
     assert [len(c) for c in grid_chunks] == [4, 4, 4] and all(t.key in keys for c in grid_chunks for t in c)
     assert sum(len(c) for c in chunks if c not in grid_chunks) == 3  # the three one-sample plants packed together
     assert [t.index for c in grid_chunks for t in c] == [t.index for t in grid]  # design order within a plant
-    assert default_chunk(1000, 2) == 64 and default_chunk(12, 2) == 2 and default_chunk(1, 8) == 1
+    assert default_chunk(1000, 2) == 32 and default_chunk(4000, 2) == 64 and default_chunk(12, 2) == 1
+    assert default_chunk(1, 8) == 1
 
 
 def test_csv_export_and_report(grid_run):

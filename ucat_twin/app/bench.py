@@ -416,7 +416,8 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
 def campaign_main(laps: int = 1000, workers: int | None = None, out=None) -> int:
     """``ucat-twin bench --campaign``: a ``laps``-lap campaign on all cores (ucat_twin.campaign)
     against the bare mj_step floor times the cores (target >= 0.8)."""
-    from ucat_twin.campaign.bench import measure_campaign
+    from ucat_twin.campaign.bench import measure_campaign, measure_floor_cpu
+    from ucat_twin.campaign.runner import BATCH_MAX
 
     out = sys.stdout if out is None else out
 
@@ -425,12 +426,18 @@ def campaign_main(laps: int = 1000, workers: int | None = None, out=None) -> int
 
     say(f"machine: {machine_description()}")
     floor = measure_floor(2.0)
+    floor_cpu = measure_floor_cpu(1.0)
     r = measure_campaign(laps, workers)
     ideal = floor["sim_s_per_wall_s_nstep"] * r["workers"]
     say(f"campaign          : {r['laps']} one-lap runs on {r['workers']} worker processes in {r['wall_s']:.0f} s wall "
         f"= {r['sim_s_per_wall_s']:.1f} simulated s per wall s ({r['core_s_per_lap']:.2f} core-s per lap, "
         f"{r['errors']} errors)")
     say(f"   vs floor x cores: mj_step floor {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s (nstep) x "
-        f"{r['workers']} = {ideal:.0f}: ratio {r['sim_s_per_wall_s'] / ideal:.3f} [target >= 0.8; the per-sample "
-        f"Simulation loop until issue 10's lockstep engine]")
+        f"{r['workers']} = {ideal:.0f}: ratio {r['sim_s_per_wall_s'] / ideal:.3f} [target >= 0.8]")
+    fl, fc = floor["sim_s_per_wall_s_nstep"], floor_cpu["sim_s_per_cpu_s"]
+    say(f"   in the batches  : {r['batch_sim_s_per_core_s']:.0f} sim s per core-s of wall time = "
+        f"{r['batch_sim_s_per_core_s'] / fl:.3f} of the floor; {r['batch_sim_s_per_cpu_s']:.0f} per CPU-s against "
+        f"the floor's {fc:.0f} per CPU-s = {r['batch_sim_s_per_cpu_s'] / fc:.3f} (lockstep batches of at most "
+        f"{BATCH_MAX}, twins built and stepped; per CPU-s is what other jobs on the cores do not change; the "
+        "driver's wall beyond the batches: cluster start-up, Dask, the last chunks' tail)")
     return 0

@@ -43,6 +43,8 @@ class CampaignRun:
     wall_s: float
     store: Path
     workers: int
+    cpu_s: float = 0.0
+    """CPU seconds the workers spent in the lockstep batches of this invocation (rows' cpu_s)."""
 
     @property
     def throughput(self) -> float:
@@ -50,11 +52,18 @@ class CampaignRun:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else float("nan")
 
 
+CHUNKS_PER_WORKER = 16
+"""Tasks per worker that :func:`default_chunk` aims at: Dask hands a chunk to whichever worker is
+free, so the workers finish within about one chunk of each other (1/16 of a worker's share)."""
+
+
 def default_chunk(n: int, workers: int) -> int:
-    """Samples per task: about four tasks per worker (balance: the last task's tail is at most a
-    quarter of a worker's share), at most one lockstep batch (runner.BATCH_MAX, 64 sims: about
-    20 s of one core for one-lap runs, little lost with a lost worker, and a progress step)."""
-    return max(1, min(BATCH_MAX, math.ceil(n / max(1, 4 * workers))))
+    """Samples per task: about :data:`CHUNKS_PER_WORKER` tasks per worker (balance), at most one
+    lockstep batch (runner.BATCH_MAX, 64 one-lap sims: about 20 s of one core, little lost with a
+    lost worker, and a progress step). Larger batches would not pay: per sim, a lockstep batch
+    steps at the same rate from 1 to 128 sims (measured here, 0.78-0.81 of the floor, a full lap);
+    what a chunk of one plant saves is compiling its model and building its engine once."""
+    return max(1, min(BATCH_MAX, math.ceil(n / max(1, CHUNKS_PER_WORKER * workers))))
 
 
 def plan_chunks(tasks, size: int) -> list[list]:
@@ -161,6 +170,7 @@ def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: in
                     run.done += sum(r["state"] == STATE_DONE for r in rows)
                     run.errors += sum(r["state"] == STATE_ERROR for r in rows)
                     run.simulated_s += sum(r.get("simulated_s") or 0.0 for r in rows)
+                    run.cpu_s += sum(r.get("cpu_s") or 0.0 for r in rows)
                     elapsed = time.perf_counter() - t0
                     bar.set_postfix_str(f"{run.simulated_s / elapsed:.0f} sim s/wall s, {run.errors} errors",
                                         refresh=False)
@@ -179,4 +189,4 @@ def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: in
         store.close()
 
 
-__all__ = ["CampaignRun", "default_chunk", "open_client", "plan_chunks", "run_campaign"]
+__all__ = ["CHUNKS_PER_WORKER", "CampaignRun", "default_chunk", "open_client", "plan_chunks", "run_campaign"]

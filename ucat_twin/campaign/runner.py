@@ -57,10 +57,11 @@ def _one_line(text: str) -> str:
 
 
 BATCH_MAX = 64
-"""Most sims one lockstep engine steps (a larger group runs as several batches): per-sim
-throughput is flat from about 16 sims on (measured here: 0.78 of the floor at 64 and at 256
-sims, a full lap), and a smaller batch keeps less work in one piece (a lost worker, a batch run
-again sample by sample)."""
+"""Most sims one lockstep engine steps (a larger group runs as several even batches). Per sim, a
+batch steps at the same rate from 1 to 128 sims (measured here on a full lap: 0.78-0.81 of the
+bare mj_step floor; the compiled per-tick kernels already keep one sim near the floor), so the
+batch size is set by what a batch keeps in one piece (a lost worker, a batch run again sample by
+sample) and its memory, not by speed."""
 
 
 def _error_text(exc: BaseException) -> str:
@@ -111,10 +112,10 @@ def _run_batch(tasks, scenarios, psets) -> list[dict]:
     """One lockstep engine over samples of one group; their rows (raises if the batch fails)."""
     from ucat_twin.sim.engine import Engine
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     engine = Engine(scenarios, parameters=psets, log="none")
     engine.run()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ticks = engine.ticks_done.astype(float)
     share = ticks / ticks.sum() if ticks.sum() > 0 else [1.0 / len(tasks)] * len(tasks)
     rows = []
@@ -124,13 +125,16 @@ def _run_batch(tasks, scenarios, psets) -> list[dict]:
         rows.append({"key": task.key, "index": task.index, "code_version": code_version(), "state": STATE_DONE,
                      "metrics": m, "error": None if err is None else _one_line(err),
                      "simulated_s": float(m.get("duration_s") or 0.0),
-                     "wall_s": wall * float(share[i])})  # the batch's wall time, shared by simulated ticks
+                     # the batch's wall and CPU time, shared by simulated ticks
+                     "wall_s": wall * float(share[i]), "cpu_s": cpu * float(share[i])})
     return rows
 
 
 def run_samples(tasks, batch_max: int = BATCH_MAX) -> list[dict]:
     """Run a chunk of samples in lockstep batches; one row per task, in order (module docstring).
-    ``wall_s`` of a batched row is its share (by simulated ticks) of the batch's wall time."""
+    ``wall_s`` and ``cpu_s`` (this process's CPU time, not stored: the benchmark's figure that a
+    busy machine does not change) of a batched row are its share, by simulated ticks, of the
+    batch's."""
     tasks = list(tasks)
     rows: list[dict | None] = [None] * len(tasks)
     groups: dict[tuple, list[tuple[int, object, object]]] = {}
