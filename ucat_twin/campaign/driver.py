@@ -3,13 +3,13 @@
 One code path: a ``distributed.Client``, either on an embedded ``LocalCluster`` (default: one
 worker process per core, ``processes=True``, ``threads_per_worker=1``) or on an existing
 scheduler (``scheduler="tcp://host:8786"``, e.g. a lab cluster or a SLURM allocation through
-dask-jobqueue; its workers need ucat_twin installed). A task is a chunk of samples, run by
-:func:`ucat_twin.campaign.runner.run_samples`; each finished chunk is written to the store in
-one transaction as it arrives, so that an interrupted campaign keeps what it finished and a
-second run with the same output folder runs only the missing samples. A chunk whose task fails
-(a worker lost more often than Dask's retries allow, an exception outside the runner) is
-recorded as state ``error`` for each of its samples, with the error text, and the campaign goes
-on.
+dask-jobqueue; its workers need ucat_twin installed). A task is a chunk of samples, of one plant
+where possible (:func:`plan_chunks`), run by :func:`ucat_twin.campaign.runner.run_samples` as
+lockstep batches; each finished chunk is written to the store in one transaction as it arrives,
+so that an interrupted campaign keeps what it finished and a second run with the same output
+folder runs only the missing samples. A chunk whose task fails (a worker lost more often than
+Dask's retries allow, an exception outside the runner) is recorded as state ``error`` for each
+of its samples, with the error text, and the campaign goes on.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ucat_twin.campaign.runner import STATE_DONE, STATE_ERROR, code_version, run_samples
+from ucat_twin.campaign.runner import BATCH_MAX, STATE_DONE, STATE_ERROR, code_version, run_samples, task_group
 from ucat_twin.campaign.store import Store
 
 
@@ -43,6 +43,8 @@ class CampaignRun:
     wall_s: float
     store: Path
     workers: int
+    cpu_s: float = 0.0
+    """CPU seconds the workers spent in the lockstep batches of this invocation (rows' cpu_s)."""
 
     @property
     def throughput(self) -> float:
@@ -50,11 +52,47 @@ class CampaignRun:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else float("nan")
 
 
+CHUNKS_PER_WORKER = 16
+"""Tasks per worker that :func:`default_chunk` aims at: Dask hands a chunk to whichever worker is
+free, so the workers finish within about one chunk of each other (1/16 of a worker's share)."""
+
+
 def default_chunk(n: int, workers: int) -> int:
-    """Samples per task: about eight tasks per worker (balance), at most 4 samples, a few seconds of
-    work per task today (progress, and little lost with a lost worker; Dask's overhead per task is
-    milliseconds). A lockstep engine would want larger chunks: one batch per task."""
-    return max(1, min(4, math.ceil(n / max(1, 8 * workers))))
+    """Samples per task: about :data:`CHUNKS_PER_WORKER` tasks per worker (balance), at most one
+    lockstep batch (runner.BATCH_MAX, 64 one-lap sims: about 20 s of one core, little lost with a
+    lost worker, and a progress step). Larger batches would not pay: per sim, a lockstep batch
+    steps at the same rate from 1 to 128 sims (measured here, 0.78-0.81 of the floor, a full lap);
+    what a chunk of one plant saves is compiling its model and building its engine once."""
+    return max(1, min(BATCH_MAX, math.ceil(n / max(1, CHUNKS_PER_WORKER * workers))))
+
+
+def plan_chunks(tasks, size: int) -> list[list]:
+    """The tasks in chunks of at most ``size``, samples of one engine group together
+    (runner.task_group: one plant, control period and time step): the tasks sorted by group (in
+    design order within one), whole groups packed into a chunk while they fit, a group larger than
+    ``size`` split evenly, so that each chunk runs as few, large lockstep batches as possible."""
+    by_group: dict[str, list] = {}
+    for t in tasks:
+        by_group.setdefault(task_group(t), []).append(t)
+    chunks: list[list] = []
+    cur: list = []
+    for g in sorted(by_group):
+        members = by_group[g]
+        if len(members) > size:
+            if cur:
+                chunks.append(cur)
+                cur = []
+            n = math.ceil(len(members) / size)
+            bounds = [round(b * len(members) / n) for b in range(n + 1)]
+            chunks.extend(members[a:b] for a, b in zip(bounds, bounds[1:]))
+            continue
+        if cur and len(cur) + len(members) > size:
+            chunks.append(cur)
+            cur = []
+        cur.extend(members)
+    if cur:
+        chunks.append(cur)
+    return chunks
 
 
 @contextlib.contextmanager
@@ -109,7 +147,7 @@ def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: in
             run.workers = n_workers
             store.begin_invocation(code_version(), len(missing), where)
             size = chunk or default_chunk(len(missing), n_workers)
-            chunks = [missing[i:i + size] for i in range(0, len(missing), size)]
+            chunks = plan_chunks(missing, size)
             from distributed import as_completed
 
             futures = client.map(run_samples, chunks, pure=False)
@@ -132,6 +170,7 @@ def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: in
                     run.done += sum(r["state"] == STATE_DONE for r in rows)
                     run.errors += sum(r["state"] == STATE_ERROR for r in rows)
                     run.simulated_s += sum(r.get("simulated_s") or 0.0 for r in rows)
+                    run.cpu_s += sum(r.get("cpu_s") or 0.0 for r in rows)
                     elapsed = time.perf_counter() - t0
                     bar.set_postfix_str(f"{run.simulated_s / elapsed:.0f} sim s/wall s, {run.errors} errors",
                                         refresh=False)
@@ -150,4 +189,4 @@ def run_campaign(campaign, out: Path, *, samples: int | None = None, workers: in
         store.close()
 
 
-__all__ = ["CampaignRun", "default_chunk", "open_client", "run_campaign"]
+__all__ = ["CHUNKS_PER_WORKER", "CampaignRun", "default_chunk", "open_client", "plan_chunks", "run_campaign"]
