@@ -435,7 +435,20 @@ def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
     for size in ("640x360", "960x540"):
         m = re.search(rf"4\. render +{size}: (\d+) frames/s rendering, (\d+) frames/s with H\.264 encoding", out)
         assert m and int(m.group(1)) > 0 and int(m.group(2)) > 0, out
-    assert "physics figures pinned to CPU" in out
+    assert "one-core figures pinned to CPU" in out
+    # every figure of issue 10's benchmark, measured (a number) with its target beside it
+    assert re.search(r"1\. physics floor +: [\d,]+ mj_step/s", out), out
+    m = re.search(r"2\. one run +: (\d+\.\d) simulated s per wall s .* = (\d+\.\d\d) of the floor "
+                  r"\[target >= 0\.8: (met|NOT met)\]", out)
+    assert m and float(m.group(1)) > 0 and float(m.group(2)) > 0, out
+    assert "same numbers as the compiled run: yes, bit for bit" in out, out  # the split times the same run
+    for n in (1, 64):
+        assert re.search(rf"N = +{n}, [\d.]+ s +: one core \d+\.\d\d of the floor", out), out
+    assert re.search(r"nthread=2 on \d+ CPUs \d+\.\d\dx the one-core floor .*\[target >= 1\.7: ", out), out
+    assert re.search(r"N = +64, .*\[target >= 0\.85: ", out), out
+    assert "sims diverged" not in out, out
+    m = re.search(r"5\. memory +: (\d+) MiB per 1,000 sims", out)
+    assert m and int(m.group(1)) > 0, out
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     # the physics figures' pin does not carry into the render measurement
     assert re.search(rf"render process  : on {cpus} of {cpus} CPUs", out), out

@@ -1,19 +1,31 @@
-"""``ucat-twin bench``: the twin measured against its physics floor (issue 6).
+"""``ucat-twin bench``: the twin measured against its physics floor (issues 6 and 10).
 
 Prints, with the machine it ran on, figures each measured in its own fresh process (so no
-figure inherits another's CPU pin, patched ``mj_step``, GL context or Mesa threads); the physics
-figures pinned to one CPU where the OS allows, the render figures unpinned:
+figure inherits another's CPU pin, patched functions, memory, GL context or Mesa threads); the
+one-core figures pinned to one CPU where the OS allows, the both-core and render figures
+unpinned. Every ratio is measured within this one run and printed beside its target (issue 10):
 
-1. the physics floor: bare ``mj_step`` throughput of the twin's own model at its timestep
-   (one Python call per step, and ``nstep`` steps per call as the twin uses it);
-2. the full loop (physics, thrust model, controller plugin, logging) in simulated seconds per
-   wall second, and as a fraction of the floor;
-3. the controller plugin's time per control tick as a fraction of the physics time per tick;
+1. the physics floor: bare ``mj_step`` throughput of the twin's own model at its timestep, one
+   core: one Python call per step, ``nstep`` steps per call as a tick steps it, and a compiled
+   loop calling MuJoCo's C ``mj_step`` with no Python at all (as the batch-of-one path does); the
+   fastest of the three is *the floor* every ratio below is taken against;
+2. one run: ``Simulation(nominal_smc).run()`` with the full log, kernels compiled and cached
+   before timing, in simulated seconds per wall second and as a fraction of the floor (target
+   >= 0.8), split into physics (the same run's own ``mj_step`` calls, timed one tick at a time:
+   the tick-by-tick path steps the same states bit for bit, which the bench checks) and the rest
+   (kernels and engine); and the tick-by-tick path itself (the render path) with its stages;
+3. lockstep: an :class:`~ucat_twin.sim.engine.Engine` of N different scenarios (the pool
+   scenarios that share the nominal model, cycled, each sim with its own seed, mid-run faults
+   moved inside the short run) with ``log="none"``, N = 1, 16, 64, 256, 1024: simulated seconds
+   per wall second over all sims as a fraction of the one-core floor, on one thread pinned to
+   one core (target >= 0.85 at N >= 64) and with ``nthread=2`` unpinned (target >= 1.7);
 4. render throughput through EGL at 640 x 360 and 960 x 540 (frames per second, render only and
-   render + H.264 encode), today's renderer against the one before issue 10 (RENDER_VARIANTS),
-   the CPU per frame of physics, rendering and encoding, the main job's wall time estimated from
-   it, and optionally the whole ten-scenario main job measured;
-5. peak memory (resident set size).
+   render + H.264 encode; the simulation advanced by ``Simulation.tick`` between frames, as
+   ``render`` does), today's renderer against the one before issue 10 (RENDER_VARIANTS), the CPU
+   per frame of physics, rendering and encoding, the main job's wall time estimated from it
+   (target <= 8 min), and optionally the whole ten-scenario main job measured;
+5. memory: the peak resident set size of an Engine of 1,000 sims built and stepped a few ticks,
+   minus its process's baseline, per 1,000 sims; and the largest measurement process.
 
 Figures are ratios measured within one run; absolute times drift from run to run on a shared
 machine. Nothing here is asserted by a test.
@@ -22,6 +34,7 @@ machine. Nothing here is asserted by a test.
 from __future__ import annotations
 
 import copy
+import gc
 import os
 import platform
 import resource
@@ -32,6 +45,21 @@ from pathlib import Path
 
 import numpy as np
 
+from ucat_twin.core.jit import njit
+
+LOCKSTEP_N = (1, 16, 64, 256, 1024)
+"""Batch sizes of the lockstep figures (``--quick``: QUICK_LOCKSTEP_N)."""
+QUICK_LOCKSTEP_N = (1, 64)
+LOCKSTEP_SIM_S = {False: (2048.0, 2.0, 240.0), True: (64.0, 1.0, 20.0)}
+"""(simulated seconds over all sims, shortest and longest run in s) per lockstep figure, full
+and quick: each sim runs clip(total / N, shortest, longest) seconds."""
+MEMORY_SIMS = {False: 1000, True: 250}
+"""Sims in the memory figure (full, quick); reported per 1,000 sims."""
+MEMORY_TICKS = 50
+"""Ticks the memory figure's engine is stepped after it is built."""
+TARGETS = {"run": 0.8, "lockstep_1": 0.85, "lockstep_1_from_n": 64, "lockstep_2": 1.7, "main_job_min": 8.0}
+"""Issue 10's targets, printed beside the figures (never asserted)."""
+
 
 def _pin_one_core() -> str:
     try:
@@ -40,6 +68,13 @@ def _pin_one_core() -> str:
         return f"pinned to CPU {cpus[-1]} of {len(cpus)}"
     except (AttributeError, OSError):  # pragma: no cover - not Linux
         return "not pinned (no sched_setaffinity)"
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
 
 
 def machine_description() -> str:
@@ -53,9 +88,10 @@ def machine_description() -> str:
     except OSError:
         pass
     import mujoco
+    import numba
 
     return (f"{cpu}; {os.cpu_count()} cores; Python {platform.python_version()}; "
-            f"MuJoCo {mujoco.__version__}; numpy {np.__version__}")
+            f"MuJoCo {mujoco.__version__}; numpy {np.__version__}; numba {numba.__version__}")
 
 
 def _scenario(name: str = "nominal_smc", duration: float | None = None):
@@ -65,12 +101,71 @@ def _scenario(name: str = "nominal_smc", duration: float | None = None):
     return sc.with_overrides(duration=duration) if duration is not None else sc
 
 
-def measure_floor(seconds: float = 2.0) -> dict:
+def _short_scenario(name: str, duration: float, seed: int | None = None):
+    """Scenario ``name`` cut to ``duration`` s; a fault scheduled at or after the new end moves to
+    the middle of the run (so a short run still has its mid-run fault); ``seed`` replaces its seed."""
+    from ucat_twin.sim.scenario import SCENARIO_DIR, scenario_from_dict
+
+    data = _scenario(name).to_dict()
+    data["duration"] = float(duration)
+    if seed is not None:
+        data["seed"] = int(seed)
+    period = float(data.get("sim", {}).get("control_period", 0.01))
+    for f in data.get("faults", []):
+        if f["time"] >= duration:
+            f["time"] = round(duration / 2 / period) * period
+    return scenario_from_dict(data, source=f"{name} (bench, {duration:g} s)", base_dir=SCENARIO_DIR)
+
+
+def lockstep_pool(reference: str = "nominal_smc") -> list[str]:
+    """The scenario files whose plant compiles to the same model as ``reference`` (one engine
+    steps one model): the lockstep figures cycle through them."""
+    from ucat_twin.sim.build import build_twin
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+
+    key = build_twin(_scenario(reference)).model_key
+    names = []
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        if build_twin(load_scenario(path)).model_key == key:
+            names.append(path.stem)
+    return names
+
+
+def lockstep_scenarios(n: int, duration: float, pool: list[str]) -> list:
+    """N different scenarios: the pool cycled, sim i with seed i."""
+    return [_short_scenario(pool[i % len(pool)], duration, seed=i) for i in range(n)]
+
+
+@njit
+def _c_step_loop(step, mp, dp, n):
+    for _ in range(n):
+        step(mp, dp)
+
+
+def _best(samples: list[tuple[float, float]], units: float) -> tuple[float, float]:
+    """(wall, CPU) seconds per unit: the fastest of repeated samples of (wall s, CPU s) each
+    covering ``units`` (best of k, each clock on its own: on a shared machine a sample is only
+    ever slowed down by others)."""
+    return min(w for w, _ in samples) / units, min(c for _, c in samples) / units
+
+
+def _clocks() -> tuple[float, float]:
+    return time.perf_counter(), time.process_time()
+
+
+def _since(t: tuple[float, float]) -> tuple[float, float]:
+    return time.perf_counter() - t[0], time.process_time() - t[1]
+
+
+def measure_floor(seconds: float = 2.0, reps: int = 3) -> dict:
     """Bare mj_step throughput of the twin's model with the fins flapping (state taken from a
-    twin that has run one second under a nominal command)."""
+    twin that has run one second under a nominal command): one Python call per step, ``nstep``
+    steps per call, and MuJoCo's C mj_step called from a compiled loop (no Python); each the best
+    of ``reps`` samples, by wall time and by CPU time."""
     import mujoco
 
     from ucat_twin.core.types import FinCommand
+    from ucat_twin.plant.mjc import MJ_STEP, pointers
     from ucat_twin.plant.twin import Twin
 
     twin = Twin()
@@ -78,38 +173,50 @@ def measure_floor(seconds: float = 2.0) -> dict:
     for _ in range(100):
         twin.advance()
     m = twin.model
-    d = copy.copy(twin.data)
     n = twin.n_substeps
-    # one Python call per physics step
-    steps = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds / 2:
+    dt = m.opt.timestep
+
+    def sample(block, steps_per_block: int) -> tuple[float, float]:
+        part = seconds / (3 * reps)
+        got = []
+        for _ in range(reps):
+            d = copy.copy(twin.data)
+            steps = 0
+            t = _clocks()
+            while time.perf_counter() - t[0] < part:
+                block(d)
+                steps += steps_per_block
+            w, c = _since(t)
+            got.append((w / steps, c / steps))
+        return _best(got, 1.0)
+
+    def per_call(d):
         for _ in range(500):
             mujoco.mj_step(m, d)
-        steps += 500
-    per_call = (time.perf_counter() - t0) / steps
-    # n steps per call (as the twin advances one control period)
-    d = copy.copy(twin.data)
-    calls = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds / 2:
+
+    def per_nstep(d):
         for _ in range(100):
             mujoco.mj_step(m, d, nstep=n)
-        calls += 100
-    per_step_n = (time.perf_counter() - t0) / (calls * n)
-    dt = m.opt.timestep
-    return {
-        "timestep_s": dt,
-        "substeps_per_tick": n,
-        "steps_per_s": 1.0 / per_call,
-        "steps_per_s_nstep": 1.0 / per_step_n,
-        "sim_s_per_wall_s": dt / per_call,
-        "sim_s_per_wall_s_nstep": dt / per_step_n,
-    }
+
+    variants = {"": sample(per_call, 500), "_nstep": sample(per_nstep, 100 * n)}
+    if MJ_STEP is not None:
+        def c_loop(d):
+            _c_step_loop(MJ_STEP, *pointers(m, d), 1000)
+
+        c_loop(copy.copy(twin.data))  # compiled (or loaded from the cache) before timing
+        variants["_c"] = sample(c_loop, 1000)
+    out = {"timestep_s": dt, "substeps_per_tick": n}
+    for suffix, (wall, cpu) in variants.items():
+        out[f"steps_per_s{suffix}"] = 1.0 / wall
+        out[f"sim_s_per_wall_s{suffix}"] = dt / wall
+        out[f"sim_s_per_cpu_s{suffix}"] = dt / cpu
+    out["floor_sim_s_per_wall_s"] = max(out[f"sim_s_per_wall_s{s}"] for s in variants)
+    out["floor_sim_s_per_cpu_s"] = max(out[f"sim_s_per_cpu_s{s}"] for s in variants)
+    return out
 
 
 class _Timed:
-    """Wraps a bound method and accumulates its wall time."""
+    """Wraps a function and accumulates its wall time."""
 
     def __init__(self, fn):
         self.fn = fn
@@ -125,42 +232,165 @@ class _Timed:
             self.calls += 1
 
 
-def measure_loop(duration: float = 20.0, name: str = "nominal_smc") -> dict:
-    """The full loop of a scenario, with its parts timed inside the same run."""
-    import mujoco
-
+def _warm_up(pool: list[str] | None = None) -> None:
+    """Load every engine kernel (compiled, or from numba's cache) before anything is timed: a
+    batch of one run compiled and tick by tick, and a batch of two."""
+    from ucat_twin.sim.engine import Engine
     from ucat_twin.sim.loop import Simulation
 
-    sim = Simulation(_scenario(name, duration))
-    step = _Timed(sim.controller.step)
-    advance = _Timed(sim.twin.advance)
-    mj = _Timed(mujoco.mj_step)
-    sim.controller.step = step
-    sim.twin.advance = advance
-    import ucat_twin.plant.twin as twin_module
+    names = pool or ["nominal_smc", "fr_smc"]
+    sim = Simulation(_short_scenario(names[0], 0.5))
+    sim.run()
+    sim = Simulation(_short_scenario(names[0], 0.1))
+    while not sim.done:
+        sim.tick()
+    Engine([_short_scenario(nm, 0.2, seed=i) for i, nm in enumerate(names[:4])], log="none").run()
 
-    saved = getattr(twin_module, "mujoco").mj_step
-    twin_module.mujoco.mj_step = mj  # the twin calls mujoco.mj_step through its module
-    try:
-        t0 = time.perf_counter()
+
+def measure_run(duration: float | None = None, name: str = "nominal_smc", reps: int = 3) -> dict:
+    """One run, ``Simulation(scenario).run()`` with the full log (the batch of one, compiled
+    between events), timed after a warm-up (best of ``reps``); then the same run tick by tick
+    (the render path) with its stages timed: the pre kernel, mj_step, the post kernel, and the
+    Python around them (the fastest of ``reps``). The two paths step the same states (checked:
+    the logs and running metrics are compared bit for bit), so the tick path's mj_step time is the
+    compiled run's physics (plus the Python call of each mj_step: an upper bound)."""
+    import mujoco
+
+    import ucat_twin.sim.engine as engine_module
+    from ucat_twin.sim.loop import Simulation
+
+    _warm_up()
+    sc = _scenario(name, duration)
+    samples, ref = [], None
+    for _ in range(reps):
+        sim = Simulation(sc, log="full")
+        t = _clocks()
         result = sim.run()
-        wall = time.perf_counter() - t0
-    finally:
-        twin_module.mujoco.mj_step = saved
+        samples.append(_since(t))
+        ref = ref or sim
     ticks = sim.tick_count
-    sim_time = ticks * sim.control_period
+    wall, cpu = _best(samples, ticks)
+    T = sim.control_period
+
+    # the same run tick by tick, its stages timed
+    best = None
+    same = True
+    for _ in range(reps):
+        sim2 = Simulation(sc, log="full")
+        pre, post = _Timed(engine_module.tick_pre_kernel), _Timed(engine_module.tick_post_kernel)
+        step = _Timed(mujoco.mj_step)
+        saved = engine_module.tick_pre_kernel, engine_module.tick_post_kernel, mujoco.mj_step
+        engine_module.tick_pre_kernel, engine_module.tick_post_kernel, mujoco.mj_step = pre, post, step
+        try:
+            t = _clocks()
+            while not sim2.done:
+                sim2.tick()
+            w2, _ = _since(t)
+        finally:
+            engine_module.tick_pre_kernel, engine_module.tick_post_kernel, mujoco.mj_step = saved
+        same = same and (sim2.tick_count == ticks and np.array_equal(ref.engine.LOG[0], sim2.engine.LOG[0])
+                         and np.array_equal(ref.engine.ACC[0], sim2.engine.ACC[0]))
+        if best is None or w2 < best[0]:
+            best = (w2, pre.total, step.total, post.total, step.calls)
+    w2, pre_s, step_s, post_s, calls = best
+    us = 1e6 / ticks
     return {
         "scenario": name,
-        "simulated_s": sim_time,
-        "wall_s": wall,
-        "sim_s_per_wall_s": sim_time / wall,
-        "tick_us": 1e6 * wall / ticks,
-        "plugin_us_per_tick": 1e6 * step.total / ticks,
-        "advance_us_per_tick": 1e6 * advance.total / ticks,
-        "mj_step_us_per_tick": 1e6 * mj.total / ticks,
-        "rest_us_per_tick": 1e6 * (wall - step.total - advance.total) / ticks,
+        "simulated_s": ticks * T,
+        "sim_s_per_wall_s": T / wall,
+        "sim_s_per_cpu_s": T / cpu,
+        "tick_us": 1e6 * wall,
         "complete": result.complete,
+        "tick_path_us": w2 * us,
+        "tick_path_sim_s_per_wall_s": ticks * T / w2,
+        "pre_kernel_us": pre_s * us,
+        "mj_step_us": step_s * us,
+        "mj_step_calls_per_tick": calls / ticks,
+        "post_kernel_us": post_s * us,
+        "python_us": (w2 - pre_s - post_s - step_s) * us,
+        "same_numbers": bool(same),
+        "reps": reps,
     }
+
+
+def measure_lockstep(n: int, duration: float, nthread: int = 1, pool: list[str] | None = None,
+                     reps: int = 2) -> dict:
+    """An Engine of ``n`` different scenarios (:func:`lockstep_scenarios`), ``log="none"``, run to
+    the end after a warm-up, best of ``reps`` (each a new engine): build time, and simulated
+    seconds per wall (and per CPU) second over all sims."""
+    from ucat_twin.sim.engine import Engine
+
+    pool = pool or lockstep_pool()
+    _warm_up(pool)
+    scs = lockstep_scenarios(n, duration, pool)
+    samples, builds = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        eng = Engine(scs, log="none", nthread=nthread)
+        builds.append(time.perf_counter() - t0)
+        gc.collect()
+        t = _clocks()
+        eng.run()
+        samples.append(_since(t))
+        sim_ticks = float(eng.ticks_done.sum())
+        diverged = sum(e is not None for e in eng.errors)
+        del eng
+        gc.collect()
+    wall, cpu = _best(samples, sim_ticks)
+    T = scs[0].sim.control_period
+    return {"n": n, "nthread": nthread, "duration_s": duration, "cpus": _cpus(), "build_s": min(builds),
+            "simulated_s": sim_ticks * T, "sim_s_per_wall_s": T / wall, "sim_s_per_cpu_s": T / cpu,
+            "cpu_per_wall": cpu / wall, "us_per_sim_tick": 1e6 * wall,
+            "diverged": diverged, "scenarios": len(set(s.name for s in scs)), "reps": reps}
+
+
+def _rss_mib() -> float:
+    """This process's resident set size now (Linux /proc; else its peak)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def measure_memory(n: int = 1000, ticks: int = MEMORY_TICKS, pool: list[str] | None = None,
+                   batch_only: bool = False) -> dict:
+    """Peak resident memory of an Engine of ``n`` sims (log="none", as a campaign runs them)
+    built and stepped ``ticks`` ticks, minus this process's baseline (imports, kernels and a
+    small engine run before, freed). ``batch_only``: MuJoCo's part alone, a bare
+    ``mujoco.batch.Batch`` of ``n`` sims of the same model stepped as many ticks."""
+    from ucat_twin.sim import runlog as rl
+    from ucat_twin.sim.engine import Engine
+
+    pool = pool or lockstep_pool()
+    _warm_up(pool)
+    scs = lockstep_scenarios(n, 5.0, pool)
+    if batch_only:
+        from mujoco.batch import Batch
+
+        from ucat_twin.sim.build import build_twin
+
+        tw = build_twin(scs[0])
+        nsub, T = tw.n_substeps, tw.control_period
+    gc.collect()
+    base = _rss_mib()
+    base_peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if batch_only:
+        b = Batch(tw.model, nsim=n, nthread=1)
+        built = _rss_mib()
+        for _ in range(ticks):
+            b.step(None, nstep=nsub)
+    else:
+        eng = Engine(scs, log="none")
+        built = _rss_mib()
+        eng.run_until(ticks)
+        T = eng.T
+    stepped = _rss_mib()
+    peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, stepped)
+    return {"n": n, "ticks": ticks, "batch_only": batch_only, "baseline_mib": base, "baseline_peak_mib": base_peak,
+            "built_mib": built - base, "stepped_mib": stepped - base,
+            "peak_mib": peak - base, "per_1000_mib": (peak - base) * 1000.0 / n,
+            "full_log_mib_per_sim_s_per_1000": rl.L_SIZE * 8 / T * 1000 / 2**20}
 
 
 RENDER_VARIANTS = {
@@ -277,12 +507,6 @@ def measure_main_job() -> dict:
             "ok": all(r.get("ok") for r in results)}
 
 
-def peak_memory_mib() -> dict:
-    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
-    return {"self_mib": own, "children_mib": children}
-
-
 def _measure_in_child(what: str, kwargs: dict, *, pin: bool = False, env: dict | None = None,
                       timeout: float = 600.0) -> dict:
     """Run one measurement in a fresh Python process and return its result: every figure starts
@@ -315,6 +539,17 @@ def _measure_in_child(what: str, kwargs: dict, *, pin: bool = False, env: dict |
     return out
 
 
+def peak_memory_mib() -> dict:
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    return {"self_mib": own, "children_mib": children}
+
+
+MEASUREMENTS = {"floor": measure_floor, "run": measure_run, "lockstep": measure_lockstep, "memory": measure_memory,
+                "render": measure_render}
+"""What a measurement process can be asked for (_child_main)."""
+
+
 def _child_main() -> None:  # pragma: no cover - runs in the measurement process
     import json
 
@@ -322,12 +557,21 @@ def _child_main() -> None:  # pragma: no cover - runs in the measurement process
     result: dict = {}
     if req.get("pin"):
         result["pin"] = _pin_one_core()
-    fn = {"floor": measure_floor, "loop": measure_loop, "render": measure_render}[req["what"]]
+    fn = MEASUREMENTS[req["what"]]
     try:
         result.update(fn(**req["kwargs"]))
     except Exception as err:  # noqa: BLE001 - reported by the parent as "unavailable"
         result = {"error": f"{type(err).__name__}: {err}"}
     print(json.dumps(result), flush=True)
+
+
+def _mark(value: float, target: float) -> str:
+    return "met" if value >= target else "NOT met"
+
+
+def lockstep_duration(n: int, quick: bool) -> float:
+    total, lo, hi = LOCKSTEP_SIM_S[quick]
+    return float(min(hi, max(lo, round(total / n, 2))))
 
 
 def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
@@ -339,32 +583,81 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         print(text, file=out, flush=True)
 
     use_offscreen()  # the render measurements' backend: egl unless the user chose one
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
+    cores = _cpus()
+    t_start = time.perf_counter()
     say(f"machine: {machine_description()}")
-    floor = _measure_in_child("floor", {"seconds": 0.5 if quick else 3.0}, pin=True)
-    say(f"process: each figure in its own process; physics figures {floor.get('pin', 'not pinned')}")
+    try:
+        load = os.getloadavg()
+        say(f"load   : {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (1, 5, 15 min) at the start on {cores} CPUs; "
+            "figures on a shared machine drift with it")
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        pass
+
+    # 1. the floor
+    reps = 1 if quick else 3
+    floor = _measure_in_child("floor", {"seconds": 0.6 if quick else 3.0, "reps": reps}, pin=True)
+    F, Fc = floor["floor_sim_s_per_wall_s"], floor["floor_sim_s_per_cpu_s"]
+    say(f"process: each figure in its own process; one-core figures {floor.get('pin', 'not pinned')}, "
+        f"both-core and render figures not pinned; timings best of {reps} (wall and CPU clocks each)")
+    c_part = (f"; {floor['steps_per_s_c']:,.0f} steps/s = {floor['sim_s_per_wall_s_c']:.0f} sim s/wall s from a "
+              "compiled loop (C mj_step, no Python)") if "steps_per_s_c" in floor else ""
     say(f"1. physics floor   : {floor['steps_per_s']:,.0f} mj_step/s at dt = {floor['timestep_s'] * 1e3:g} ms "
-        f"= {floor['sim_s_per_wall_s']:.0f} simulated s per wall s (one call per step); "
+        f"= {floor['sim_s_per_wall_s']:.0f} simulated s per wall s (one Python call per step); "
         f"{floor['steps_per_s_nstep']:,.0f} steps/s = {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s "
-        f"with nstep={floor['substeps_per_tick']} per call")
-    loop = _measure_in_child("loop", {"duration": 5.0 if quick else 30.0}, pin=True)
-    frac = loop["sim_s_per_wall_s"] / floor["sim_s_per_wall_s"]
-    frac_n = loop["sim_s_per_wall_s"] / floor["sim_s_per_wall_s_nstep"]
-    say(f"2. full loop       : {loop['sim_s_per_wall_s']:.1f} simulated s per wall s ({loop['scenario']}, "
-        f"{loop['simulated_s']:.0f} s simulated) = {frac:.2f} of the floor (one call per step), "
-        f"{frac_n:.2f} of the nstep floor [target >= 100 sim s/wall s and >= 0.7]")
-    say(f"   per tick        : {loop['tick_us']:.0f} us = plugin {loop['plugin_us_per_tick']:.0f} + twin.advance "
-        f"{loop['advance_us_per_tick']:.0f} (of which mj_step {loop['mj_step_us_per_tick']:.0f}) + loop/log/measure "
-        f"{loop['rest_us_per_tick']:.0f}")
-    ctl_frac = loop["plugin_us_per_tick"] / loop["mj_step_us_per_tick"]
-    say(f"3. controller      : {loop['plugin_us_per_tick']:.0f} us per control tick = {ctl_frac:.2f} x the physics "
-        f"time per tick ({loop['mj_step_us_per_tick']:.0f} us of mj_step), "
-        f"{loop['plugin_us_per_tick'] / loop['advance_us_per_tick']:.2f} x twin.advance")
+        f"with nstep={floor['substeps_per_tick']} per call{c_part}")
+    say(f"   the floor       : {F:.0f} simulated s per wall s on one core (the fastest of these; {Fc:.0f} per CPU s); "
+        "every ratio below is to it (CPU-time ratios to the CPU-time floor)")
+
+    def on_cpu(r: dict) -> str:
+        share = r["sim_s_per_wall_s"] / r["sim_s_per_cpu_s"]
+        note = "" if share >= 0.9 else ": the core was shared, the wall figure is low by that much"
+        return f"{r['sim_s_per_cpu_s'] / Fc:.2f} by CPU time, on CPU {100 * share:.0f}% of the wall time{note}"
+
+    # 2. one run
+    run = _measure_in_child("run", {"duration": 10.0 if quick else None, "reps": reps}, pin=True)
+    r = run["sim_s_per_wall_s"] / F
+    say(f"2. one run         : {run['sim_s_per_wall_s']:.1f} simulated s per wall s ({run['scenario']}, "
+        f"{run['simulated_s']:.1f} s simulated, log=full, Simulation.run) = {r:.2f} of the floor "
+        f"[target >= {TARGETS['run']}: {_mark(r, TARGETS['run'])}] ({on_cpu(run)})")
+    phys = run["mj_step_us"]
+    say(f"   per tick        : {run['tick_us']:.1f} us = physics {phys:.1f} + kernels and engine "
+        f"{run['tick_us'] - phys:.1f} (physics: this run's own mj_step calls, {run['mj_step_calls_per_tick']:.0f} per "
+        f"tick with nstep={floor['substeps_per_tick']}, timed on the tick-by-tick path from Python: an upper bound)")
+    say(f"   tick by tick    : {run['tick_path_us']:.1f} us per tick = {run['tick_path_sim_s_per_wall_s']:.1f} sim s/wall s "
+        f"= {run['tick_path_sim_s_per_wall_s'] / F:.2f} of the floor (Simulation.tick, the render path) = pre kernel "
+        f"{run['pre_kernel_us']:.1f} + mj_step {phys:.1f} + post kernel {run['post_kernel_us']:.1f} + Python "
+        f"{run['python_us']:.1f} (timers included); same numbers as the compiled run: "
+        f"{'yes, bit for bit' if run['same_numbers'] else 'NO'}")
+
+    # 3. lockstep
+    pool = lockstep_pool()
+    ns = QUICK_LOCKSTEP_N if quick else LOCKSTEP_N
+    lreps = 1 if quick else 2
+    say(f"3. lockstep        : Engine of N different scenarios ({len(pool)} pool scenarios sharing one model, "
+        "cycled, seed = sim index, faults inside the run), log=none; simulated s per wall s over all sims / the "
+        f"one-core floor (best of {lreps})")
+    for n in ns:
+        d = lockstep_duration(n, quick)
+        one = _measure_in_child("lockstep", {"n": n, "duration": d, "nthread": 1, "pool": pool, "reps": lreps},
+                                pin=True)
+        r1 = one["sim_s_per_wall_s"] / F
+        t1 = (f" [target >= {TARGETS['lockstep_1']}: {_mark(r1, TARGETS['lockstep_1'])}]"
+              if n >= TARGETS["lockstep_1_from_n"] else "")
+        say(f"   N = {n:>4}, {d:g} s  : one core {r1:.2f} of the floor ({one['sim_s_per_wall_s']:.0f} sim s/wall s, "
+            f"{one['us_per_sim_tick']:.1f} us per sim-tick){t1} ({on_cpu(one)}); build {one['build_s']:.2f} s"
+            + (f"; {one['diverged']} sims diverged" if one["diverged"] else ""))
+        if n > 1:
+            two = _measure_in_child("lockstep", {"n": n, "duration": d, "nthread": 2, "pool": pool, "reps": lreps},
+                                    pin=False)
+            r2 = two["sim_s_per_wall_s"] / F
+            say(f"{'':20}  nthread=2 on {two['cpus']} CPUs {r2:.2f}x the one-core floor "
+                f"({two['sim_s_per_wall_s']:.0f} sim s/wall s, {two['cpu_per_wall']:.2f} CPUs busy) "
+                f"[target >= {TARGETS['lockstep_2']}: {_mark(r2, TARGETS['lockstep_2'])}]"
+                + (f"; {two['diverged']} sims diverged" if two["diverged"] else ""))
+
+    # 4. rendering and the main job
     gl_env = {"MUJOCO_GL": worker_environment()["MUJOCO_GL"]}
-    measured: dict[tuple[int, int], dict] = {}
+    measured: dict[tuple, dict] = {}
     for w, h in ((640, 360), (960, 540)):
         got = {}
         for variant in ("before", "after"):
@@ -377,19 +670,19 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         if "before" in got:
             measured[(w, h, "before")] = got["before"]
         if "after" in got:
-            r = got["after"]
-            measured[(w, h)] = r
-            line = (f"4. render {r['size']:>8}: {r['render_fps']:.0f} frames/s rendering, {r['render_encode_fps']:.0f} "
-                    f"frames/s with H.264 encoding (GL: {r['gl_renderer']})")
+            rr = got["after"]
+            measured[(w, h)] = rr
+            line = (f"4. render {rr['size']:>8}: {rr['render_fps']:.0f} frames/s rendering, {rr['render_encode_fps']:.0f} "
+                    f"frames/s with H.264 encoding (GL: {rr['gl_renderer']})")
             if "before" in got:
                 b = got["before"]
                 line += (f"; before issue 10: {b['render_fps']:.0f} and {b['render_encode_fps']:.0f} "
-                         f"= {r['render_fps'] / b['render_fps']:.2f}x and "
-                         f"{r['render_encode_fps'] / b['render_encode_fps']:.2f}x")
+                         f"= {rr['render_fps'] / b['render_fps']:.2f}x and "
+                         f"{rr['render_encode_fps'] / b['render_encode_fps']:.2f}x")
             say(line + (" [target >= 60 at 640x360]" if w == 640 else ""))
-            say(f"   render process  : on {r['cpus']} of {cores} CPUs (not pinned), LP_NUM_THREADS="
+            say(f"   render process  : on {rr['cpus']} of {cores} CPUs (not pinned), LP_NUM_THREADS="
                 f"{RENDER_VARIANTS['after']['env']['LP_NUM_THREADS']} as in a render worker")
-            cpu = " + ".join(f"{k} {r[f'{k}_cpu_ms_per_frame']:.1f}" for k in ("physics", "render", "encode"))
+            cpu = " + ".join(f"{k} {rr[f'{k}_cpu_ms_per_frame']:.1f}" for k in ("physics", "render", "encode"))
             say(f"   CPU per frame   : {cpu} ms" + (
                 "; before: " + " + ".join(f"{k} {got['before'][f'{k}_cpu_ms_per_frame']:.1f}"
                                          for k in ("physics", "render", "encode")) + " ms"
@@ -400,16 +693,29 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         before = ""
         if (960, 540, "before") in measured:
             before = f"; before issue 10: {estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s'] / 60:.1f} min"
-        say(f"   main job (est.) : {est['wall_s'] / 60:.1f} min wall for `render --all` ({est['scenarios']} scenarios, "
+        m = est["wall_s"] / 60
+        say(f"   main job (est.) : {m:.1f} min wall for `render --all` ({est['scenarios']} scenarios, "
             f"{est['frames']:,} frames at 960x540 on {cores} cores; CPU min: {parts}; report not included{before}) "
-            "[target <= 8 min]")
+            f"[target <= {TARGETS['main_job_min']:g} min: {'met' if m <= TARGETS['main_job_min'] else 'NOT met'}]")
     if main_job and not quick:
         mj = measure_main_job()
-        say(f"   main job        : {mj['total_s']:.0f} s wall (render {mj['render_s']:.0f} s on all cores, report "
-            f"{mj['report_s']:.0f} s){'' if mj['ok'] else ' [a run failed]'}")
-    mem = peak_memory_mib()
-    say(f"5. peak memory     : {mem['self_mib']:.0f} MiB resident (this process), "
-        f"{mem['children_mib']:.0f} MiB (largest measurement process)")
+        say(f"   main job        : {mj['total_s']:.0f} s wall = {mj['total_s'] / 60:.1f} min (render {mj['render_s']:.0f} s "
+            f"on all cores, report {mj['report_s']:.0f} s){'' if mj['ok'] else ' [a run failed]'}")
+
+    # 5. memory
+    mem = _measure_in_child("memory", {"n": MEMORY_SIMS[quick], "pool": pool}, pin=True)
+    bare = _measure_in_child("memory", {"n": MEMORY_SIMS[quick], "pool": pool, "batch_only": True}, pin=True)
+    say(f"5. memory          : {mem['per_1000_mib']:.0f} MiB per 1,000 sims (peak RSS of an Engine of {mem['n']} sims, "
+        f"log=none, built and stepped {mem['ticks']} ticks, minus the process baseline of "
+        f"{mem['baseline_mib']:.0f} MiB; after building {mem['built_mib']:.0f} MiB, after stepping "
+        f"{mem['stepped_mib']:.0f} MiB); of it MuJoCo's own: {bare['per_1000_mib']:.0f} MiB per 1,000 sims for a "
+        f"bare mujoco.batch.Batch of {bare['n']} stepped alike")
+    say(f"   full logs       : log=full adds {mem['full_log_mib_per_sim_s_per_1000']:.0f} MiB per simulated second per "
+        "1,000 sims (a log row of 8-byte columns per tick, computed, not measured)")
+    own = peak_memory_mib()
+    say(f"   peak memory     : {own['self_mib']:.0f} MiB resident (this process), "
+        f"{own['children_mib']:.0f} MiB (largest measurement process)")
+    say(f"bench took {time.perf_counter() - t_start:.0f} s")
     return 0
 
 

@@ -263,11 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", action="store_true", help="also write the robustness maps and summary.md")
     p.set_defaults(func=cmd_campaign)
 
-    p = sub.add_parser("bench", help="benchmark: physics floor, full loop, controller, renderer, memory",
+    p = sub.add_parser("bench", help="benchmark: physics floor, one run, lockstep batches, renderer, memory",
                        description="Measure the twin against its physics floor and print the figures "
                        "(ratios measured in one run).",
                        epilog="example: ucat-twin bench --quick")
-    p.add_argument("--quick", action="store_true", help="shorter measurements, no main-job timing")
+    p.add_argument("--quick", action="store_true", help="shorter measurements, N = 1 and 64 only, no main-job timing")
     p.add_argument("--main-job", action="store_true", help="also time the whole ten-scenario main job")
     p.add_argument("--campaign", action="store_true",
                    help="campaign throughput on all cores against the mj_step floor x cores (instead)")
