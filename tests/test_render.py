@@ -438,12 +438,12 @@ def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
     assert "one-core figures pinned to CPU" in out
     # every figure of issue 10's benchmark, measured (a number) with its target beside it
     assert re.search(r"1\. physics floor +: [\d,]+ mj_step/s", out), out
-    m = re.search(r"2\. one run +: (\d+\.\d) simulated s per wall s .* = (\d+\.\d\d) of the floor "
-                  r"\[target >= 0\.8: (met|NOT met)\]", out)
+    m = re.search(r"2\. one run +: (\d+\.\d) simulated s per wall s .* = (\d+\.\d\d) of the floor by wall time, "
+                  r"\d+\.\d\d by CPU time \[target >= 0\.8: (met|NOT met) by wall time", out)
     assert m and float(m.group(1)) > 0 and float(m.group(2)) > 0, out
     assert "same numbers as the compiled run: yes, bit for bit" in out, out  # the split times the same run
     for n in (1, 64):
-        assert re.search(rf"N = +{n}, [\d.]+ s +: one core \d+\.\d\d of the floor", out), out
+        assert re.search(rf"N = +{n}, +[\d.]+ s: one core \d+\.\d\d of the floor by wall time", out), out
     assert re.search(r"nthread=2 on \d+ CPUs \d+\.\d\dx the one-core floor .*\[target >= 1\.7: ", out), out
     assert re.search(r"N = +64, .*\[target >= 0\.85: ", out), out
     assert "sims diverged" not in out, out

@@ -7,8 +7,11 @@ unpinned. Every ratio is measured within this one run and printed beside its tar
 
 1. the physics floor: bare ``mj_step`` throughput of the twin's own model at its timestep, one
    core: one Python call per step, ``nstep`` steps per call as a tick steps it, and a compiled
-   loop calling MuJoCo's C ``mj_step`` with no Python at all (as the batch-of-one path does); the
-   fastest of the three is *the floor* every ratio below is taken against;
+   loop calling MuJoCo's C ``mj_step`` with no Python at all (as the engine's physics runs):
+   that last one is *the floor*. On a machine shared with other work the floor's wall-clock rate
+   moves with the load, so every one-core figure below measures the floor again in its own
+   process, just before and just after itself (:func:`local_floor`), and divides by that: wall
+   rate by wall rate, CPU rate by CPU rate (the CPU clock is not slowed by other processes);
 2. one run: ``Simulation(nominal_smc).run()`` with the full log, kernels compiled and cached
    before timing, in simulated seconds per wall second and as a fraction of the floor (target
    >= 0.8), split into physics (the same run's own ``mj_step`` calls, timed one tick at a time:
@@ -157,6 +160,64 @@ def _since(t: tuple[float, float]) -> tuple[float, float]:
     return time.perf_counter() - t[0], time.process_time() - t[1]
 
 
+_FLOOR_TWIN = []
+
+
+def _floor_twin():
+    """A twin of the nominal model that has run one second under a nominal command (fins
+    flapping): the state every floor is measured from."""
+    if not _FLOOR_TWIN:
+        from ucat_twin.core.types import FinCommand
+        from ucat_twin.plant.twin import Twin
+
+        twin = Twin()
+        twin.command(FinCommand(np.full(4, 0.8), np.zeros(4)))
+        for _ in range(100):
+            twin.advance()
+        _FLOOR_TWIN.append(twin)
+    return _FLOOR_TWIN[0]
+
+
+def local_floor(seconds: float = 0.3, reps: int = 3) -> tuple[float, float]:
+    """(wall s, CPU s) per physics step of the floor, measured here and now: MuJoCo's C mj_step
+    from a compiled loop (nstep calls from Python where the library cannot be found), the best
+    of ``reps`` samples. A one-core figure measures it just before and just after itself, so that
+    its ratio compares with the floor under the same load on a shared machine."""
+    import mujoco
+
+    from ucat_twin.plant.mjc import MJ_STEP, pointers
+
+    twin = _floor_twin()
+    m = twin.model
+    got = []
+    for _ in range(reps):
+        d = copy.copy(twin.data)
+        if MJ_STEP is not None:
+            mp, dp = pointers(m, d)
+            _c_step_loop(MJ_STEP, mp, dp, 10)
+        steps = 0
+        t = _clocks()
+        while time.perf_counter() - t[0] < seconds / reps:
+            if MJ_STEP is not None:
+                _c_step_loop(MJ_STEP, mp, dp, 1000)
+            else:  # pragma: no cover - a MuJoCo without its shared library in the package
+                for _ in range(200):
+                    mujoco.mj_step(m, d, nstep=5)
+            steps += 1000
+        got.append(_since(t))
+        got[-1] = (got[-1][0] / steps, got[-1][1] / steps)
+    return _best(got, 1.0)
+
+
+def _with_local_floor(out: dict, before: tuple[float, float], after: tuple[float, float], dt: float) -> dict:
+    """Add the floor measured around a figure (the mean of before and after, per step)."""
+    wall, cpu = (before[0] + after[0]) / 2, (before[1] + after[1]) / 2
+    out["local_floor_sim_s_per_wall_s"] = dt / wall
+    out["local_floor_sim_s_per_cpu_s"] = dt / cpu
+    out["local_floor_drift"] = max(before[0], after[0]) / min(before[0], after[0])
+    return out
+
+
 def measure_floor(seconds: float = 2.0, reps: int = 3) -> dict:
     """Bare mj_step throughput of the twin's model with the fins flapping (state taken from a
     twin that has run one second under a nominal command): one Python call per step, ``nstep``
@@ -168,10 +229,7 @@ def measure_floor(seconds: float = 2.0, reps: int = 3) -> dict:
     from ucat_twin.plant.mjc import MJ_STEP, pointers
     from ucat_twin.plant.twin import Twin
 
-    twin = Twin()
-    twin.command(FinCommand(np.full(4, 0.8), np.zeros(4)))
-    for _ in range(100):
-        twin.advance()
+    twin = _floor_twin()
     m = twin.model
     n = twin.n_substeps
     dt = m.opt.timestep
@@ -210,25 +268,29 @@ def measure_floor(seconds: float = 2.0, reps: int = 3) -> dict:
         out[f"steps_per_s{suffix}"] = 1.0 / wall
         out[f"sim_s_per_wall_s{suffix}"] = dt / wall
         out[f"sim_s_per_cpu_s{suffix}"] = dt / cpu
-    out["floor_sim_s_per_wall_s"] = max(out[f"sim_s_per_wall_s{s}"] for s in variants)
-    out["floor_sim_s_per_cpu_s"] = max(out[f"sim_s_per_cpu_s{s}"] for s in variants)
+    best = "_c" if "_c" in variants else "_nstep"  # the physics as the engine runs it: no Python per step
+    out["floor_kind"] = best
+    out["floor_sim_s_per_wall_s"] = out[f"sim_s_per_wall_s{best}"]
+    out["floor_sim_s_per_cpu_s"] = out[f"sim_s_per_cpu_s{best}"]
     return out
 
 
 class _Timed:
-    """Wraps a function and accumulates its wall time."""
+    """Wraps a function and accumulates its wall and CPU time."""
 
     def __init__(self, fn):
         self.fn = fn
         self.total = 0.0
+        self.cpu = 0.0
         self.calls = 0
 
     def __call__(self, *a, **k):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         try:
             return self.fn(*a, **k)
         finally:
             self.total += time.perf_counter() - t0
+            self.cpu += time.process_time() - c0
             self.calls += 1
 
 
@@ -253,7 +315,8 @@ def measure_run(duration: float | None = None, name: str = "nominal_smc", reps: 
     (the render path) with its stages timed: the pre kernel, mj_step, the post kernel, and the
     Python around them (the fastest of ``reps``). The two paths step the same states (checked:
     the logs and running metrics are compared bit for bit), so the tick path's mj_step time is the
-    compiled run's physics (plus the Python call of each mj_step: an upper bound)."""
+    compiled run's physics (plus the Python call of each mj_step: an upper bound). The split is
+    in CPU time (this process's clock, which other processes on the core do not slow down)."""
     import mujoco
 
     import ucat_twin.sim.engine as engine_module
@@ -262,12 +325,14 @@ def measure_run(duration: float | None = None, name: str = "nominal_smc", reps: 
     _warm_up()
     sc = _scenario(name, duration)
     samples, ref = [], None
+    before = local_floor()
     for _ in range(reps):
         sim = Simulation(sc, log="full")
         t = _clocks()
         result = sim.run()
         samples.append(_since(t))
         ref = ref or sim
+    after = local_floor()
     ticks = sim.tick_count
     wall, cpu = _best(samples, ticks)
     T = sim.control_period
@@ -285,32 +350,35 @@ def measure_run(duration: float | None = None, name: str = "nominal_smc", reps: 
             t = _clocks()
             while not sim2.done:
                 sim2.tick()
-            w2, _ = _since(t)
+            w2, c2 = _since(t)
         finally:
             engine_module.tick_pre_kernel, engine_module.tick_post_kernel, mujoco.mj_step = saved
         same = same and (sim2.tick_count == ticks and np.array_equal(ref.engine.LOG[0], sim2.engine.LOG[0])
                          and np.array_equal(ref.engine.ACC[0], sim2.engine.ACC[0]))
-        if best is None or w2 < best[0]:
-            best = (w2, pre.total, step.total, post.total, step.calls)
-    w2, pre_s, step_s, post_s, calls = best
+        if best is None or c2 < best[0]:  # the sample least disturbed by other processes
+            best = (c2, w2, pre.cpu, step.cpu, post.cpu, step.calls)
+    c2, w2, pre_s, step_s, post_s, calls = best
     us = 1e6 / ticks
-    return {
+    return _with_local_floor({
         "scenario": name,
         "simulated_s": ticks * T,
         "sim_s_per_wall_s": T / wall,
         "sim_s_per_cpu_s": T / cpu,
         "tick_us": 1e6 * wall,
+        "tick_cpu_us": 1e6 * cpu,
         "complete": result.complete,
         "tick_path_us": w2 * us,
+        "tick_path_cpu_us": c2 * us,
         "tick_path_sim_s_per_wall_s": ticks * T / w2,
-        "pre_kernel_us": pre_s * us,
-        "mj_step_us": step_s * us,
+        "tick_path_sim_s_per_cpu_s": ticks * T / c2,
+        "pre_kernel_cpu_us": pre_s * us,
+        "mj_step_cpu_us": step_s * us,
         "mj_step_calls_per_tick": calls / ticks,
-        "post_kernel_us": post_s * us,
-        "python_us": (w2 - pre_s - post_s - step_s) * us,
+        "post_kernel_cpu_us": post_s * us,
+        "python_cpu_us": (c2 - pre_s - post_s - step_s) * us,
         "same_numbers": bool(same),
         "reps": reps,
-    }
+    }, before, after, float(sc.sim.timestep))
 
 
 def measure_lockstep(n: int, duration: float, nthread: int = 1, pool: list[str] | None = None,
@@ -323,25 +391,29 @@ def measure_lockstep(n: int, duration: float, nthread: int = 1, pool: list[str] 
     pool = pool or lockstep_pool()
     _warm_up(pool)
     scs = lockstep_scenarios(n, duration, pool)
-    samples, builds = [], []
+    samples, builds, floors = [], [], []
     for _ in range(reps):
         t0 = time.perf_counter()
         eng = Engine(scs, log="none", nthread=nthread)
         builds.append(time.perf_counter() - t0)
         gc.collect()
+        floors.append(local_floor())
         t = _clocks()
         eng.run()
         samples.append(_since(t))
+        floors.append(local_floor())
         sim_ticks = float(eng.ticks_done.sum())
         diverged = sum(e is not None for e in eng.errors)
         del eng
         gc.collect()
     wall, cpu = _best(samples, sim_ticks)
     T = scs[0].sim.control_period
-    return {"n": n, "nthread": nthread, "duration_s": duration, "cpus": _cpus(), "build_s": min(builds),
+    best = min(range(reps), key=lambda k: samples[k][0])  # the floor around the fastest sample
+    return _with_local_floor({"n": n, "nthread": nthread, "duration_s": duration, "cpus": _cpus(), "build_s": min(builds),
             "simulated_s": sim_ticks * T, "sim_s_per_wall_s": T / wall, "sim_s_per_cpu_s": T / cpu,
             "cpu_per_wall": cpu / wall, "us_per_sim_tick": 1e6 * wall,
-            "diverged": diverged, "scenarios": len(set(s.name for s in scs)), "reps": reps}
+            "diverged": diverged, "scenarios": len(set(s.name for s in scs)), "reps": reps},
+        floors[2 * best], floors[2 * best + 1], float(scs[0].sim.timestep))
 
 
 def _rss_mib() -> float:
@@ -605,28 +677,44 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         f"= {floor['sim_s_per_wall_s']:.0f} simulated s per wall s (one Python call per step); "
         f"{floor['steps_per_s_nstep']:,.0f} steps/s = {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s "
         f"with nstep={floor['substeps_per_tick']} per call{c_part}")
-    say(f"   the floor       : {F:.0f} simulated s per wall s on one core (the fastest of these; {Fc:.0f} per CPU s); "
-        "every ratio below is to it (CPU-time ratios to the CPU-time floor)")
+    say(f"   the floor       : {F:.0f} simulated s per wall s on one core, {Fc:.0f} per CPU s ("
+        f"{'the compiled C loop' if floor['floor_kind'] == '_c' else 'nstep calls'}: the physics as the engine "
+        "runs it); every figure below measures it again in its own process just before and after itself, on the "
+        "same core, and is divided by that (wall by wall, CPU by CPU), so that a ratio compares like with like "
+        "on a shared machine")
 
-    def on_cpu(r: dict) -> str:
+    def ratios(r: dict, target: float | None) -> str:
+        """'w of the floor by wall time, c by CPU time [target] (context)' for a one-core figure."""
+        w = r["sim_s_per_wall_s"] / r["local_floor_sim_s_per_wall_s"]
+        c = r["sim_s_per_cpu_s"] / r["local_floor_sim_s_per_cpu_s"]
         share = r["sim_s_per_wall_s"] / r["sim_s_per_cpu_s"]
-        note = "" if share >= 0.9 else ": the core was shared, the wall figure is low by that much"
-        return f"{r['sim_s_per_cpu_s'] / Fc:.2f} by CPU time, on CPU {100 * share:.0f}% of the wall time{note}"
+        text = f"{w:.2f} of the floor by wall time, {c:.2f} by CPU time"
+        if target is not None:
+            text += f" [target >= {target}: {_mark(w, target)} by wall time, {_mark(c, target)} by CPU time]"
+        notes = [f"floor here {r['local_floor_sim_s_per_wall_s']:.0f} sim s/wall s",
+                 f"on CPU {100 * share:.0f}% of the wall time"]
+        if share < 0.9:
+            notes.append("the core was shared: the CPU-time ratio is the steadier")
+        if r["local_floor_drift"] > 1.1:
+            notes.append(f"the floor moved {100 * (r['local_floor_drift'] - 1):.0f}% between before and after")
+        return text + f" ({'; '.join(notes)})"
 
     # 2. one run
     run = _measure_in_child("run", {"duration": 10.0 if quick else None, "reps": reps}, pin=True)
-    r = run["sim_s_per_wall_s"] / F
     say(f"2. one run         : {run['sim_s_per_wall_s']:.1f} simulated s per wall s ({run['scenario']}, "
-        f"{run['simulated_s']:.1f} s simulated, log=full, Simulation.run) = {r:.2f} of the floor "
-        f"[target >= {TARGETS['run']}: {_mark(r, TARGETS['run'])}] ({on_cpu(run)})")
-    phys = run["mj_step_us"]
-    say(f"   per tick        : {run['tick_us']:.1f} us = physics {phys:.1f} + kernels and engine "
-        f"{run['tick_us'] - phys:.1f} (physics: this run's own mj_step calls, {run['mj_step_calls_per_tick']:.0f} per "
-        f"tick with nstep={floor['substeps_per_tick']}, timed on the tick-by-tick path from Python: an upper bound)")
+        f"{run['simulated_s']:.1f} s simulated, log=full, Simulation.run) = {ratios(run, TARGETS['run'])}")
+    phys = run["mj_step_cpu_us"]
+    floor_tick = 1e6 * floor["substeps_per_tick"] * floor["timestep_s"] / run["local_floor_sim_s_per_cpu_s"]
+    say(f"   per tick (CPU)  : {run['tick_cpu_us']:.1f} us = physics {phys:.1f} + kernels and engine "
+        f"{run['tick_cpu_us'] - phys:.1f} (physics: this run's own mj_step calls, {run['mj_step_calls_per_tick']:.0f} "
+        f"per tick with nstep={floor['substeps_per_tick']}, timed on the tick-by-tick path from Python: an upper "
+        f"bound; at the floor's rate the physics is {floor_tick:.1f} us, leaving {run['tick_cpu_us'] - floor_tick:.1f})")
     say(f"   tick by tick    : {run['tick_path_us']:.1f} us per tick = {run['tick_path_sim_s_per_wall_s']:.1f} sim s/wall s "
-        f"= {run['tick_path_sim_s_per_wall_s'] / F:.2f} of the floor (Simulation.tick, the render path) = pre kernel "
-        f"{run['pre_kernel_us']:.1f} + mj_step {phys:.1f} + post kernel {run['post_kernel_us']:.1f} + Python "
-        f"{run['python_us']:.1f} (timers included); same numbers as the compiled run: "
+        f"= {run['tick_path_sim_s_per_wall_s'] / run['local_floor_sim_s_per_wall_s']:.2f} of the floor, "
+        f"{run['tick_path_sim_s_per_cpu_s'] / run['local_floor_sim_s_per_cpu_s']:.2f} by CPU "
+        f"time (Simulation.tick, the render path); CPU per tick {run['tick_path_cpu_us']:.1f} us = pre kernel "
+        f"{run['pre_kernel_cpu_us']:.1f} + mj_step {phys:.1f} + post kernel {run['post_kernel_cpu_us']:.1f} + Python "
+        f"{run['python_cpu_us']:.1f} (timers included); same numbers as the compiled run: "
         f"{'yes, bit for bit' if run['same_numbers'] else 'NO'}")
 
     # 3. lockstep
@@ -640,18 +728,18 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         d = lockstep_duration(n, quick)
         one = _measure_in_child("lockstep", {"n": n, "duration": d, "nthread": 1, "pool": pool, "reps": lreps},
                                 pin=True)
-        r1 = one["sim_s_per_wall_s"] / F
-        t1 = (f" [target >= {TARGETS['lockstep_1']}: {_mark(r1, TARGETS['lockstep_1'])}]"
-              if n >= TARGETS["lockstep_1_from_n"] else "")
-        say(f"   N = {n:>4}, {d:g} s  : one core {r1:.2f} of the floor ({one['sim_s_per_wall_s']:.0f} sim s/wall s, "
-            f"{one['us_per_sim_tick']:.1f} us per sim-tick){t1} ({on_cpu(one)}); build {one['build_s']:.2f} s"
+        target = TARGETS["lockstep_1"] if n >= TARGETS["lockstep_1_from_n"] else None
+        say(f"   N = {n:>4}, {d:>5g} s: one core {ratios(one, target)}; {one['sim_s_per_wall_s']:.0f} sim s/wall s, "
+            f"{one['us_per_sim_tick']:.1f} us per sim-tick; build {one['build_s']:.2f} s"
             + (f"; {one['diverged']} sims diverged" if one["diverged"] else ""))
         if n > 1:
             two = _measure_in_child("lockstep", {"n": n, "duration": d, "nthread": 2, "pool": pool, "reps": lreps},
                                     pin=False)
-            r2 = two["sim_s_per_wall_s"] / F
-            say(f"{'':20}  nthread=2 on {two['cpus']} CPUs {r2:.2f}x the one-core floor "
-                f"({two['sim_s_per_wall_s']:.0f} sim s/wall s, {two['cpu_per_wall']:.2f} CPUs busy) "
+            r2 = two["sim_s_per_wall_s"] / two["local_floor_sim_s_per_wall_s"]
+            say(f"{'':19}: nthread=2 on {two['cpus']} CPUs {r2:.2f}x the one-core floor "
+                f"({two['sim_s_per_wall_s']:.0f} sim s/wall s; floor here {two['local_floor_sim_s_per_wall_s']:.0f}; "
+                f"{two['cpu_per_wall']:.2f} CPUs busy{'' if two['cpu_per_wall'] >= 1.8 else ', the rest taken by other work'}, "
+                f"{two['sim_s_per_cpu_s'] / two['local_floor_sim_s_per_cpu_s']:.2f} of the floor per CPU second) "
                 f"[target >= {TARGETS['lockstep_2']}: {_mark(r2, TARGETS['lockstep_2'])}]"
                 + (f"; {two['diverged']} sims diverged" if two["diverged"] else ""))
 
