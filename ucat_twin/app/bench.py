@@ -487,6 +487,9 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
     from ucat_twin.viz.options import RenderOptions
     from ucat_twin.viz.video import open_writer
 
+    warm = Simulation(_scenario("nominal_smc", duration=0.1))  # the kernels loaded before timing, as in a
+    while not warm.done:                                       # render worker after its first scenario
+        warm.tick()
     sim = Simulation(_scenario("nominal_smc", duration=frames / 30.0 + 1.0))
     opts = RenderOptions(width=width, height=height, fps=30, **RENDER_VARIANTS[variant]["options"])
     fr = FrameRenderer(sim, opts)
