@@ -823,11 +823,11 @@ def campaign_main(laps: int = 1000, workers: int | None = None, out=None) -> int
     say(f"machine: {machine_description()}")
     floor = measure_floor(2.0)
     r = measure_campaign(laps, workers)
-    ideal = floor["sim_s_per_wall_s_nstep"] * r["workers"]
+    ideal = floor["floor_sim_s_per_wall_s"] * r["workers"]
     say(f"campaign          : {r['laps']} one-lap runs on {r['workers']} worker processes in {r['wall_s']:.0f} s wall "
         f"= {r['sim_s_per_wall_s']:.1f} simulated s per wall s ({r['core_s_per_lap']:.2f} core-s per lap, "
         f"{r['errors']} errors)")
-    say(f"   vs floor x cores: mj_step floor {floor['sim_s_per_wall_s_nstep']:.0f} sim s/wall s (nstep) x "
-        f"{r['workers']} = {ideal:.0f}: ratio {r['sim_s_per_wall_s'] / ideal:.3f} [target >= 0.8; the per-sample "
-        f"Simulation loop until issue 10's lockstep engine]")
+    say(f"   vs floor x cores: mj_step floor {floor['floor_sim_s_per_wall_s']:.0f} sim s/wall s (one core, "
+        f"{'compiled C loop' if floor['floor_kind'] == '_c' else 'nstep'}) x {r['workers']} = {ideal:.0f}: ratio "
+        f"{r['sim_s_per_wall_s'] / ideal:.3f} [target >= 0.8]")
     return 0
