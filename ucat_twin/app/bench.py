@@ -225,9 +225,7 @@ def measure_floor(seconds: float = 2.0, reps: int = 3) -> dict:
     of ``reps`` samples, by wall time and by CPU time."""
     import mujoco
 
-    from ucat_twin.core.types import FinCommand
     from ucat_twin.plant.mjc import MJ_STEP, pointers
-    from ucat_twin.plant.twin import Twin
 
     twin = _floor_twin()
     m = twin.model
