@@ -145,19 +145,37 @@ def _c_step_loop(step, mp, dp, n):
         step(mp, dp)
 
 
-def _best(samples: list[tuple[float, float]], units: float) -> tuple[float, float]:
-    """(wall, CPU) seconds per unit: the fastest of repeated samples of (wall s, CPU s) each
+def _best(samples: list[tuple], units: float) -> tuple[float, float]:
+    """(wall, CPU) seconds per unit: the fastest of repeated samples of (wall s, CPU s, ...) each
     covering ``units`` (best of k, each clock on its own: on a shared machine a sample is only
     ever slowed down by others)."""
-    return min(w for w, _ in samples) / units, min(c for _, c in samples) / units
+    return min(x[0] for x in samples) / units, min(x[1] for x in samples) / units
 
 
-def _clocks() -> tuple[float, float]:
-    return time.perf_counter(), time.process_time()
+def _machine_busy_s() -> float:
+    """CPU seconds every process on the machine has used since boot (Linux /proc/stat; 0 elsewhere)."""
+    try:
+        with open("/proc/stat") as fh:
+            f = [int(x) for x in fh.readline().split()[1:]]
+        busy = f[0] + f[1] + f[2] + sum(f[5:8])  # user nice system (irq softirq steal); not idle, iowait
+        return busy / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        return 0.0
 
 
-def _since(t: tuple[float, float]) -> tuple[float, float]:
-    return time.perf_counter() - t[0], time.process_time() - t[1]
+def _clocks() -> tuple[float, float, float]:
+    return time.perf_counter(), time.process_time(), _machine_busy_s()
+
+
+def _since(t: tuple[float, float, float]) -> tuple[float, float, float]:
+    """(wall s, this process's CPU s, the CPU s every other process used) since ``t``."""
+    wall, cpu = time.perf_counter() - t[0], time.process_time() - t[1]
+    return wall, cpu, max(0.0, _machine_busy_s() - t[2] - cpu)
+
+
+def _others(samples: list[tuple]) -> float:
+    """CPUs other processes kept busy during the samples (their CPU s per wall s)."""
+    return sum(x[2] for x in samples) / max(sum(x[0] for x in samples), 1e-9)
 
 
 _FLOOR_TWIN = []
@@ -204,8 +222,8 @@ def local_floor(seconds: float = 0.3, reps: int = 3) -> tuple[float, float]:
                 for _ in range(200):
                     mujoco.mj_step(m, d, nstep=5)
             steps += 1000
-        got.append(_since(t))
-        got[-1] = (got[-1][0] / steps, got[-1][1] / steps)
+        w, c, _ = _since(t)
+        got.append((w / steps, c / steps))
     return _best(got, 1.0)
 
 
@@ -242,7 +260,7 @@ def measure_floor(seconds: float = 2.0, reps: int = 3) -> dict:
             while time.perf_counter() - t[0] < part:
                 block(d)
                 steps += steps_per_block
-            w, c = _since(t)
+            w, c, _ = _since(t)
             got.append((w / steps, c / steps))
         return _best(got, 1.0)
 
@@ -333,6 +351,7 @@ def measure_run(duration: float | None = None, name: str = "nominal_smc", reps: 
     after = local_floor()
     ticks = sim.tick_count
     wall, cpu = _best(samples, ticks)
+    others = _others(samples)
     T = sim.control_period
 
     # the same run tick by tick, its stages timed
@@ -348,7 +367,7 @@ def measure_run(duration: float | None = None, name: str = "nominal_smc", reps: 
             t = _clocks()
             while not sim2.done:
                 sim2.tick()
-            w2, c2 = _since(t)
+            w2, c2, _ = _since(t)
         finally:
             engine_module.tick_pre_kernel, engine_module.tick_post_kernel, mujoco.mj_step = saved
         same = same and (sim2.tick_count == ticks and np.array_equal(ref.engine.LOG[0], sim2.engine.LOG[0])
@@ -376,6 +395,7 @@ def measure_run(duration: float | None = None, name: str = "nominal_smc", reps: 
         "python_cpu_us": (c2 - pre_s - post_s - step_s) * us,
         "same_numbers": bool(same),
         "reps": reps,
+        "others_cpus": others,
     }, before, after, float(sc.sim.timestep))
 
 
@@ -410,7 +430,8 @@ def measure_lockstep(n: int, duration: float, nthread: int = 1, pool: list[str] 
     return _with_local_floor({"n": n, "nthread": nthread, "duration_s": duration, "cpus": _cpus(), "build_s": min(builds),
             "simulated_s": sim_ticks * T, "sim_s_per_wall_s": T / wall, "sim_s_per_cpu_s": T / cpu,
             "cpu_per_wall": cpu / wall, "us_per_sim_tick": 1e6 * wall,
-            "diverged": diverged, "scenarios": len(set(s.name for s in scs)), "reps": reps},
+            "diverged": diverged, "scenarios": len(set(s.name for s in scs)), "reps": reps,
+            "others_cpus": _others(samples)},
         floors[2 * best], floors[2 * best + 1], float(scs[0].sim.timestep))
 
 
@@ -693,7 +714,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         if target is not None:
             text += f" [target >= {target}: {_mark(w, target)} by wall time, {_mark(c, target)} by CPU time]"
         notes = [f"floor here {r['local_floor_sim_s_per_wall_s']:.0f} sim s/wall s",
-                 f"on CPU {100 * share:.0f}% of the wall time"]
+                 f"on CPU {100 * share:.0f}% of the wall time", f"other processes {r['others_cpus']:.2f} CPUs"]
         if share < 0.9:
             notes.append("the core was shared: the CPU-time ratio is the steadier")
         if r["local_floor_drift"] > 1.1:
@@ -739,7 +760,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
             r2 = two["sim_s_per_wall_s"] / two["local_floor_sim_s_per_wall_s"]
             say(f"{'':19}: nthread=2 on {two['cpus']} CPUs {r2:.2f}x the one-core floor "
                 f"({two['sim_s_per_wall_s']:.0f} sim s/wall s; floor here {two['local_floor_sim_s_per_wall_s']:.0f}; "
-                f"{two['cpu_per_wall']:.2f} CPUs busy{'' if two['cpu_per_wall'] >= 1.8 else ', the rest taken by other work'}, "
+                f"{two['cpu_per_wall']:.2f} CPUs busy, other processes {two['others_cpus']:.2f}, "
                 f"{two['sim_s_per_cpu_s'] / two['local_floor_sim_s_per_cpu_s']:.2f} of the floor per CPU second) "
                 f"[target >= {TARGETS['lockstep_2']}: {_mark(r2, TARGETS['lockstep_2'])}]"
                 + (f"; {two['diverged']} sims diverged" if two["diverged"] else ""))
