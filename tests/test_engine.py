@@ -126,12 +126,16 @@ def test_a_batch_gives_each_scenario_its_result_alone_bit_for_bit():
 
 
 def test_two_threads_equal_one_thread():
-    scs = [_sc(n, 5.0) for n in BATCH[:4]]
+    """nthread=2: two lanes, each a one-thread Batch stepped with its kernels in its own thread;
+    the same numbers as one lane (and as each sim alone), faults and noise included."""
+    scs = [_sc(n, 31.0) for n in BATCH[:5]]
     a, b = Engine(scs, nthread=1), Engine(scs, nthread=2)
+    assert len(b.lanes) == 2 and [ln.b - ln.a for ln in b.lanes] == [2, 3]
     a.run()
     b.run()
     for i in range(len(scs)):
         np.testing.assert_array_equal(a.log(i).data, b.log(i).data)
+        assert a.metrics(i) == b.metrics(i)
 
 
 def test_log_modes_keep_the_same_metrics():

@@ -438,6 +438,7 @@ class Twin:
         mujoco.mj_getState(self.model, self.data, row, spec)
         self._state_row = row
         self.data = None  # a batch steps its own state rows; the MjData is not needed any more
+        self._warnings = None  # (it held the MjData alive: 0.4 MiB per sim)
 
     def release_state(self) -> np.ndarray:
         """The state captured by :meth:`capture_state` (handed to the batch once)."""

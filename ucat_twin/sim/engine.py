@@ -61,6 +61,8 @@ FAULT_CODE = {None: 0, "dead": 1, "stuck": 2, "partial": 3}
 """The log's fault_F column: 0 healthy, 1 dead, 2 stuck, 3 partial."""
 
 # status codes of the engine kernels, per sim (beside the controller's ST_*)
+LANE_TICKS = 100
+"""Ticks a multi-lane batch runs in its threads before the calling thread looks again (signals)."""
 E_OK, E_DIVERGED, E_REFILL, E_HOOK = 0, 1, 2, 10
 """E_HOOK + the controller kernel's status (ucat_twin.control.controller.ST_*)."""
 
@@ -279,7 +281,6 @@ class Engine:
             self.log_every = 1 if self.log_mode == "full" else self.decimate
             rows = (max_ticks + self.log_every - 1) // self.log_every + 1
         self.LOG = np.zeros((n, rows, rl.L_SIZE))
-        self._row = np.zeros(rl.L_SIZE)
         self.status = np.zeros(n, dtype=np.int64)
         self.active = self.n_ticks > 0
         self.ticks_done = np.zeros(n, dtype=np.int64)
@@ -294,37 +295,37 @@ class Engine:
         n = self.n
         tw0 = self.twins[0]
         self.nsub = tw0.n_substeps
+        if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1:
+            raise ConfigError(f"nthread = {nthread!r} is invalid; allowed: an integer >= 1")
         if not self.batched:
-            m, d = tw0.model, tw0.data
-            self.batch = None
-            self.qpos, self.qvel, self.act, self.ctrl = (a.reshape(1, -1) for a in (d.qpos, d.qvel, d.act, d.ctrl))
-            self.xfrc = d.xfrc_applied.reshape(1, *d.xfrc_applied.shape)
-            self.mocap = d.mocap_pos.reshape(1, *d.mocap_pos.shape)
-            self.warn = d.warning.number.reshape(1, -1)
-            self._ptrs = pointers(m, d)
+            self.lanes = [_Lane(0, 1, data=tw0.data)]
+            self._ptrs = pointers(tw0.model, tw0.data)
         else:
-            from mujoco.batch import Batch
-
-            if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1:
-                raise ConfigError(f"nthread = {nthread!r} is invalid; allowed: an integer >= 1")
-            b = Batch(tw0.model, nsim=n, nthread=int(nthread))
-            self.batch = b
-            gain, bias, wind = b.expand("actuator_gainprm"), b.expand("actuator_biasprm"), b.expand("opt.wind")
-            for i, tw in enumerate(self.twins):
-                b.state[i] = tw.release_state()
-                tw.bind_model_fields(gain[i], bias[i], wind[i])  # faults and current write the sim's own fields
-            self.qpos, self.qvel, self.act, self.ctrl = (b.bind(f) for f in ("qpos", "qvel", "act", "ctrl"))
-            self.xfrc, self.mocap = b.bind("xfrc_applied"), b.bind("mocap_pos")
-            self.warn = b.warning[:, :, 1]  # mjWarningStat = {lastinfo, number}: the counters, a live view
-        self.warn0 = self.warn.copy()
+            # nthread lanes of contiguous sims, each its own one-thread Batch: a lane's kernels and
+            # physics run in its own Python thread (both release the GIL), so the per-sim kernels
+            # run on every core, not only MuJoCo's physics
+            bounds = np.linspace(0, n, min(int(nthread), n) + 1).round().astype(int)
+            self.lanes = [_Lane(int(a), int(b), model=tw0.model, twins=self.twins[a:b])
+                          for a, b in zip(bounds[:-1], bounds[1:])]
+        lane = self.lanes[0]
+        if len(self.lanes) == 1:  # the arrays of the one lane, by their engine names
+            self.qpos, self.qvel, self.act, self.ctrl = lane.qpos, lane.qvel, lane.act, lane.ctrl
+            self.xfrc, self.mocap, self.warn, self.warn0 = lane.xfrc, lane.mocap, lane.warn, lane.warn0
 
     def get_data(self, i: int) -> mujoco.MjData:
         """Sim i's MuJoCo state as an MjData (for rendering one sim of a batch)."""
         if not self.batched:
             return self.twins[0].data
-        d = self.batch.get_data(i)
-        mujoco.mj_forward(self.batch.get_model(i), d)
+        lane = self._lane_of(i)
+        d = lane.batch.get_data(i - lane.a)
+        mujoco.mj_forward(lane.batch.get_model(i - lane.a), d)
         return d
+
+    def _lane_of(self, i: int) -> "_Lane":
+        for lane in self.lanes:
+            if lane.a <= i < lane.b:
+                return lane
+        raise IndexError(i)
 
     # -- faults --------------------------------------------------------------------------------
     def _fault_schedule(self) -> dict[int, list[tuple[int, object]]]:
@@ -334,11 +335,13 @@ class Engine:
                 sched.setdefault(_due_tick(f.time, self.T), []).append((i, f))
         return sched
 
-    def fail(self, i: int, fault) -> None:
-        """Fail a fin of sim i now: the controller first (it may refuse: FaultRefused, nothing
-        changes), the twin second, so that the two always agree."""
+    def fail(self, i: int, fault, tick: int | None = None) -> None:
+        """Fail a fin of sim i now (at the start of ``tick``, default the engine's): the controller
+        first (it may refuse: FaultRefused, nothing changes), the twin second, so that the two
+        always agree."""
         tw = self.twins[i]
-        self.controllers[i].notify_fault(fault, self.tick_count * self.T)
+        k = self.tick_count if tick is None else tick
+        self.controllers[i].notify_fault(fault, k * self.T)
         tw.inject_fault(fault)
         self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
 
@@ -348,14 +351,16 @@ class Engine:
         tw = self.twins[i]
         self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
 
-    def _apply_due_faults(self, k: int) -> None:
+    def _apply_due_faults(self, k: int, a: int = 0, b: int | None = None) -> None:
+        """The scheduled faults of tick k for sims a .. b - 1 (default all)."""
         from ucat_twin.control.controller import FaultRefused
 
+        b = self.n if b is None else b
         for i, f in self._schedule.get(k, ()):
-            if not self.active[i]:
+            if not (a <= i < b) or not self.active[i]:
                 continue
             try:
-                self.fail(i, f.spec)
+                self.fail(i, f.spec, k)
             except FaultRefused as err:
                 self.refused[i].append((k * self.T, f.spec, str(err)))
 
@@ -364,57 +369,98 @@ class Engine:
         return min(later) if later else int(self.n_ticks.max())
 
     # -- stepping ------------------------------------------------------------------------------
-    def _hooks(self, k: int) -> None:
-        """Finish, in Python, the ticks the pre kernel handed back (noise refills, Python laws,
-        LPs), then their fin drive."""
+    def _hooks(self, k: int, lane: "_Lane") -> None:
+        """Finish, in Python, the ticks of a lane's sims that the pre kernel handed back (noise
+        refills, Python laws, LPs), then their fin drive."""
         t = k * self.T
-        for i in np.flatnonzero(self.active & (self.status != E_OK)):
+        a, b = lane.a, lane.b
+        for j in np.flatnonzero(self.active[a:b] & (self.status[a:b] != E_OK)):
+            i = a + int(j)
             st = int(self.status[i])
             if st == E_REFILL:
                 self.twins[i].sensors.refill()
-                st = _pre_single(self, i, k)
+                st = _pre_single(self, lane, i, k)
             if st >= E_HOOK:
                 self.controllers[i].finish_step(st - E_HOOK, t, self.MEAS[i])
                 pk.plant_pre_kernel(self.PP[i], self.PS[i], k, self.INFO[i, I_AMP_F:I_AMP_F + 4],
-                                    self.INFO[i, I_ZERO_F:I_ZERO_F + 4], self.act[i], self.ctrl[i], self.xfrc[i])
+                                    self.INFO[i, I_ZERO_F:I_ZERO_F + 4], lane.act[j], lane.ctrl[j], lane.xfrc[j])
             self.status[i] = E_OK
 
-    def _diverged(self, i: int, k: int) -> None:
+    def _diverged(self, i: int, k: int, lane: "_Lane") -> None:
         t = (k + 1) * self.T
-        arrays = [("qpos", self.qpos[i]), ("qvel", self.qvel[i])]
+        j = i - lane.a
+        arrays = [("qpos", lane.qpos[j]), ("qvel", lane.qvel[j])]
         if not self.batched:
             arrays.append(("qacc", self.twins[0].data.qacc))
-        self.errors[i] = divergence_error(t, arrays, self.warn[i], self.warn0[i])
+        self.errors[i] = divergence_error(t, arrays, lane.warn[j], lane.warn0[j])
         self.active[i] = False
+
+    def _lane_tick(self, lane: "_Lane", k: int) -> None:
+        """Tick k of one lane's active sims: faults, pre kernel, hooks, physics, post kernel."""
+        a, b = lane.a, lane.b
+        self._apply_due_faults(k, a, b)
+        act = self.active[a:b]
+        if not act.any():
+            return
+        st = self.status[a:b]
+        if tick_pre_kernel(k, self.T, act, st, self.MT[a:b], self.SP[a:b], self.SS[a:b], self.ZB[a:b], self.PP[a:b],
+                           self.PS[a:b], self.CP[a:b], self.CS[a:b], self.MEAS[a:b], self.INFO[a:b], lane.act,
+                           lane.ctrl, lane.xfrc):
+            self._hooks(k, lane)
+        if lane.batch is not None:
+            lane.batch.step(None if act.all() else np.flatnonzero(act), nstep=self.nsub)
+        else:
+            tw = self.twins[0]
+            mujoco.mj_step(tw.model, tw.data, nstep=self.nsub)
+        n_div = tick_post_kernel(k, self.T, act, st, self.PP[a:b], self.PS[a:b], self.CS[a:b], self.INFO[a:b],
+                                 self.FC[a:b], self.ACC[a:b], self.LOG[a:b], self.log_every, lane.qpos, lane.qvel,
+                                 lane.mocap, lane.warn, lane.warn0, lane.row)
+        done = self.ticks_done[a:b]
+        done[act] += 1
+        if n_div:
+            for j in np.flatnonzero(act & (st == E_DIVERGED)):
+                self._diverged(a + int(j), k, lane)
+        act &= done < self.n_ticks[a:b]
 
     def tick(self) -> None:
         """One control period for every active sim (tick by tick, with Python between stages)."""
         k = self.tick_count
-        self._apply_due_faults(k)
-        act = self.active
-        if tick_pre_kernel(k, self.T, act, self.status, self.MT, self.SP, self.SS, self.ZB, self.PP, self.PS, self.CP,
-                           self.CS, self.MEAS, self.INFO, self.act, self.ctrl, self.xfrc):
-            self._hooks(k)
-        if self.batched:
-            ids = None if act.all() else np.flatnonzero(act)
-            self.batch.step(ids, nstep=self.nsub)
-        else:
-            tw = self.twins[0]
-            mujoco.mj_step(tw.model, tw.data, nstep=self.nsub)
-        n_div = tick_post_kernel(k, self.T, act, self.status, self.PP, self.PS, self.CS, self.INFO, self.FC, self.ACC,
-                                 self.LOG, self.log_every, self.qpos, self.qvel, self.mocap, self.warn, self.warn0,
-                                 self._row)
-        self.ticks_done[act] += 1
-        if n_div:
-            for i in np.flatnonzero(act & (self.status == E_DIVERGED)):
-                self._diverged(int(i), k)
+        for lane in self.lanes:
+            self._lane_tick(lane, k)
         self.tick_count = k + 1
-        self.active &= self.ticks_done < self.n_ticks
+
+    def _run_lanes(self, k_end: int) -> None:
+        """Ticks up to k_end of a batch, each lane in its own thread (lanes share no sim)."""
+        import threading
+
+        k0 = self.tick_count
+        errors: list[BaseException] = []
+
+        def work(lane):
+            try:
+                for k in range(k0, k_end):
+                    self._lane_tick(lane, k)
+            except BaseException as err:  # re-raised in the calling thread
+                errors.append(err)
+
+        threads = [threading.Thread(target=work, args=(lane,), daemon=True) for lane in self.lanes[1:]]
+        for th in threads:
+            th.start()
+        work(self.lanes[0])
+        for th in threads:
+            th.join()
+        if errors:
+            raise errors[0]
+        self.tick_count = k_end
 
     def run_until(self, k_end: int) -> None:
         """Step to tick k_end (or until every sim is done); a batch of one runs compiled between
         events (module docstring)."""
         while self.tick_count < k_end and self.active.any():
+            if self.batched and len(self.lanes) > 1:
+                # in stretches of LANE_TICKS, so that the calling thread sees signals promptly
+                self._run_lanes(min(k_end, self.tick_count + LANE_TICKS))
+                continue
             if self.batched or MJ_STEP is None:
                 self.tick()
                 continue
@@ -426,15 +472,16 @@ class Engine:
             if stop <= k:
                 stop = k + 1
             out = np.zeros(2, dtype=np.int64)
+            ln = self.lanes[0]
             run_single_kernel(MJ_STEP, *self._ptrs, self.nsub, k, stop, self.T, self.MT, self.SP, self.SS, self.ZB, self.PP,
                               self.PS, self.CP, self.CS, self.MEAS, self.INFO, self.FC, self.ACC, self.LOG,
-                              self.log_every, self.act, self.ctrl, self.xfrc, self.qpos, self.qvel, self.mocap,
-                              self.warn, self.warn0, self._row, out)
+                              self.log_every, ln.act, ln.ctrl, ln.xfrc, ln.qpos, ln.qvel, ln.mocap,
+                              ln.warn, ln.warn0, ln.row, out)
             k_next, code = int(out[0]), int(out[1])
             self.ticks_done[0] += k_next - k
             self.tick_count = k_next
             if code == E_DIVERGED:
-                self._diverged(0, k_next - 1)
+                self._diverged(0, k_next - 1, self.lanes[0])
             elif code != E_OK:  # a tick that needs Python: do it the slow way (same kernels)
                 self.status[0] = code
                 self._finish_slow_tick(k_next)
@@ -442,17 +489,17 @@ class Engine:
 
     def _finish_slow_tick(self, k: int) -> None:
         """Tick k of the batch of one, whose pre stage stopped for Python (faults were applied)."""
-        self._hooks(k)
+        ln = self.lanes[0]
+        self._hooks(k, ln)
         tw = self.twins[0]
         mujoco.mj_step(tw.model, tw.data, nstep=self.nsub)
         act = self.active
         n_div = tick_post_kernel(k, self.T, act, self.status, self.PP, self.PS, self.CS, self.INFO, self.FC, self.ACC,
-                                 self.LOG, self.log_every, self.qpos, self.qvel, self.mocap, self.warn, self.warn0,
-                                 self._row)
+                                 self.LOG, self.log_every, ln.qpos, ln.qvel, ln.mocap, ln.warn, ln.warn0, ln.row)
         self.ticks_done[0] += 1
         self.tick_count = k + 1
         if n_div:
-            self._diverged(0, k)
+            self._diverged(0, k, ln)
 
     def run(self) -> None:
         self.run_until(int(self.n_ticks.max()))
@@ -473,10 +520,40 @@ class Engine:
         return m
 
 
-def _pre_single(engine: Engine, i: int, k: int) -> int:
-    """Tick k of sim i up to the physics (after a noise refill)."""
-    e = engine
-    return int(_pre_one(i, k, e.T, e.MT, e.SP, e.SS, e.ZB, e.PP, e.PS, e.CP, e.CS, e.MEAS, e.INFO, e.act, e.ctrl, e.xfrc))
+def _pre_single(engine: Engine, lane: "_Lane", i: int, k: int) -> int:
+    """Tick k of sim i (of ``lane``) up to the physics (after a noise refill)."""
+    e, a, b = engine, lane.a, lane.b
+    return int(_pre_one(i - a, k, e.T, e.MT[a:b], e.SP[a:b], e.SS[a:b], e.ZB[a:b], e.PP[a:b], e.PS[a:b], e.CP[a:b],
+                        e.CS[a:b], e.MEAS[a:b], e.INFO[a:b], lane.act, lane.ctrl, lane.xfrc))
+
+
+class _Lane:
+    """Sims a .. b - 1 of an engine with their physics: the twin's own MjData (a batch of one) or
+    a one-thread mujoco.batch.Batch over the shared model, whose expanded servo gains and wind
+    the lane's twins write (faults, current); the arrays are (b - a, ...) views."""
+
+    def __init__(self, a: int, b: int, *, data: mujoco.MjData | None = None, model=None, twins=()):
+        self.a, self.b = a, b
+        self.row = np.zeros(rl.L_SIZE)  # the post kernel's scratch log row (one per lane: threads)
+        if data is not None:
+            self.batch = None
+            self.qpos, self.qvel, self.act, self.ctrl = (x.reshape(1, -1) for x in (data.qpos, data.qvel, data.act, data.ctrl))
+            self.xfrc = data.xfrc_applied.reshape(1, *data.xfrc_applied.shape)
+            self.mocap = data.mocap_pos.reshape(1, *data.mocap_pos.shape)
+            self.warn = data.warning.number.reshape(1, -1)
+        else:
+            from mujoco.batch import Batch
+
+            bt = Batch(model, nsim=b - a, nthread=1)
+            self.batch = bt
+            gain, bias, wind = bt.expand("actuator_gainprm"), bt.expand("actuator_biasprm"), bt.expand("opt.wind")
+            for j, tw in enumerate(twins):
+                bt.state[j] = tw.release_state()
+                tw.bind_model_fields(gain[j], bias[j], wind[j])  # faults and current write the sim's own fields
+            self.qpos, self.qvel, self.act, self.ctrl = (bt.bind(f) for f in ("qpos", "qvel", "act", "ctrl"))
+            self.xfrc, self.mocap = bt.bind("xfrc_applied"), bt.bind("mocap_pos")
+            self.warn = bt.warning[:, :, 1]  # mjWarningStat = {lastinfo, number}: the counters, a live view
+        self.warn0 = self.warn.copy()
 
 
 __all__ = ["Engine", "LOG_MODES", "DEFAULT_DECIMATE", "FAULT_CODE", "check_log_mode", "tick_pre_kernel", "tick_post_kernel",
