@@ -18,6 +18,14 @@ from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT at its default, as a terminal gives it, even when this
+    test process inherited it ignored (a shell starts background jobs with SIGINT ignored)."""
+    import signal as _signal
+
+    _signal.signal(_signal.SIGINT, _signal.SIG_DFL)
+
+
 
 def _egl_ok() -> bool:
     code = ("import os; os.environ['MUJOCO_GL']='egl'\nimport mujoco\n"
@@ -49,7 +57,7 @@ def test_interrupted_render_keeps_the_earlier_good_file_and_leaves_no_temporary(
     target.write_bytes(b"an earlier, complete video")
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "render", "nominal_smc", "--duration", "60",
                           "--width", "160", "--height", "90", "--out", str(target)],
-                         cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         preexec_fn=_default_sigint, cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         # wait until the child is writing its temporary MP4, then interrupt the parent halfway
         started = _wait_for(lambda: any(tmp_path.glob(".nominal_smc.*.tmp.mp4")), 120)
@@ -73,7 +81,7 @@ def test_interrupted_run_writes_nothing_half(tmp_path):
     out = tmp_path / "out"
     # a long run (a lap takes well under a second of wall time on the compiled engine)
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--duration", "3000", "--out",
-                          str(out)], cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          str(out)], preexec_fn=_default_sigint, cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # the CLI creates the output folder once the scenario is loaded, just before the lap starts
     assert _wait_for(out.exists, 120), "the run never started"
     time.sleep(1.0)  # a part of the run
@@ -163,7 +171,7 @@ def test_a_sigkilled_render_parent_leaves_no_process_and_no_file(tmp_path):
     target = tmp_path / "nominal_smc.mp4"
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "render", "nominal_smc", "--duration", "60",
                           "--width", "160", "--height", "90", "--out", str(target)],
-                         cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         preexec_fn=_default_sigint, cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     family: set[int] = set()
     names: dict[int, str] = {}
     try:

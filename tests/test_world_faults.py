@@ -31,6 +31,14 @@ REPO = Path(__file__).resolve().parents[1]
 GOOD_MODEL = (REPO / "models" / "ucat.xml").read_text()
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT at its default, as a terminal gives it, even when this
+    test process inherited it ignored (a shell starts background jobs with SIGINT ignored)."""
+    import signal as _signal
+
+    _signal.signal(_signal.SIGINT, _signal.SIG_DFL)
+
+
 
 def _scenario(folder: Path, name: str, body: str = "", duration: float = 0.1) -> Path:
     f = folder / f"{name}.toml"
@@ -259,7 +267,7 @@ def test_a_signal_swallowed_in_a_del_still_ends_the_run(tmp_path, capsys, monkey
 def _run_and_signal(out: Path, sig: int, wait_for) -> subprocess.CompletedProcess:
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
     p = subprocess.Popen([sys.executable, "-m", "ucat_twin", "run", "nominal_smc", "--duration", "20",
-                          "--out", str(out)], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          "--out", str(out)], preexec_fn=_default_sigint, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     try:
         end = time.monotonic() + 120

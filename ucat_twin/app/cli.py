@@ -478,7 +478,7 @@ class Terminated(KeyboardInterrupt):
 
 
 _RECEIVED: list[int] = []
-"""Signals received while a command runs (SIGTERM/SIGHUP), in order."""
+"""Signals received while a command runs (SIGINT/SIGTERM/SIGHUP), in order."""
 
 
 def _raise_terminated(signum, frame):
@@ -486,12 +486,23 @@ def _raise_terminated(signum, frame):
     raise Terminated(signum)
 
 
+def _raise_interrupt(signum, frame):
+    """SIGINT: Python's own KeyboardInterrupt, recorded like the others (numba's compiler, which
+    runs at a kernel's first call in a fresh cache, swallows an exception raised inside it:
+    measured, a Ctrl-C during the first compile was lost and the run finished with exit 0)."""
+    _RECEIVED.append(signum)
+    raise KeyboardInterrupt
+
+
 def check_signals() -> None:
-    """Raise Terminated again for a signal already received. Python swallows an exception that
-    a signal handler raises while it runs a weakref callback or ``__del__`` (it prints
-    "Exception ignored" and goes on), so the command checks at each control tick and before it
+    """Raise the signal already received again (KeyboardInterrupt for SIGINT, Terminated for
+    the others). Python swallows an exception that a signal handler raises while it runs a
+    weakref callback or ``__del__`` (it prints "Exception ignored" and goes on), and so does
+    numba's compiler, so the command checks at each stretch of control ticks and before it
     writes: a signal is never lost."""
     if _RECEIVED:
+        if _RECEIVED[0] == 2:
+            raise KeyboardInterrupt
         raise Terminated(_RECEIVED[0])
 
 
@@ -519,17 +530,18 @@ class _CheckedProgress:
 
 
 def _install_signal_handlers() -> dict:
-    """SIGTERM and SIGHUP raise Terminated while a command runs; returns the handlers before."""
+    """SIGTERM and SIGHUP raise Terminated, SIGINT KeyboardInterrupt, each recorded, while a
+    command runs; returns the handlers before."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         return {}  # signal handlers can only be set in the main thread
     previous = {}
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
         if signal.getsignal(sig) is signal.SIG_IGN:
             continue  # ignored on purpose (nohup's SIGHUP): stays ignored
-        previous[sig] = signal.signal(sig, _raise_terminated)
+        previous[sig] = signal.signal(sig, _raise_interrupt if sig == signal.SIGINT else _raise_terminated)
     return previous
 
 
@@ -554,7 +566,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rc = _main(argv)
         if _RECEIVED and rc < 128:  # a swallowed signal after the last check: still reported
-            print(f"terminated by signal {_RECEIVED[0]}", file=sys.stderr)
+            print("interrupted" if _RECEIVED[0] == 2 else f"terminated by signal {_RECEIVED[0]}", file=sys.stderr)
             rc = 128 + _RECEIVED[0]
         return rc
     except KeyboardInterrupt as err:  # a signal during parsing or while an error is printed
