@@ -58,7 +58,7 @@ import numpy as np
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_pi_float
-from ucat_twin.core.layout import Layout
+from ucat_twin.core.layout import Layout, adopt_rows
 from ucat_twin.core.params import FilterParams
 
 TIE_TOLERANCE = 1e-6
@@ -169,12 +169,6 @@ def _check_filter_params(params: FilterParams) -> None:
             )
 
 
-def _check_row(name: str, view, size: int) -> None:
-    if not isinstance(view, np.ndarray) or view.dtype != np.float64 or view.shape != (size,):
-        got = f"{view.dtype} {view.shape}" if isinstance(view, np.ndarray) else type(view).__name__
-        raise ConfigError(f"{name} must be a float64 array of shape ({size},), got {got}")
-
-
 class CommandFilter:
     """Eqs. 33-34 for ``n`` fins (or a batch: ``n`` may be a shape tuple, e.g. (n_sims, 4)).
 
@@ -218,11 +212,7 @@ class CommandFilter:
         if not self._one_row:
             raise ConfigError(f"CommandFilter.adopt: a filter of shape {self.shape} has {self._rows} rows; "
                               f"allowed: shape (n,) with n <= {FILTER_N} (one row)")
-        _check_row("params_view", params_view, FILTER_P_SIZE)
-        _check_row("state_view", state_view, FILTER_S_SIZE)
-        params_view[:] = self.params
-        state_view[:] = self.state
-        self.params, self.state = params_view, state_view
+        adopt_rows(self, params_view, state_view, FILTER_P_SIZE, FILTER_S_SIZE)
 
     # -- channels <-> rows of 4 ------------------------------------------------------------------
     def _to_rows(self, a: np.ndarray) -> np.ndarray:

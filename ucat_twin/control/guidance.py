@@ -101,7 +101,7 @@ import numpy as np
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_angle_float
-from ucat_twin.core.layout import Layout
+from ucat_twin.core.layout import Layout, adopt_rows
 from ucat_twin.core.params import GuidanceParams
 
 HEADINGS: tuple[str, ...] = ("los", "paper", "tangent")
@@ -415,12 +415,6 @@ def _check_positive(name: str, value, *, allow_zero: bool = False) -> float:
     return v
 
 
-def _check_row(name: str, view, size: int) -> None:
-    if not isinstance(view, np.ndarray) or view.dtype != np.float64 or view.shape != (size,):
-        got = f"{view.dtype} {view.shape}" if isinstance(view, np.ndarray) else type(view).__name__
-        raise ConfigError(f"{name} must be a float64 array of shape ({size},), got {got}")
-
-
 class ReferenceFilter:
     """The critically damped second-order filter of Eq. 45 (corrected sign), one explicit double
     Euler step of ``dt`` per :meth:`step`, on ``n`` independent channels (1..RF_N_MAX).
@@ -473,11 +467,7 @@ class ReferenceFilter:
 
     def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
         """Copy the rows into these views (RF_P_SIZE,), (RF_S_SIZE,) and use them from now on."""
-        _check_row("params_view", params_view, RF_P_SIZE)
-        _check_row("state_view", state_view, RF_S_SIZE)
-        params_view[:] = self.params
-        state_view[:] = self.state
-        self.params, self.state = params_view, state_view
+        adopt_rows(self, params_view, state_view, RF_P_SIZE, RF_S_SIZE)
 
     def _channels(self, x, name: str) -> np.ndarray:
         a = np.asarray(x, dtype=float).reshape(-1)
@@ -600,11 +590,7 @@ class Guidance:
     def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
         """Copy the rows into these views (GUIDANCE_P_SIZE,), (GUIDANCE_S_SIZE,) and use them from
         now on (the engine's (N, size) arrays)."""
-        _check_row("params_view", params_view, GUIDANCE_P_SIZE)
-        _check_row("state_view", state_view, GUIDANCE_S_SIZE)
-        params_view[:] = self.params
-        state_view[:] = self.state
-        self.params, self.state = params_view, state_view
+        adopt_rows(self, params_view, state_view, GUIDANCE_P_SIZE, GUIDANCE_S_SIZE)
 
     # -- Eqs. 46-47 and the look-ahead -------------------------------------------------------------
     def setpoint_xy(self, tau) -> tuple[np.ndarray, np.ndarray]:

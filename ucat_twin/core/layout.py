@@ -60,4 +60,21 @@ class Layout:
         return row[..., o:o + n]
 
 
-__all__ = ["Layout"]
+def check_row(name: str, view, size: int) -> None:
+    """A ConfigError unless ``view`` is a float64 (size,) array (a row a kernel can use)."""
+    if not isinstance(view, np.ndarray) or view.dtype != np.float64 or view.shape != (size,):
+        got = f"{view.dtype} {view.shape}" if isinstance(view, np.ndarray) else type(view).__name__
+        raise ConfigError(f"{name} must be a float64 array of shape ({size},), got {got}")
+
+
+def adopt_rows(obj, params_view: np.ndarray, state_view: np.ndarray, p_size: int, s_size: int) -> None:
+    """``obj.adopt``: copy ``obj.params`` and ``obj.state`` into the given views (checked with
+    :func:`check_row`; e.g. rows of the engine's (N, size) arrays) and make the views its rows."""
+    check_row("params_view", params_view, p_size)
+    check_row("state_view", state_view, s_size)
+    params_view[:] = obj.params
+    state_view[:] = obj.state
+    obj.params, obj.state = params_view, state_view
+
+
+__all__ = ["Layout", "check_row", "adopt_rows"]

@@ -40,7 +40,7 @@ import numpy as np
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_angle_float
-from ucat_twin.core.layout import Layout
+from ucat_twin.core.layout import Layout, adopt_rows, check_row
 from ucat_twin.core.types import M_ETA, M_FIN, M_FRESH, M_NU, M_SIZE, Measurement, measurement_from_row
 
 
@@ -215,13 +215,9 @@ class SensorModel:
     def adopt(self, params_view: np.ndarray, state_view: np.ndarray, z_buf_view: np.ndarray | None = None) -> None:
         """Copy params and state (and the normals buffer, when a view of the same length is given)
         into the given views (SENS_P_SIZE, SENS_S_SIZE, SENS_ZBUF) and use them from now on."""
-        if params_view.shape != (SENS_P_SIZE,) or state_view.shape != (SENS_S_SIZE,) or (
-                z_buf_view is not None and z_buf_view.shape != self.z_buf.shape):
-            raise ConfigError(f"adopt: views of shapes {params_view.shape}, {state_view.shape}; allowed: "
-                              f"({SENS_P_SIZE},), ({SENS_S_SIZE},) and a z_buf of {self.z_buf.shape}")
-        params_view[:] = self.params
-        state_view[:] = self.state
-        self.params, self.state = params_view, state_view
+        if z_buf_view is not None:
+            check_row("z_buf_view", z_buf_view, self.z_buf.size)
+        adopt_rows(self, params_view, state_view, SENS_P_SIZE, SENS_S_SIZE)
         if z_buf_view is not None:
             z_buf_view[:] = self.z_buf
             self.z_buf = z_buf_view

@@ -71,6 +71,7 @@ from ucat_twin.plant import mjcf as mdl
 from ucat_twin.core.errors import ConfigError, PhysicsError
 from ucat_twin.core.frames import pose_to_mj, vec_to_ned, world_ned_to_mj
 from ucat_twin.core.constants import FAULT_KINDS
+from ucat_twin.core.layout import adopt_rows
 from ucat_twin.core.types import FaultSpec, FinCommand, Measurement, TrueState
 from ucat_twin.core.params import FIN_NAMES, FinParams, HullParams, SimParams, WaterParams, fin_index, thrust_constant
 from ucat_twin.plant.kernels import (
@@ -220,12 +221,7 @@ class Twin:
     def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
         """Copy params and state into the given views (PLANT_P_SIZE, PLANT_S_SIZE) and use them
         as this twin's rows from now on (the engine's stacked (N, size) arrays)."""
-        if params_view.shape != (PLANT_P_SIZE,) or state_view.shape != (PLANT_S_SIZE,):
-            raise ConfigError(f"adopt: views of shapes {params_view.shape}, {state_view.shape}; "
-                              f"allowed: ({PLANT_P_SIZE},), ({PLANT_S_SIZE},)")
-        params_view[:] = self.params
-        state_view[:] = self.state
-        self.params, self.state = params_view, state_view
+        adopt_rows(self, params_view, state_view, PLANT_P_SIZE, PLANT_S_SIZE)
 
     # ------------------------------------------------------------------ construction checks
     @staticmethod

@@ -271,7 +271,7 @@ class Engine:
             c.reset(meas)
             self.MEAS[i] = measurement_row(meas)
             self.MT[i] = tw._tick
-            self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
+            self._fault_codes(i)
         for i in range(n):
             metrics_reset_kernel(self.ACC[i])
         max_ticks = int(self.n_ticks.max())
@@ -343,13 +343,17 @@ class Engine:
         k = self.tick_count if tick is None else tick
         self.controllers[i].notify_fault(fault, k * self.T)
         tw.inject_fault(fault)
-        self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
+        self._fault_codes(i)
 
     def heal(self, i: int, fin: str | None = None) -> None:
         self.controllers[i].heal(fin)
         self.twins[i].heal(fin)
-        tw = self.twins[i]
-        self.FC[i, :] = [FAULT_CODE[tw.faults.get(f)] for f in FIN_NAMES]
+        self._fault_codes(i)
+
+    def _fault_codes(self, i: int) -> None:
+        """Sim i's log fault_F codes (FC row) from its twin's faults."""
+        faults = self.twins[i].faults
+        self.FC[i, :] = [FAULT_CODE[faults.get(f)] for f in FIN_NAMES]
 
     def _apply_due_faults(self, k: int, a: int = 0, b: int | None = None) -> None:
         """The scheduled faults of tick k for sims a .. b - 1 (default all)."""
@@ -402,11 +406,16 @@ class Engine:
         act = self.active[a:b]
         if not act.any():
             return
-        st = self.status[a:b]
-        if tick_pre_kernel(k, self.T, act, st, self.MT[a:b], self.SP[a:b], self.SS[a:b], self.ZB[a:b], self.PP[a:b],
-                           self.PS[a:b], self.CP[a:b], self.CS[a:b], self.MEAS[a:b], self.INFO[a:b], lane.act,
-                           lane.ctrl, lane.xfrc):
+        if tick_pre_kernel(k, self.T, act, self.status[a:b], self.MT[a:b], self.SP[a:b], self.SS[a:b], self.ZB[a:b],
+                           self.PP[a:b], self.PS[a:b], self.CP[a:b], self.CS[a:b], self.MEAS[a:b], self.INFO[a:b],
+                           lane.act, lane.ctrl, lane.xfrc):
             self._hooks(k, lane)
+        self._lane_finish(lane, k)
+
+    def _lane_finish(self, lane: "_Lane", k: int) -> None:
+        """The rest of tick k of a lane whose pre stage is done: physics, post kernel, counts."""
+        a, b = lane.a, lane.b
+        act, st = self.active[a:b], self.status[a:b]
         if lane.batch is not None:
             lane.batch.step(None if act.all() else np.flatnonzero(act), nstep=self.nsub)
         else:
@@ -489,17 +498,9 @@ class Engine:
 
     def _finish_slow_tick(self, k: int) -> None:
         """Tick k of the batch of one, whose pre stage stopped for Python (faults were applied)."""
-        ln = self.lanes[0]
-        self._hooks(k, ln)
-        tw = self.twins[0]
-        mujoco.mj_step(tw.model, tw.data, nstep=self.nsub)
-        act = self.active
-        n_div = tick_post_kernel(k, self.T, act, self.status, self.PP, self.PS, self.CS, self.INFO, self.FC, self.ACC,
-                                 self.LOG, self.log_every, ln.qpos, ln.qvel, ln.mocap, ln.warn, ln.warn0, ln.row)
-        self.ticks_done[0] += 1
+        self._hooks(k, self.lanes[0])
+        self._lane_finish(self.lanes[0], k)
         self.tick_count = k + 1
-        if n_div:
-            self._diverged(0, k, ln)
 
     def run(self) -> None:
         self.run_until(int(self.n_ticks.max()))

@@ -52,7 +52,7 @@ import numpy as np
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import jacobian_inverse_kernel, wrap_angle_float
-from ucat_twin.core.layout import Layout
+from ucat_twin.core.layout import Layout, adopt_rows
 from ucat_twin.core.types import Measurement, measurement_row
 from ucat_twin.core.params import DOF_NAMES, NU_NAMES
 from ucat_twin.control.nominal_model import NOMINAL_P_SIZE
@@ -244,14 +244,7 @@ class ControlLaw(ABC):
     def adopt(self, params_view: np.ndarray, state_view: np.ndarray) -> None:
         """Copy ``params`` and ``state`` into the given (LAW_P_SIZE,) / (LAW_S_SIZE,) float64
         views and use the views as this law's rows from now on."""
-        for what, view, size in (("params_view", params_view, LAW_P_SIZE), ("state_view", state_view, LAW_S_SIZE)):
-            if not isinstance(view, np.ndarray) or view.dtype != np.float64 or view.shape != (size,):
-                raise ConfigError(f"{what} must be a float64 array of shape ({size},), got "
-                                  f"{getattr(view, 'dtype', type(view).__name__)} {getattr(view, 'shape', '')}")
-        params_view[:] = self.params
-        state_view[:] = self.state
-        self.params = params_view
-        self.state = state_view
+        adopt_rows(self, params_view, state_view, LAW_P_SIZE, LAW_S_SIZE)
 
     def reset(self) -> None:
         """Clear the law's internal state (integrals, memories)."""
