@@ -324,10 +324,13 @@ def _summary_line(name: str, m: dict) -> str:
     def f(v):
         return "nan" if v is None else f"{v:.3f}"
 
+    from ucat_twin.sim.scenario import gains_note
+
     status = "ok" if m.get("complete") else f"INCOMPLETE ({m.get('error', '')})"
+    gains = gains_note(m.get("controller", ""), m.get("gains"))
     return (f"{name}: rms x {f(r.get('x'))} m, y {f(r.get('y'))} m, z {f(r.get('z'))} m, psi {f(r.get('psi'))} rad, "
             f"position {f(m.get('rms_position'))} m, saturated {100 * (m.get('saturation_fraction') or 0):.0f}%, "
-            f"plant {m.get('parameters', '?')} [{status}]")
+            f"plant {m.get('parameters', '?')}{', gains ' + gains if gains else ''} [{status}]")
 
 
 def cmd_run(args) -> int:

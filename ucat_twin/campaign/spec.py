@@ -22,6 +22,10 @@ Format (README, "Campaigns")::
     [axes.fault_time]
     range = [0.0, 100.0]                # uniform over [lo, hi] (lo < hi)
     steps = 11                          # grid only: linspace(lo, hi, steps)
+    [axes.plant.drag_surge]             # plant.NAME: an uncertain value of the bases' parameter set
+    scale = [0.8, 1.2]                  # (the true plant only: the controller's model stays)
+    [axes.gain.pid.kp.x]                # gain.LAW.GAIN.DOF: [controller.LAW] GAIN.DOF of the bases
+    values = [0.8, 1.15, 1.5]           # that run LAW (the others run unchanged)
 
 The design is a list of points (axis -> value): the full grid (the product of every axis's
 values, in file order), or ``samples`` points of a scrambled Sobol sequence or a Latin hypercube
@@ -52,12 +56,16 @@ import numpy as np
 
 from ucat_twin.core.constants import FAULT_KINDS
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.params import FIN_NAMES, WaterParams
+from ucat_twin.core.params import DOF_NAMES, FIN_NAMES, WaterParams
 from ucat_twin.core.paramsets import parameter_set, vary
 from ucat_twin.sim.scenario import (
     PAPER_SCENARIOS,
     SCENARIO_DIR,
+    GAIN_ALLOWED,
+    GAIN_TABLES,
+    GAIN_UNITS,
     SEED_MAX,
+    gain_unit,
     Scenario,
     load_scenario,
     scenario_from_dict,
@@ -74,6 +82,10 @@ MAX_STEPS = 10_000
 MAX_FILE_BYTES = 1 << 20
 PLANT_PREFIX = "plant."
 """plant axes are named plant.<uncertain value> ([axes.plant.drag_surge] in a file)."""
+GAIN_PREFIX = "gain."
+"""gain axes are named gain.<law>.<gain>.<dof> ([axes.gain.pid.kp.x] in a file): the value of
+``[controller.<law>] <gain>.<dof>`` in every base whose controller type is <law>; the bases of
+another type are run unchanged (once: their samples are the same scenario)."""
 NO_FAULT = "none"
 """the fault_fin value that means "no fault" (the other fault axes are then ignored)."""
 
@@ -373,6 +385,12 @@ def apply_point(base: Scenario, point: dict, duration: float | None = None) -> d
         data["initial"] = {"eta": eta}
     if "seed" in point:
         data["seed"] = int(point["seed"])
+    for k, v in point.items():
+        if k.startswith(GAIN_PREFIX):  # [controller.LAW] GAIN.DOF, for the bases that run LAW
+            law, g, dof = k[len(GAIN_PREFIX):].split(".")
+            if base.controller.type == law:
+                table = data["controller"].setdefault(law, {})
+                table[g] = dict(table.get(g, {}), **{dof: float(v)})
     if PLANT_PREFIX + "net_buoyancy" in point:  # a scenario field: the twin takes it from [water]
         data["water"] = dict(data["water"], net_buoyancy=float(point[PLANT_PREFIX + "net_buoyancy"]))
     return data
@@ -503,12 +521,16 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
         if aname == "plant":
             axes.extend(_plant_axes(file, table, sampling, bases))
             continue
+        if aname == "gain":
+            axes.extend(_gain_axes(file, table, sampling, bases))
+            continue
         if aname not in AXES:
             import difflib
 
             hit = difflib.get_close_matches(str(aname), list(AXES), n=1, cutoff=0.6)
             hint = f"; did you mean {hit[0]!r}?" if hit else ""
-            raise _error(file, f"axes.{aname}", "unknown axis" + hint, aname, ", ".join(AXES) + ", plant.NAME")
+            raise _error(file, f"axes.{aname}", "unknown axis" + hint, aname,
+                         ", ".join(AXES) + ", plant.NAME, gain.LAW.GAIN.DOF")
         axes.append(_axis(file, aname, table, sampling))
     if sampling != "grid" and not axes:
         raise _error(file, "axes", f"sampling = {sampling!r} needs at least one axis", {}, ", ".join(AXES))
@@ -573,6 +595,44 @@ def _plant_axes(file: str, table: Any, sampling: str, bases) -> list[Axis]:
         elif isinstance(sub, dict) and sub.get("range") == "documented":
             sub = dict(sub, range=[u.low, u.high])
         out.append(_axis(file, PLANT_PREFIX + k, sub, sampling, ad, f"axes.plant.{k}"))
+    return out
+
+
+def _gain_axes(file: str, table: Any, sampling: str, bases) -> list[Axis]:
+    """[axes.gain.LAW.GAIN.DOF] tables: one axis per gain of a law's table (scenario [controller.LAW]);
+    at least one base must run that law, and every base that runs it must control the DOF."""
+    laws = ", ".join(GAIN_TABLES)
+    if not isinstance(table, dict) or not table:
+        raise _error(file, "axes.gain", "expected [axes.gain.LAW.GAIN.DOF] tables", table, f"LAW from {laws}")
+    out = []
+    for law, gains in table.items():
+        if law not in GAIN_TABLES:
+            raise _error(file, f"axes.gain.{law}", "unknown law with a gain table", law, laws)
+        users = [b for b in bases if b.controller.type == law]
+        if not users:
+            raise _error(file, f"axes.gain.{law}", f"no base scenario runs controller type {law!r}",
+                         [b.name for b in bases], f"at least one base with [controller] type = {law!r}")
+        names = ", ".join(GAIN_TABLES[law])
+        if not isinstance(gains, dict) or not gains:
+            raise _error(file, f"axes.gain.{law}", "expected [axes.gain.LAW.GAIN.DOF] tables", gains, names)
+        for g, dofs in gains.items():
+            if g not in GAIN_TABLES[law]:
+                raise _error(file, f"axes.gain.{law}.{g}", f"unknown gain of {law}", g, names)
+            if not isinstance(dofs, dict) or not dofs:
+                raise _error(file, f"axes.gain.{law}.{g}", "expected [axes.gain.LAW.GAIN.DOF] tables", dofs,
+                             ", ".join(DOF_NAMES))
+            for dof, sub in dofs.items():
+                pre = f"axes.gain.{law}.{g}.{dof}"
+                if dof not in DOF_NAMES:
+                    raise _error(file, pre, "unknown degree of freedom", dof, ", ".join(DOF_NAMES))
+                for b in users:
+                    if dof not in b.controller.dofs:
+                        raise _error(file, pre, f"base scenario {b.name} does not control {dof!r}",
+                                     list(b.controller.dofs), "a DOF that every base of this law controls")
+                ad = AxisDef(GAIN_PREFIX + f"{law}.{g}.{dof}", "float", gain_unit(g, dof),
+                             f"[controller.{law}] {g}.{dof}: {GAIN_UNITS[g][2]} ({GAIN_ALLOWED})",
+                             0.0, math.inf, lo_open=True, hi_open=True)
+                out.append(_axis(file, ad.name, sub, sampling, ad, pre))
     return out
 
 
@@ -657,5 +717,5 @@ def point_json(point: dict) -> str:
     return json.dumps(point, sort_keys=True)
 
 
-__all__ = ["AXES", "Axis", "AxisDef", "CAMPAIGN_DIR", "Campaign", "CampaignError", "NO_FAULT", "SAMPLINGS",
+__all__ = ["AXES", "Axis", "AxisDef", "CAMPAIGN_DIR", "Campaign", "CampaignError", "GAIN_PREFIX", "NO_FAULT", "SAMPLINGS",
            "SampleTask", "apply_point", "load_campaign", "point_json", "resolve_campaign_path"]

@@ -60,12 +60,18 @@ def build_controller(scenario):
     guidance, command filters, detector) is the scenario's control period."""
     from ucat_twin.control.controller import FaultTolerantController
     from ucat_twin.control.guidance import Guidance
+    from ucat_twin.control.laws import controller_options
 
     s = scenario
     c = s.controller
-    options: dict = {"dofs": tuple(c.dofs)}
+    takes = controller_options(c.type)  # the keyword options of the law (a law registered from Python too)
+    options: dict = {}
+    if "dofs" in takes:
+        options["dofs"] = tuple(c.dofs)
     if c.type == "open_loop":
         options = {"tau": tuple(c.tau)}
+    if c.gains is not None:  # [controller.pid] / [controller.smc] over Tables 4 / 5
+        options["gains"] = c.gains
     fin = replace(FinParams(), a_max=c.a_max)
     return FaultTolerantController(
         c.type,

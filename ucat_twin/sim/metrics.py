@@ -45,7 +45,7 @@ once per control tick of sim i, with the log row it builds, whether or not it ke
   error sample), then stops that sim.
 - With a decimated log, metrics still come from the accumulator fed every tick (not from the
   decimated rows), so they are the same as those of a full log.
-Not in the accumulator: the scenario fields (name, controller, faults, seed, parameters,
+Not in the accumulator: the scenario fields (name, controller, faults, seed, parameters, gains,
 duration_requested_s) and the error (complete, error, error_time_s, error_quantity), which
 :func:`metrics_from_acc` takes as arguments; ``detected`` (fin -> detection time), which the
 loop adds from the controller (the engine: from the detector's / controller's rows).
@@ -178,6 +178,12 @@ def _mean(acc: np.ndarray, i: int, n: float) -> float:
     return float((acc[MA_SUM + i] + acc[MA_COMP + i]) / n)
 
 
+def _gains(scenario) -> dict | None:
+    ctl = getattr(scenario, "controller", None)
+    table = getattr(ctl, "gains_table", None)
+    return table() if table is not None else None
+
+
 def metrics_from_acc(acc, scenario, error=None, ticks: int | None = None) -> dict:
     """metrics.json content from an accumulator (module docstring): RMS over the run (m, rad) as
     in Fig. 10, the 3-D position RMS, saturation fraction, mean scale, depth range, mean thrust per
@@ -195,6 +201,7 @@ def metrics_from_acc(acc, scenario, error=None, ticks: int | None = None) -> dic
         ],
         "seed": scenario.seed,
         "parameters": getattr(getattr(scenario, "model", None), "parameters", None),  # the plant parameter set
+        "gains": _gains(scenario),  # the law's resolved gains {gain: {dof: value}}, None without a gain table
         "complete": error is None,
         "ticks": n,
         "duration_s": float(acc[MA_LAST_T]) if acc[MA_ROWS] > 0 else 0.0,

@@ -54,6 +54,8 @@ from ucat_twin.core.params import (
     FinParams,
     GuidanceParams,
     HullParams,
+    PIDGains,
+    SMCGains,
     SimParams,
     WaterParams,
 )
@@ -105,8 +107,58 @@ SEED_MAX = 2**63 - 1
 """largest seed (TOML integers are 64-bit signed; numpy seeds must be >= 0)."""
 
 # The vocabularies below are the ones the code that uses each value defines (one home each):
-CONTROLLER_TYPES: tuple[str, ...] = tuple(_LAW_REGISTRY)
-"""the registered control laws (ucat_twin.control.laws.REGISTRY)."""
+# CONTROLLER_TYPES (module __getattr__ below): the registered control laws, read from
+# ucat_twin.control.laws.REGISTRY when asked, so that a law registered after this import is a type too.
+
+
+def controller_types() -> tuple[str, ...]:
+    """The registered control laws (ucat_twin.control.laws.REGISTRY), read now: a law registered
+    from Python after this module was imported is accepted by scenarios too."""
+    return tuple(_LAW_REGISTRY)
+
+
+def __getattr__(name: str):
+    if name == "CONTROLLER_TYPES":  # always the registry as it is now
+        return controller_types()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+GAIN_TABLES: dict[str, tuple[str, ...]] = {"pid": ("kp", "ki", "kd"), "smc": ("k", "alpha", "a")}
+"""The gain tables of a scenario: ``[controller.pid]`` holds Eq. 42's Kp, Ki, Kd, ``[controller.smc]``
+Eq. 44's K, alpha and A (the paper's names), each a table keyed by controlled DOF name. Defaults:
+Tables 4 and 5 (:class:`~ucat_twin.core.params.PIDGains`, :class:`~ucat_twin.core.params.SMCGains`)."""
+GAIN_TYPES: dict[str, type] = {"pid": PIDGains, "smc": SMCGains}
+"""The gains dataclass of each gain table (its fields are the table's keys, in order)."""
+GAIN_UNITS: dict[str, tuple[str, str, str]] = {
+    "kp": ("N/m", "N m/rad", "Eq. 42's proportional gain Kp"),
+    "ki": ("N/(m s)", "N m/(rad s)", "Eq. 42's integral gain Ki"),
+    "kd": ("N s/m", "N m s/rad", "Eq. 42's derivative gain Kd"),
+    "k": ("m/s^2", "rad/s^2", "Eq. 44's switching gain K (an acceleration: M scales it)"),
+    "alpha": ("1/s", "1/s", "Eq. 44's sliding-surface slope alpha"),
+    "a": ("s/m", "s/rad", "Eq. 44's boundary-layer steepness A of tanh(A s)"),
+}
+"""Each gain: (unit for x, y, z; unit for phi, theta, psi; meaning)."""
+
+
+def gain_unit(gain: str, dof: str) -> str:
+    """The unit of ``gain`` (GAIN_UNITS) for the degree of freedom ``dof``."""
+    return GAIN_UNITS[gain][0 if DOF_NAMES.index(dof) < 3 else 1]
+
+
+GAIN_ALLOWED = "a finite number > 0"
+GAIN_SOURCES: dict[str, str] = {"pid": "Table 4", "smc": "Table 5"}
+"""Where each law's default gains come from (the paper's tables)."""
+
+
+def gains_note(law: str, table: Mapping[str, Mapping[str, float]] | None) -> str:
+    """A short text for run summaries: "Table 4" when the gains are the paper's, else the gains
+    that differ ("kp.x=2.5, Table 4 else"); "" for a law without gains."""
+    if table is None or law not in GAIN_TYPES:
+        return ""
+    default = GAIN_TYPES[law]()
+    changed = [f"{g}.{d}={v:g}" for g, row in table.items() for d, v in row.items()
+               if v != getattr(default, g)[DOF_NAMES.index(d)]]
+    return GAIN_SOURCES[law] if not changed else ", ".join(changed) + f" ({GAIN_SOURCES[law]} else)"
 ALLOCATIONS: tuple[str, ...] = NOMINAL_METHODS
 """the nominal allocation methods (ucat_twin.control.allocation.NOMINAL_METHODS)."""
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
@@ -155,6 +207,22 @@ class ControllerSection:
     the look-ahead point of Eq. 49 itself."""
     dofs: tuple[str, ...] = ("x", "z", "psi")
     """controlled degrees of freedom, names from x, y, z, phi, theta, psi (kept in that order)."""
+    gains: PIDGains | SMCGains | None = SMCGains()
+    """the law's gains, resolved: PIDGains for pid (Eq. 42, Table 4 overridden key by key by
+    ``[controller.pid]``), SMCGains for smc (Eq. 44, Table 5 overridden by ``[controller.smc]``),
+    None for a law without a gain table (open_loop, a law registered from Python)."""
+
+    def gains_table(self, all_controlled: bool = True) -> dict[str, dict[str, float]] | None:
+        """The gains as the scenario writes them: {gain: {dof: value}} over the controlled DOFs
+        (``all_controlled=False``: only the values > 0, which a file may state); None without gains."""
+        if self.gains is None:
+            return None
+        out: dict[str, dict[str, float]] = {}
+        for g in dataclasses.fields(self.gains):
+            vec = getattr(self.gains, g.name)
+            out[g.name] = {d: float(vec[DOF_NAMES.index(d)]) for d in self.dofs
+                           if all_controlled or vec[DOF_NAMES.index(d)] > 0}
+        return out
 
 
 @dataclass(frozen=True)
@@ -324,6 +392,8 @@ class Scenario:
         }
         if c.tau is not None:
             ctl["tau"] = list(c.tau)
+        if c.gains is not None:
+            ctl[c.type] = c.gains_table(all_controlled=False)
         faults = []
         for f in self.faults:
             d: dict[str, Any] = {"fin": f.fin, "kind": f.kind, "time": f.time}
@@ -356,7 +426,7 @@ class Scenario:
 _TOP_KEYS = ("name", "description", "base", "duration", "seed")
 _TABLES: dict[str, tuple[str, ...]] = {
     "sim": ("timestep", "control_period"),
-    "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs"),
+    "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs") + tuple(GAIN_TABLES),
     "fault_handling": ("mode", "detection_delay"),
     "water": ("current", "net_buoyancy"),
     "sensors": tuple(f.name for f in dataclasses.fields(SensorParams)),
@@ -364,6 +434,14 @@ _TABLES: dict[str, tuple[str, ...]] = {
     "model": ("path", "parameters"),
     "render": ("width", "height", "fps", "camera"),
     "scene": ("kind",),
+}
+_NESTED: dict[str, tuple[tuple[str, ...], ...]] = {
+    **{f"controller.{law}": (keys, DOF_NAMES) for law, keys in GAIN_TABLES.items()},
+}
+"""Tables inside a section (dotted key -> the allowed keys at each level; the leaves are values).
+They merge over their base key by key at every level, like the sections."""
+_NESTED_WHAT: dict[str, tuple[str, ...]] = {
+    **{f"controller.{law}": ("gain", "degree of freedom") for law in GAIN_TABLES},
 }
 _FAULT_KEYS = ("fin", "kind", "time", "effectiveness")
 _ALL_TOP = _TOP_KEYS + tuple(_TABLES) + ("faults",)
@@ -499,6 +577,35 @@ def _check_keys(file: str, prefix: str, table: Mapping, allowed: tuple[str, ...]
             raise _error(file, fld, "unknown key" + _suggest(key, allowed), key, ", ".join(allowed))
 
 
+def _check_nested(file: str, fld: str, value: Any, levels: tuple[tuple[str, ...], ...],
+                  what: tuple[str, ...]) -> dict:
+    """A table inside a section: a table at every level, its keys from that level's words."""
+    if not isinstance(value, Mapping):
+        raise _error(file, fld, "wrong type, expected a table", value,
+                     f"a table with keys from {', '.join(levels[0])}")
+    for key in value:
+        if key not in levels[0]:
+            plain = isinstance(key, str) and re.fullmatch(r"[A-Za-z0-9_\-]+", key)
+            sub = f"{fld}.{key}" if plain else f"{fld}.{_show(key)}"
+            raise _error(file, sub, f"unknown {what[0]}" + _suggest(key, levels[0]), key, ", ".join(levels[0]))
+    if len(levels) == 1:
+        return dict(value)
+    return {k: _check_nested(file, f"{fld}.{k}", v, levels[1:], what[1:]) for k, v in value.items()}
+
+
+def _merge_nested(dst: Mapping, src: Mapping, fld: str, depth: int, prov: dict[str, str], file: str) -> dict:
+    """``src`` over ``dst`` key by key down ``depth`` levels; provenance of every key set."""
+    out = dict(dst) if isinstance(dst, Mapping) else {}
+    prov[fld] = file
+    for k, v in src.items():
+        if depth > 1 and isinstance(v, Mapping):
+            out[k] = _merge_nested(out.get(k, {}), v, f"{fld}.{k}", depth - 1, prov, file)
+        else:
+            out[k] = v
+            prov[f"{fld}.{k}"] = file
+    return out
+
+
 def _layer(data: Any, file: str, base_dir: Path) -> dict:
     """Check one file's structure (known keys, tables are tables) and resolve its paths."""
     if not isinstance(data, Mapping):
@@ -512,6 +619,10 @@ def _layer(data: Any, file: str, base_dir: Path) -> dict:
                              + ", ".join(_TABLES[key]))
             _check_keys(file, f"{key}.", value, _TABLES[key])
             value = dict(value)
+            for k in list(value):
+                levels = _NESTED.get(f"{key}.{k}")
+                if levels is not None:
+                    value[k] = _check_nested(file, f"{key}.{k}", value[k], levels, _NESTED_WHAT[f"{key}.{k}"])
             if key == "model" and isinstance(value.get("path"), str):
                 value["path"] = _ModelPath(value["path"], (base_dir / value["path"]))
         elif key == "faults":
@@ -568,6 +679,10 @@ def _resolve(data: Any, file: str, base_dir: Path, chain: tuple[tuple[Path, str]
         if key in _TABLES:
             table = dict(merged.get(key, {}))
             for k, v in value.items():
+                levels = _NESTED.get(f"{key}.{k}")
+                if levels is not None:
+                    table[k] = _merge_nested(table.get(k, {}), v, f"{key}.{k}", len(levels), prov, file)
+                    continue
                 table[k] = v
                 prov[f"{key}.{k}"] = file
             merged[key] = table
@@ -739,7 +854,7 @@ def _build_sim(ck: "_Checker") -> SimSection:
 def _build_controller(ck: "_Checker") -> ControllerSection:
     ctype = ControllerSection.type
     if ck.has("controller.type"):
-        ctype = ck.choice("controller.type", ck.get("controller.type"), CONTROLLER_TYPES, "controller type")
+        ctype = ck.choice("controller.type", ck.get("controller.type"), controller_types(), "controller type")
     tau_allowed = "6 finite numbers [X, Y, Z, K, M, N] in N and N m"
     tau = None
     if ck.has("controller.tau"):
@@ -759,8 +874,38 @@ def _build_controller(ck: "_Checker") -> ControllerSection:
         heading = ck.choice("controller.heading", ck.get("controller.heading"), HEADINGS, "heading mode")
     a_max = ck.num_field("controller.a_max", _FIN.a_max, 0.0, math.pi, lo_open=True)
     lookahead = ck.num_field("controller.lookahead_distance", _GUID.lookahead_distance, 0.0, 5.0)
+    dofs = _build_dofs(ck)
     return ControllerSection(type=ctype, tau=tau, allocation=allocation, heading=heading,
-                             a_max=a_max, lookahead_distance=lookahead, dofs=_build_dofs(ck))
+                             a_max=a_max, lookahead_distance=lookahead, dofs=dofs,
+                             gains=_build_gains(ck, ctype, dofs))
+
+
+def _build_gains(ck: "_Checker", ctype: str, dofs: tuple[str, ...]) -> PIDGains | SMCGains | None:
+    """The law's gain table over its defaults (Tables 4 and 5), key by key. A gain table of another
+    law is refused (not ignored: a pid scenario with [controller.smc] is most likely a mistake),
+    as is a gain for a DOF that is not controlled (the law would never use it)."""
+    for law in GAIN_TABLES:
+        key = f"controller.{law}"
+        if ck.has(key) and law != ctype:
+            allowed = (f"[controller.{ctype}] for controller.type = {ctype!r}" if ctype in GAIN_TABLES
+                       else f"no gain table for controller.type = {ctype!r}")
+            raise ck.fail(key, f"only for controller.type = {law!r} (type is {ctype!r})", ck.get(key), allowed)
+    if ctype not in GAIN_TABLES:
+        return None
+    cls = GAIN_TYPES[ctype]
+    table = ck.get(f"controller.{ctype}", {})
+    values = {f.name: list(f.default) for f in dataclasses.fields(cls)}
+    for g in GAIN_TABLES[ctype]:
+        for dof, raw in table.get(g, {}).items():
+            fld = f"controller.{ctype}.{g}.{dof}"
+            allowed = f"{GAIN_ALLOWED} for a controlled DOF ({', '.join(dofs)})"
+            if dof not in dofs:
+                raise ck.fail(fld, f"degree of freedom {dof!r} is not controlled (controller.dofs)", raw, allowed)
+            x = ck.number(fld, raw, allowed)
+            if not x > 0.0:
+                raise ck.fail(fld, "not a positive gain", raw, allowed)
+            values[g][DOF_NAMES.index(dof)] = x
+    return cls(**{k: tuple(float(x) for x in v) for k, v in values.items()})
 
 
 def _build_dofs(ck: "_Checker") -> tuple[str, ...]:
