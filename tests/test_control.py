@@ -84,7 +84,9 @@ def test_smc_against_hand_computed_output():
     x = 0.10 + 59.0 * (-0.02 - 0.004 - 0.024 + 1.4 * math.tanh(0.21))
     z = 0.3556 + 168.0 * (0.0 + 0.0 + 0.0885 + 1.3 * math.tanh(0.1775))
     n = -0.002274 + 2.8175 * (0.03 + 0.0 - 0.085 + 0.9 * math.tanh(0.29))
-    smc = make_controller("smc")
+    # the model is given: these are the lab_sim set's numbers (NominalModel(), 59 / 168 kg), the SMC's
+    # default model before it became the default plant's own (derived) set
+    smc = make_controller("smc", model=NominalModel())
     tau = smc.compute(0.0, MEAS, REF)
     np.testing.assert_allclose(tau, [x, 0.0, z, 0.0, 0.0, n], rtol=1e-9, atol=1e-12)
     assert (x, z, n) == pytest.approx((14.3634329, 53.5875424, 0.5581869), abs=1e-6)
@@ -148,7 +150,8 @@ def test_smc_loop_converges_on_a_mismatched_fossen_model():
     # 4-DOF plant the heading loop is fast and the sway damping the reference's, so the sharpest
     # aim corrects the cross-track error best.
     sharp = Guidance(replace(GuidanceParams(), lookahead_distance=0.0), heading="los")
-    errors, eta = simulate(make_controller("smc"), plant, sharp, n=4000)
+    # the controller's model is the lab_sim set (NominalModel()), the plant the mismatch above of it
+    errors, eta = simulate(make_controller("smc", model=NominalModel()), plant, sharp, n=4000)
     tail = errors[1000:]
     rms_position = math.sqrt(np.mean(np.sum(tail[:, :3] ** 2, axis=1)))
     assert rms_position < 0.06
@@ -157,7 +160,7 @@ def test_smc_loop_converges_on_a_mismatched_fossen_model():
     # The default look-ahead distance (0.56 m, one hull length) corrects more slowly: measured
     # 0.107 m here; bound 0.15 m (40% margin). In the twin it is the default because the sharp aim
     # makes the robot circle its aim point (guidance.py).
-    errors, _ = simulate(make_controller("smc"), plant, Guidance(heading="los"), n=4000)
+    errors, _ = simulate(make_controller("smc", model=NominalModel()), plant, Guidance(heading="los"), n=4000)
     tail = errors[1000:]
     assert math.sqrt(np.mean(np.sum(tail[:, :3] ** 2, axis=1))) < 0.15
 

@@ -24,7 +24,7 @@ import pytest
 from ucat_twin.core.types import FaultSpec
 from ucat_twin.sim.engine import Engine
 from ucat_twin.sim.loop import Simulation
-from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
 
 DATA = Path(__file__).parent / "data"
 REF = json.loads((DATA / "loop_reference.json").read_text())
@@ -33,8 +33,14 @@ SCENARIOS = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
 def _sc(name, duration=None):
-    sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
-    return sc.with_overrides(duration=duration) if duration is not None else sc
+    """A shipped scenario with the controller's model the reference was recorded with: the SMC's
+    model was then always the lab_sim set's (NominalModel()); [controller] nominal_model = "lab_sim"
+    states it, so the record keeps testing the engine (the default model is the plant's own set now)."""
+    d = load_scenario(SCENARIO_DIR / f"{name}.toml").to_dict()
+    d["controller"]["nominal_model"] = "lab_sim"
+    if duration is not None:
+        d["duration"] = duration
+    return scenario_from_dict(d, source=str(SCENARIO_DIR / f"{name}.toml"), base_dir=SCENARIO_DIR)
 
 
 def test_reference_covers_every_shipped_scenario():
@@ -267,7 +273,9 @@ def test_kernels_as_python_give_the_compiled_numbers():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stderr
     as_python = json.loads(p.stdout.strip().splitlines()[-1])
-    eng = Engine([_sc("fr_smc", 1.0), _sc("camera_10hz_smc", 1.0)])
+    # the shipped files as they are (the default controller model, as in the child process)
+    eng = Engine([load_scenario(SCENARIO_DIR / f"{n}.toml").with_overrides(duration=1.0)
+                  for n in ("fr_smc", "camera_10hz_smc")])
     eng.run()
     for i in range(2):
         np.testing.assert_allclose(eng.log(i).data, np.array(as_python[i]), rtol=1e-12, atol=1e-12)

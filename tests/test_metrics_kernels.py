@@ -33,6 +33,17 @@ def _oracle_tracking_errors(log):
     return {"x": e[:, 0], "y": e[:, 1], "z": e[:, 2], "psi": _oracle_wrap(e[:, 5])}
 
 
+def _scenario_fields_added_later(scenario) -> dict:
+    """metrics.json's scenario fields added after the oracle (the law's gains and the controller's
+    model): copied from the scenario, never accumulated, so not what the oracle checks."""
+    from ucat_twin.sim.build import nominal_model_record
+
+    table = getattr(getattr(scenario, "controller", None), "gains_table", None)
+    has_model = hasattr(getattr(scenario, "controller", None), "nominal_model")
+    return {"gains": table() if table is not None else None,
+            "nominal_model": nominal_model_record(scenario) if has_model else None}
+
+
 def oracle_compute_metrics(log, scenario, error=None) -> dict:
     n = len(log)
     out: dict = {
@@ -44,6 +55,7 @@ def oracle_compute_metrics(log, scenario, error=None) -> dict:
         ],
         "seed": scenario.seed,
         "parameters": getattr(getattr(scenario, "model", None), "parameters", None),
+        **_scenario_fields_added_later(scenario),
         "complete": error is None,
         "ticks": n,
         "duration_s": float(log["t"][-1]) if n else 0.0,

@@ -305,16 +305,22 @@ def cmd_list(args) -> int:
     from ucat_twin.core.errors import ConfigError
     from ucat_twin.sim.scenario import load_scenario
 
+    from ucat_twin.sim.build import nominal_model_note
+
     rows = []
     for path, name, desc in list_scenarios():
         try:
-            plant = load_scenario(path).model.parameters  # the plant parameter set
+            s = load_scenario(path)
+            plant = s.model.parameters  # the plant parameter set
+            model = nominal_model_note(s)  # the controller's model (laws that take one)
+            plant += f"; model {model}" if model else ""
         except ConfigError:
             plant = "?"
         rows.append((printable(name), plant, printable(desc)))
     width = max((len(name) for name, _, _ in rows), default=4)
+    pw = max((len(plant) for _, plant, _ in rows), default=1)
     for name, plant, desc in rows:
-        print(f"{name:<{width}}  [{plant}]  {desc}")
+        print(f"{name:<{width}}  {'[' + plant + ']':<{pw + 2}}  {desc}")
     return EXIT_OK
 
 
@@ -328,9 +334,17 @@ def _summary_line(name: str, m: dict) -> str:
 
     status = "ok" if m.get("complete") else f"INCOMPLETE ({m.get('error', '')})"
     gains = gains_note(m.get("controller", ""), m.get("gains"))
+    nm = m.get("nominal_model")
+    model = ""
+    if isinstance(nm, dict):
+        model = {"plant": f"plant = {nm.get('set')}", "rigid": f"rigid ({nm.get('set')})"}.get(nm.get("model"),
+                                                                                              str(nm.get("model")))
+        if nm.get("scale"):
+            model += " x " + ", ".join(f"{k}={v:g}" for k, v in nm["scale"].items())
     return (f"{name}: rms x {f(r.get('x'))} m, y {f(r.get('y'))} m, z {f(r.get('z'))} m, psi {f(r.get('psi'))} rad, "
             f"position {f(m.get('rms_position'))} m, saturated {100 * (m.get('saturation_fraction') or 0):.0f}%, "
-            f"plant {m.get('parameters', '?')}{', gains ' + gains if gains else ''} [{status}]")
+            f"plant {m.get('parameters', '?')}{', model ' + model if model else ''}"
+            f"{', gains ' + gains if gains else ''} [{status}]")
 
 
 def cmd_run(args) -> int:

@@ -26,6 +26,10 @@ Format (README, "Campaigns")::
     scale = [0.8, 1.2]                  # (the true plant only: the controller's model stays)
     [axes.gain.pid.kp.x]                # gain.LAW.GAIN.DOF: [controller.LAW] GAIN.DOF of the bases
     values = [0.8, 1.15, 1.5]           # that run LAW (the others run unchanged)
+    [axes.nominal_model]                # the controller's model (bases whose law takes one: smc)
+    values = ["plant", "lab_sim"]
+    [axes.nominal_scale.mass_x]         # nominal_scale.AXIS: a factor on the controller's model
+    range = [0.5, 2.0]
 
 The design is a list of points (axis -> value): the full grid (the product of every axis's
 values, in file order), or ``samples`` points of a scrambled Sobol sequence or a Latin hypercube
@@ -58,6 +62,7 @@ from ucat_twin.core.constants import FAULT_KINDS
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import DOF_NAMES, FIN_NAMES, WaterParams
 from ucat_twin.core.paramsets import parameter_set, vary
+from ucat_twin.control.nominal_model import NOMINAL_MODELS, SCALE_AXES, scale_allowed
 from ucat_twin.sim.scenario import (
     PAPER_SCENARIOS,
     SCENARIO_DIR,
@@ -66,6 +71,7 @@ from ucat_twin.sim.scenario import (
     GAIN_UNITS,
     SEED_MAX,
     gain_unit,
+    law_takes_model,
     Scenario,
     load_scenario,
     scenario_from_dict,
@@ -82,6 +88,11 @@ MAX_STEPS = 10_000
 MAX_FILE_BYTES = 1 << 20
 PLANT_PREFIX = "plant."
 """plant axes are named plant.<uncertain value> ([axes.plant.drag_surge] in a file)."""
+SCALE_PREFIX = "nominal_scale."
+"""scale axes are named nominal_scale.<axis> ([axes.nominal_scale.mass_x] in a file): the factor
+``[controller] nominal_scale.<axis>`` on the controller's model of the bases whose law takes a model
+(control.nominal_model.NominalScale); the other bases run unchanged."""
+_MODEL_AXES = ("nominal_model",)
 GAIN_PREFIX = "gain."
 """gain axes are named gain.<law>.<gain>.<dof> ([axes.gain.pid.kp.x] in a file): the value of
 ``[controller.<law>] <gain>.<dof>`` in every base whose controller type is <law>; the bases of
@@ -159,6 +170,8 @@ _AXIS_LIST = (
     AxisDef("initial_z", "float", "m", "initial depth", 0.0, _WATER.depth),
     AxisDef("initial_psi", "float", "rad", "initial heading", -math.pi, math.pi),
     AxisDef("seed", "int", "", "the run's seed (sensor noise draws)", 0, SEED_MAX),
+    AxisDef("nominal_model", "choice", "", "the controller's model ([controller] nominal_model) of the bases "
+            "whose law takes a model (smc); the others run unchanged", choices=NOMINAL_MODELS),
 )
 AXES: dict[str, AxisDef] = {a.name: a for a in _AXIS_LIST}
 """Every axis a campaign may vary, by name."""
@@ -385,6 +398,12 @@ def apply_point(base: Scenario, point: dict, duration: float | None = None) -> d
         data["initial"] = {"eta": eta}
     if "seed" in point:
         data["seed"] = int(point["seed"])
+    if law_takes_model(base.controller.type):  # the controller's model: only laws that take one
+        if "nominal_model" in point:
+            data["controller"]["nominal_model"] = point["nominal_model"]
+        scale = {k[len(SCALE_PREFIX):]: float(v) for k, v in point.items() if k.startswith(SCALE_PREFIX)}
+        if scale:
+            data["controller"]["nominal_scale"] = dict(data["controller"].get("nominal_scale", {}), **scale)
     for k, v in point.items():
         if k.startswith(GAIN_PREFIX):  # [controller.LAW] GAIN.DOF, for the bases that run LAW
             law, g, dof = k[len(GAIN_PREFIX):].split(".")
@@ -524,13 +543,19 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
         if aname == "gain":
             axes.extend(_gain_axes(file, table, sampling, bases))
             continue
+        if aname == "nominal_scale":
+            axes.extend(_scale_axes(file, table, sampling, bases))
+            continue
+        if aname in _MODEL_AXES and not any(law_takes_model(b.controller.type) for b in bases):
+            raise _error(file, f"axes.{aname}", "no base scenario runs a law that takes a model",
+                         [b.name for b in bases], "at least one base with a model-based law (smc)")
         if aname not in AXES:
             import difflib
 
             hit = difflib.get_close_matches(str(aname), list(AXES), n=1, cutoff=0.6)
             hint = f"; did you mean {hit[0]!r}?" if hit else ""
             raise _error(file, f"axes.{aname}", "unknown axis" + hint, aname,
-                         ", ".join(AXES) + ", plant.NAME, gain.LAW.GAIN.DOF")
+                         ", ".join(AXES) + ", plant.NAME, gain.LAW.GAIN.DOF, nominal_scale.AXIS")
         axes.append(_axis(file, aname, table, sampling))
     if sampling != "grid" and not axes:
         raise _error(file, "axes", f"sampling = {sampling!r} needs at least one axis", {}, ", ".join(AXES))
@@ -595,6 +620,25 @@ def _plant_axes(file: str, table: Any, sampling: str, bases) -> list[Axis]:
         elif isinstance(sub, dict) and sub.get("range") == "documented":
             sub = dict(sub, range=[u.low, u.high])
         out.append(_axis(file, PLANT_PREFIX + k, sub, sampling, ad, f"axes.plant.{k}"))
+    return out
+
+
+def _scale_axes(file: str, table: Any, sampling: str, bases) -> list[Axis]:
+    """[axes.nominal_scale.AXIS] tables: factors on the controller's model (NominalScale)."""
+    if not any(law_takes_model(b.controller.type) for b in bases):
+        raise _error(file, "axes.nominal_scale", "no base scenario runs a law that takes a model",
+                     [b.name for b in bases], "at least one base with a model-based law (smc)")
+    if not isinstance(table, dict) or not table:
+        raise _error(file, "axes.nominal_scale", "expected [axes.nominal_scale.AXIS] tables", table,
+                     ", ".join(SCALE_AXES))
+    out = []
+    for k, sub in table.items():
+        if k not in SCALE_AXES:
+            raise _error(file, f"axes.nominal_scale.{k}", "unknown scale axis", k, ", ".join(SCALE_AXES))
+        lo, hi, lo_open = scale_allowed(k)
+        ad = AxisDef(SCALE_PREFIX + k, "float", "-", f"factor [controller] nominal_scale.{k} on the controller's "
+                     "model", lo, hi, lo_open=lo_open)
+        out.append(_axis(file, ad.name, sub, sampling, ad, f"axes.nominal_scale.{k}"))
     return out
 
 
@@ -717,5 +761,5 @@ def point_json(point: dict) -> str:
     return json.dumps(point, sort_keys=True)
 
 
-__all__ = ["AXES", "Axis", "AxisDef", "CAMPAIGN_DIR", "Campaign", "CampaignError", "GAIN_PREFIX", "NO_FAULT", "SAMPLINGS",
-           "SampleTask", "apply_point", "load_campaign", "point_json", "resolve_campaign_path"]
+__all__ = ["AXES", "Axis", "AxisDef", "CAMPAIGN_DIR", "Campaign", "CampaignError", "GAIN_PREFIX", "SCALE_PREFIX",
+           "NO_FAULT", "SAMPLINGS", "SampleTask", "apply_point", "load_campaign", "point_json", "resolve_campaign_path"]

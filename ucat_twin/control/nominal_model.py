@@ -5,6 +5,14 @@ This model is used by the sliding-mode law (Eq. 44) and by simple test simulatio
 kept apart from the twin's MuJoCo physics on purpose: their difference is the model uncertainty
 that the paper's robustness claim is about.
 
+The controller's model is the designer's belief. Eq. 1 calls M "the mass matrix of the robot":
+the designer's best model of *this* robot, so by default (:func:`controller_model`, scenario
+``[controller] nominal_model = "plant"``) it is the nominal values of the plant's own parameter set
+(``[model] parameters``). What draws the true plant from its uncertainty box (campaign axes
+``plant.*``, :func:`ucat_twin.core.paramsets.vary`, the scenario's ``[water] net_buoyancy``) moves
+the plant only, never this model, or no mismatch would be tested; the model moves only through
+``nominal_model`` (:data:`NOMINAL_MODELS`) and ``nominal_scale`` (:class:`NominalScale`).
+
 Frames (see :mod:`ucat_twin.core.params`): body x forward, y starboard, z down; the body origin is the
 centre of gravity (r_g = 0), the centre of buoyancy is BG above it, r_b = [0, 0, -BG].
 
@@ -41,14 +49,16 @@ law calls each tick); ``nominal_coriolis_kernel``, ``nominal_damping_kernel``,
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.layout import Layout
-from ucat_twin.core.params import GRAVITY, HullParams
+from ucat_twin.core.params import DOF_NAMES, GRAVITY, HullParams
 
 NOMINAL_P = Layout(("diag", 1), ("m", 36), ("lin", 6), ("quad", 6), ("weight", 1), ("buoyancy", 1), ("zb", 1))
 """Packed parameters of a :class:`NominalModel` (see the module docstring)."""
@@ -168,6 +178,126 @@ def nominal_n_kernel(p, nu, cf, sf, ct, st, n_out):
     n_out[5] = (cn5 + (p[NM_LIN + 5] + p[NM_QUAD + 5] * abs(q3)) * q3) + 0.0
 
 
+NOMINAL_MODELS: tuple[str, ...] = ("plant", "derived", "lab_sim", "rigid")
+"""What the controller's model M, C, D, g of Eq. 1 is (scenario ``[controller] nominal_model``):
+
+* ``plant`` (default): the nominal values of the plant's own parameter set (``[model] parameters``);
+* ``derived`` / ``lab_sim``: the nominal values of that named set (:mod:`ucat_twin.core.paramsets`),
+  whatever the plant is (``lab_sim`` is the model every SMC run used before this choice existed);
+* ``rigid``: the rigid body only: the plant set's mass and inertia, no added mass, no damping.
+  g(eta) is kept (a documented choice): weight, buoyancy and the centre of buoyancy are hydrostatics
+  that a designer who knows the rigid body and its trim knows too; only the hydrodynamic terms
+  (added mass M_A, its Coriolis part C_A, and D) are dropped. C(nu) is then C_RB(nu)."""
+
+SCALE_MAX = 10.0
+"""-, the largest factor of :class:`NominalScale` (Twin: a guard against typos; mismatch studies
+go to a few times the nominal)."""
+
+
+@dataclass(frozen=True)
+class NominalScale:
+    """Factors on the controller's model, per degree of freedom, for model-mismatch studies
+    (scenario ``[controller] nominal_scale = { mass_x = 1.2, damping_psi = 0.5 }``): the model's
+    M = (M_RB + M_A) diag(mass_x, mass_y, mass_z, inertia_phi, inertia_theta, inertia_psi) (the
+    Coriolis matrix C(nu), linear in M, follows; the weight W = m g of g(eta) does not: it is the
+    gravity on the mass, not its inertia) and D = (D_l + d_q |nu|) diag(damping_x, ..., damping_psi).
+    Inertia factors in (0, SCALE_MAX] (M must stay invertible), damping factors in [0, SCALE_MAX]
+    (0: a model without that damping). All 1.0: the model unchanged (bit for bit)."""
+
+    mass_x: float = 1.0
+    """-, factor on M's surge entry m - X_udot."""
+    mass_y: float = 1.0
+    """-, factor on M's sway entry m - Y_vdot."""
+    mass_z: float = 1.0
+    """-, factor on M's heave entry m - Z_wdot."""
+    inertia_phi: float = 1.0
+    """-, factor on M's roll entry I_xx - K_pdot."""
+    inertia_theta: float = 1.0
+    """-, factor on M's pitch entry I_yy - M_qdot."""
+    inertia_psi: float = 1.0
+    """-, factor on M's yaw entry I_zz - N_rdot."""
+    damping_x: float = 1.0
+    """-, factor on the surge damping (linear and quadratic)."""
+    damping_y: float = 1.0
+    """-, factor on the sway damping."""
+    damping_z: float = 1.0
+    """-, factor on the heave damping."""
+    damping_phi: float = 1.0
+    """-, factor on the roll damping."""
+    damping_theta: float = 1.0
+    """-, factor on the pitch damping."""
+    damping_psi: float = 1.0
+    """-, factor on the yaw damping."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            lo_open = not f.name.startswith("damping_")
+            ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                  and (v > 0.0 if lo_open else v >= 0.0) and v <= SCALE_MAX)
+            if not ok:
+                raise ConfigError(f"NominalScale.{f.name} = {v!r} is invalid; allowed: a number in "
+                                  f"{'(' if lo_open else '['}0, {SCALE_MAX:g}]")
+
+    @property
+    def inertia(self) -> tuple[float, ...]:
+        """The six factors on M's diagonal (x, y, z, phi, theta, psi)."""
+        return tuple(float(getattr(self, n)) for n in SCALE_AXES[:6])
+
+    @property
+    def damping(self) -> tuple[float, ...]:
+        """The six factors on D's diagonal (x, y, z, phi, theta, psi)."""
+        return tuple(float(getattr(self, n)) for n in SCALE_AXES[6:])
+
+    def changed(self) -> dict[str, float]:
+        """The factors that are not 1.0, by name (what a scenario writes)."""
+        return {n: float(getattr(self, n)) for n in SCALE_AXES if getattr(self, n) != 1.0}
+
+
+SCALE_AXES: tuple[str, ...] = tuple(f.name for f in fields(NominalScale))
+"""The axes of :class:`NominalScale`: mass_x, mass_y, mass_z, inertia_phi, inertia_theta,
+inertia_psi (M's diagonal), damping_x ... damping_psi (D's diagonal), DOFs in DOF_NAMES order."""
+assert [n.split("_")[1] for n in SCALE_AXES] == list(DOF_NAMES) * 2
+
+
+def scale_allowed(axis: str) -> tuple[float, float, bool]:
+    """(lo, hi, lo_open) of a NominalScale axis."""
+    return 0.0, SCALE_MAX, not axis.startswith("damping_")
+
+
+@functools.lru_cache(maxsize=None)
+def _set_hull(name: str) -> HullParams:
+    """The HullParams of a named parameter set at its nominal values (immutable, so cached)."""
+    from ucat_twin.core.paramsets import parameter_set
+
+    return parameter_set(name).hull
+
+
+def model_hull(nominal_model: str = "plant", plant_parameters: str | None = None) -> HullParams:
+    """The HullParams the controller's model is built from (:data:`NOMINAL_MODELS`);
+    ``plant_parameters``: the plant's parameter set name (default the default set)."""
+    from ucat_twin.core.paramsets import DEFAULT_SET, PARAMETER_SETS
+
+    plant = DEFAULT_SET if plant_parameters is None else plant_parameters
+    if plant not in PARAMETER_SETS:
+        raise ConfigError(f"plant parameter set {plant!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
+    if nominal_model == "plant":
+        return _set_hull(plant)
+    if nominal_model in PARAMETER_SETS:
+        return _set_hull(nominal_model)
+    if nominal_model == "rigid":
+        return replace(_set_hull(plant), added_mass=(0.0,) * 6, quadratic_damping=(0.0,) * 6)
+    raise ConfigError(f"nominal_model {nominal_model!r} is unknown; allowed: {', '.join(NOMINAL_MODELS)}")
+
+
+def controller_model(nominal_model: str = "plant", plant_parameters: str | None = None,
+                     scale: "NominalScale | None" = None) -> "NominalModel":
+    """The controller's model (module docstring): :data:`NOMINAL_MODELS` ``nominal_model`` of a
+    plant whose parameter set is ``plant_parameters`` (default the default set, ``derived``),
+    scaled per axis by ``scale`` (:class:`NominalScale`)."""
+    return NominalModel(model_hull(nominal_model, plant_parameters), scale=scale)
+
+
 def _vec6(name: str, value) -> np.ndarray:
     v = np.asarray(value, dtype=float).reshape(-1)
     if v.shape != (6,) or not np.all(np.isfinite(v)):
@@ -187,12 +317,16 @@ def _trig(eta) -> tuple[float, float, float, float]:
 class NominalModel:
     """Fossen model of Eq. 1 from HullParams (the controller's belief, not the twin's physics).
 
-    Attributes: ``M`` (6, 6) = M_RB + M_A, ``M_rb``, ``M_a``, ``weight`` W (N), ``buoyancy`` B
-    (N), ``r_b`` (3,) m, ``quadratic_damping`` (6,), ``linear_damping`` (6,); ``params`` the
-    packed ``NOMINAL_P`` row the kernels read (built once, at construction, never mutated).
+    Attributes: ``M`` (6, 6) = M_RB + M_A (times ``scale``'s inertia factors), ``M_rb``, ``M_a``,
+    ``weight`` W (N), ``buoyancy`` B (N), ``r_b`` (3,) m, ``quadratic_damping`` (6,),
+    ``linear_damping`` (6,) (times ``scale``'s damping factors); ``params`` the packed ``NOMINAL_P``
+    row the kernels read (built once, at construction, never mutated). ``NominalModel()`` is the
+    HullParams defaults, the ``lab_sim`` set; the controller's model of a scenario comes from
+    :func:`controller_model`.
     """
 
-    def __init__(self, hull: HullParams = HullParams(), *, gravity: float = GRAVITY, linear_damping=None):
+    def __init__(self, hull: HullParams = HullParams(), *, gravity: float = GRAVITY, linear_damping=None,
+                 scale: NominalScale | None = None):
         if not isinstance(hull, HullParams):
             raise ConfigError(f"hull must be a HullParams, got {type(hull).__name__}")
         if not (np.isfinite(hull.mass) and hull.mass > 0):
@@ -209,11 +343,19 @@ class NominalModel:
         dl = np.zeros(6) if linear_damping is None else _vec6("linear_damping", linear_damping)
         if np.any(dl < 0):
             raise ConfigError(f"linear_damping must be >= 0, got {linear_damping!r}")
+        if scale is not None and not isinstance(scale, NominalScale):
+            raise ConfigError(f"scale must be a NominalScale, got {type(scale).__name__}")
         self.hull = hull
+        self.scale = scale if scale is not None else NominalScale()
         m = float(hull.mass)
         self.M_rb = np.diag([m, m, m, *inertia])  # Fossen Eq. 3.44 at the CG
         self.M_a = np.diag(added)  # Fossen Eq. 6.50, diagonal
         self.M = self.M_rb + self.M_a  # Eq. 1's M
+        if self.scale.inertia != (1.0,) * 6:  # mismatch studies: M's diagonal scaled per DOF
+            self.M = self.M * np.asarray(self.scale.inertia)[:, None]
+        if self.scale.damping != (1.0,) * 6:
+            dq = dq * np.asarray(self.scale.damping)
+            dl = dl * np.asarray(self.scale.damping)
         self.M.setflags(write=False)  # constant: M_inv and params are derived from it
         self.M_inv = np.linalg.inv(self.M)
         self.quadratic_damping = dq
@@ -264,7 +406,16 @@ class NominalModel:
         """nu' = M^-1 (tau - n(eta, nu)), (6,) (Eq. 1): for test simulations of the loop."""
         return self.M_inv @ (np.asarray(tau, dtype=float) - self.n(eta, nu))
 
+    def summary(self) -> dict:
+        """The model's numbers as plain data (metrics.json): M's diagonal (kg, kg m^2), the
+        quadratic and linear damping (per DOF), the net buoyancy B - W (N) and BG (m)."""
+        return {"mass_diagonal": np.diagonal(self.M).tolist(),
+                "quadratic_damping": self.quadratic_damping.tolist(),
+                "linear_damping": self.linear_damping.tolist(),
+                "net_buoyancy": float(self.buoyancy - self.weight), "bg": float(-self.r_b[2])}
 
-__all__ = ["NominalModel", "skew", "NOMINAL_P", "NOMINAL_P_SIZE", "NM_DIAG", "NM_M", "NM_LIN", "NM_QUAD",
+
+__all__ = ["NominalModel", "NominalScale", "NOMINAL_MODELS", "SCALE_AXES", "SCALE_MAX", "scale_allowed",
+           "controller_model", "model_hull", "skew", "NOMINAL_P", "NOMINAL_P_SIZE", "NM_DIAG", "NM_M", "NM_LIN", "NM_QUAD",
            "NM_W", "NM_B", "NM_ZB", "nominal_n_kernel", "nominal_coriolis_kernel", "nominal_damping_kernel",
            "nominal_restoring_kernel"]

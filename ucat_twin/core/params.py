@@ -78,8 +78,8 @@ class PoolParams:
 
 @dataclass(frozen=True)
 class HullParams:
-    """The hull. The field defaults are the ``lab_sim`` plant (the first landing's values, which the
-    controller's nominal model also reads); the default plant of a scenario is the ``derived`` set
+    """The hull. The field defaults are the ``lab_sim`` plant (the first landing's values; the
+    controller's model reads them with ``[controller] nominal_model = "lab_sim"``); the default plant of a scenario is the ``derived`` set
     of :mod:`ucat_twin.core.paramsets`, which replaces added_mass, fluid_semi_axes, fluid_coef and
     quadratic_damping with values derived from the geometry (core.hydro)."""
 

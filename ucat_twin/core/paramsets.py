@@ -9,7 +9,8 @@ sensitivity studies and campaigns sample through :func:`vary` (set physical valu
 :mod:`ucat_twin.core.hydro` (cited coefficients below); nothing in it was chosen by looking at a
 closed-loop result. ``lab_sim`` is the Lab sim's added mass and the first landing's calibrated
 fluid ellipsoid, blade coefficients and hinge placement: the field defaults of HullParams and
-FinParams (which the controller's nominal model also reads).
+FinParams. The controller's model (:func:`ucat_twin.control.nominal_model.controller_model`) is a
+set's nominal hull values: by default the plant's own set, never a varied instance.
 
 MuJoCo's ellipsoid fluid model has one blunt-drag coefficient per geom and sets the projected area
 from the ellipsoid's semi-axes, F = C_blunt rho A(v) |v| v (no 1/2). The hull's quadratic drag

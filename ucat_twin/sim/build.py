@@ -55,6 +55,45 @@ def twin_model_key(scenario, *, scene: bool = True, parameters=None) -> str:
                      model_path=a["model_path"], rig=False)
 
 
+def controller_model_of(scenario):
+    """The controller's model that a scenario describes (ucat_twin.control.nominal_model.controller_model
+    of ``[controller] nominal_model`` and ``nominal_scale`` on its ``[model] parameters`` set): from the
+    scenario's fields only, so a plant drawn from its uncertainty box (build_twin's ``parameters``)
+    never moves it. None when its law takes no model."""
+    from ucat_twin.control.nominal_model import controller_model
+    from ucat_twin.sim.scenario import law_takes_model
+
+    c = scenario.controller
+    if not law_takes_model(c.type):
+        return None
+    return controller_model(c.nominal_model, scenario.model.parameters, c.nominal_scale)
+
+
+def nominal_model_record(scenario) -> dict | None:
+    """metrics.json's ``nominal_model``: what the controller believes (None when its law takes no
+    model): the choice (``model``), the parameter set it was built from (``set``: for plant, the
+    scenario's; rigid is that set's rigid body), the non-unit ``scale`` factors and the model's numbers
+    (NominalModel.summary: M's diagonal, damping, net buoyancy, BG)."""
+    m = controller_model_of(scenario)
+    if m is None:
+        return None
+    c = scenario.controller
+    from_set = scenario.model.parameters if c.nominal_model in ("plant", "rigid") else c.nominal_model
+    return {"model": c.nominal_model, "set": from_set, "scale": c.nominal_scale.changed(), **m.summary()}
+
+
+def nominal_model_note(scenario) -> str:
+    """A short text for listings: "plant = derived", "lab_sim", "rigid (derived)", with the scale
+    factors that are not 1; "" when the law takes no model."""
+    rec = nominal_model_record(scenario)
+    if rec is None:
+        return ""
+    text = {"plant": f"plant = {rec['set']}", "rigid": f"rigid ({rec['set']})"}.get(rec["model"], rec["model"])
+    if rec["scale"]:
+        text += " x " + ", ".join(f"{k}={v:g}" for k, v in rec["scale"].items())
+    return text
+
+
 def build_controller(scenario):
     """The fault-tolerant controller that a scenario describes; every period in it (control law,
     guidance, command filters, detector) is the scenario's control period."""
@@ -72,6 +111,8 @@ def build_controller(scenario):
         options = {"tau": tuple(c.tau)}
     if c.gains is not None:  # [controller.pid] / [controller.smc] over Tables 4 / 5
         options["gains"] = c.gains
+    if "model" in takes:  # the designer's belief: [controller] nominal_model / nominal_scale, never the plant drawn
+        options["model"] = controller_model_of(s)
     fin = replace(FinParams(), a_max=c.a_max)
     return FaultTolerantController(
         c.type,
@@ -87,4 +128,5 @@ def build_controller(scenario):
     )
 
 
-__all__ = ["build_twin", "build_controller", "twin_model_key"]
+__all__ = ["build_twin", "build_controller", "twin_model_key", "controller_model_of", "nominal_model_record",
+           "nominal_model_note"]

@@ -46,7 +46,7 @@ once per control tick of sim i, with the log row it builds, whether or not it ke
 - With a decimated log, metrics still come from the accumulator fed every tick (not from the
   decimated rows), so they are the same as those of a full log.
 Not in the accumulator: the scenario fields (name, controller, faults, seed, parameters, gains,
-duration_requested_s) and the error (complete, error, error_time_s, error_quantity), which
+nominal_model, duration_requested_s) and the error (complete, error, error_time_s, error_quantity), which
 :func:`metrics_from_acc` takes as arguments; ``detected`` (fin -> detection time), which the
 loop adds from the controller (the engine: from the detector's / controller's rows).
 """
@@ -184,6 +184,14 @@ def _gains(scenario) -> dict | None:
     return table() if table is not None else None
 
 
+def _nominal_model(scenario) -> dict | None:
+    if not hasattr(getattr(scenario, "controller", None), "nominal_model"):
+        return None
+    from ucat_twin.sim.build import nominal_model_record
+
+    return nominal_model_record(scenario)
+
+
 def metrics_from_acc(acc, scenario, error=None, ticks: int | None = None) -> dict:
     """metrics.json content from an accumulator (module docstring): RMS over the run (m, rad) as
     in Fig. 10, the 3-D position RMS, saturation fraction, mean scale, depth range, mean thrust per
@@ -202,6 +210,7 @@ def metrics_from_acc(acc, scenario, error=None, ticks: int | None = None) -> dic
         "seed": scenario.seed,
         "parameters": getattr(getattr(scenario, "model", None), "parameters", None),  # the plant parameter set
         "gains": _gains(scenario),  # the law's resolved gains {gain: {dof: value}}, None without a gain table
+        "nominal_model": _nominal_model(scenario),  # the controller's model (sim.build.nominal_model_record)
         "complete": error is None,
         "ticks": n,
         "duration_s": float(acc[MA_LAST_T]) if acc[MA_ROWS] > 0 else 0.0,

@@ -41,6 +41,8 @@ from ucat_twin.control.allocation import NOMINAL_METHODS
 from ucat_twin.control.controller import FAULT_MODES, MAX_ALLOCATION_FAULTS
 from ucat_twin.control.guidance import HEADINGS
 from ucat_twin.control.laws import REGISTRY as _LAW_REGISTRY
+from ucat_twin.control.laws import controller_options
+from ucat_twin.control.nominal_model import NOMINAL_MODELS, SCALE_AXES, NominalScale, scale_allowed
 from ucat_twin.core.constants import CAMERAS, FAULT_KINDS, RENDER_SIZE_MAX, RENDER_SIZE_MIN, SWITCHING_KINDS
 from ucat_twin.core.constants import SCENE_KINDS
 from ucat_twin.core.errors import ScenarioError
@@ -115,6 +117,12 @@ def controller_types() -> tuple[str, ...]:
     """The registered control laws (ucat_twin.control.laws.REGISTRY), read now: a law registered
     from Python after this module was imported is accepted by scenarios too."""
     return tuple(_LAW_REGISTRY)
+
+
+def law_takes_model(controller_type: str) -> bool:
+    """True when the registered law ``controller_type`` takes a model (a ``model`` option, as the
+    SMC of Eq. 44): only such a law uses ``[controller] nominal_model`` and ``nominal_scale``."""
+    return controller_type in _LAW_REGISTRY and "model" in controller_options(controller_type)
 
 
 def __getattr__(name: str):
@@ -207,6 +215,16 @@ class ControllerSection:
     the look-ahead point of Eq. 49 itself."""
     dofs: tuple[str, ...] = ("x", "z", "psi")
     """controlled degrees of freedom, names from x, y, z, phi, theta, psi (kept in that order)."""
+    nominal_model: str = "plant"
+    """the controller's model M, C, D, g of Eq. 1 (laws that take a model: smc), one of
+    control.nominal_model.NOMINAL_MODELS: plant (the nominal values of [model] parameters' set) |
+    derived | lab_sim (that set's nominal values) | rigid (the plant set's rigid body: no added mass,
+    no damping; g(eta) kept). The designer's belief: the plant's uncertainty (campaign plant.* axes,
+    [water] net_buoyancy) never moves it."""
+    nominal_scale: NominalScale = NominalScale()
+    """factors on the controller's model per DOF (control.nominal_model.NominalScale): mass_x,
+    mass_y, mass_z, inertia_phi, inertia_theta, inertia_psi on M's diagonal, in (0, 10];
+    damping_x ... damping_psi on D's diagonal, in [0, 10]; absent keys 1.0."""
     gains: PIDGains | SMCGains | None = SMCGains()
     """the law's gains, resolved: PIDGains for pid (Eq. 42, Table 4 overridden key by key by
     ``[controller.pid]``), SMCGains for smc (Eq. 44, Table 5 overridden by ``[controller.smc]``),
@@ -392,6 +410,8 @@ class Scenario:
         }
         if c.tau is not None:
             ctl["tau"] = list(c.tau)
+        ctl["nominal_model"] = c.nominal_model
+        ctl["nominal_scale"] = c.nominal_scale.changed()
         if c.gains is not None:
             ctl[c.type] = c.gains_table(all_controlled=False)
         faults = []
@@ -426,7 +446,8 @@ class Scenario:
 _TOP_KEYS = ("name", "description", "base", "duration", "seed")
 _TABLES: dict[str, tuple[str, ...]] = {
     "sim": ("timestep", "control_period"),
-    "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs") + tuple(GAIN_TABLES),
+    "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs", "nominal_model",
+                   "nominal_scale") + tuple(GAIN_TABLES),
     "fault_handling": ("mode", "detection_delay"),
     "water": ("current", "net_buoyancy"),
     "sensors": tuple(f.name for f in dataclasses.fields(SensorParams)),
@@ -437,11 +458,13 @@ _TABLES: dict[str, tuple[str, ...]] = {
 }
 _NESTED: dict[str, tuple[tuple[str, ...], ...]] = {
     **{f"controller.{law}": (keys, DOF_NAMES) for law, keys in GAIN_TABLES.items()},
+    "controller.nominal_scale": (SCALE_AXES,),
 }
 """Tables inside a section (dotted key -> the allowed keys at each level; the leaves are values).
 They merge over their base key by key at every level, like the sections."""
 _NESTED_WHAT: dict[str, tuple[str, ...]] = {
     **{f"controller.{law}": ("gain", "degree of freedom") for law in GAIN_TABLES},
+    "controller.nominal_scale": ("scale axis",),
 }
 _FAULT_KEYS = ("fin", "kind", "time", "effectiveness")
 _ALL_TOP = _TOP_KEYS + tuple(_TABLES) + ("faults",)
@@ -875,9 +898,28 @@ def _build_controller(ck: "_Checker") -> ControllerSection:
     a_max = ck.num_field("controller.a_max", _FIN.a_max, 0.0, math.pi, lo_open=True)
     lookahead = ck.num_field("controller.lookahead_distance", _GUID.lookahead_distance, 0.0, 5.0)
     dofs = _build_dofs(ck)
+    nominal_model = ControllerSection.nominal_model
+    if ck.has("controller.nominal_model"):
+        nominal_model = ck.choice("controller.nominal_model", ck.get("controller.nominal_model"), NOMINAL_MODELS,
+                                  "nominal model")
     return ControllerSection(type=ctype, tau=tau, allocation=allocation, heading=heading,
                              a_max=a_max, lookahead_distance=lookahead, dofs=dofs,
+                             nominal_model=nominal_model, nominal_scale=_build_nominal_scale(ck),
                              gains=_build_gains(ck, ctype, dofs))
+
+
+def _build_nominal_scale(ck: "_Checker") -> NominalScale:
+    """[controller] nominal_scale = { AXIS = factor, ... } over 1.0 (control.nominal_model.NominalScale)."""
+    values = {}
+    for axis, raw in ck.get("controller.nominal_scale", {}).items():
+        lo, hi, lo_open = scale_allowed(axis)
+        allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        fld = f"controller.nominal_scale.{axis}"
+        x = ck.number(fld, raw, allowed)
+        if x < lo or (lo_open and x == lo) or x > hi:
+            raise ck.fail(fld, "out of range", raw, allowed)
+        values[axis] = x
+    return NominalScale(**values)
 
 
 def _build_gains(ck: "_Checker", ctype: str, dofs: tuple[str, ...]) -> PIDGains | SMCGains | None:
@@ -1106,6 +1148,14 @@ def list_scenarios(folder: Path = SCENARIO_DIR) -> list[tuple[Path, str, str]]:
 
 
 __all__ = [
+    "GAIN_TABLES",
+    "GAIN_UNITS",
+    "gain_unit",
+    "gains_note",
+    "controller_types",
+    "law_takes_model",
+    "NOMINAL_MODELS",
+    "SCALE_AXES",
     "PAPER_SCENARIOS",
     "SCENARIO_DIR",
     "ONE_LAP",

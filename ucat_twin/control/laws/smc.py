@@ -17,9 +17,12 @@ Readings (../shared/paper_notes.md):
   d/dt R^T = -S(omega) R^T with omega = [p, q, r], and d/dt T^-1 = dT^-1/dphi phi' + dT^-1/dtheta
   theta' with [phi', theta', psi'] = T omega. ``jinv_dot="numerical"`` uses the backward
   difference (J^-1(eta_k) - J^-1(eta_k-1)) / dt instead (zero at the first call after reset).
-- M, C, D, g come from :class:`~ucat_twin.control.nominal_model.NominalModel` (the controller's belief,
-  HullParams); M includes the added mass, so K M is large (surge 1.4 x 59 = 83 N) and transients
-  saturate the fins: the saturation strategy is the allocation's.
+- M, C, D, g come from :class:`~ucat_twin.control.nominal_model.NominalModel`, the controller's belief
+  (default :func:`~ucat_twin.control.nominal_model.controller_model`: the nominal values of the default
+  plant, the ``derived`` set; a scenario chooses it with ``[controller] nominal_model`` and
+  ``nominal_scale``). M includes the added mass and K M grows with it (surge 1.4 x 22.5 = 32 N on the
+  derived model, 1.4 x 59 = 83 N on the ``lab_sim`` one); transients saturate the fins: the
+  saturation strategy is the allocation's.
 Angle errors are wrapped to [-pi, pi). Demands of the uncontrolled DOFs are 0.
 
 Kernels: ``smc_step_kernel(p, s, t, meas, ref, tau_out)`` and ``smc_reset_kernel(p, s)`` over the
@@ -38,7 +41,8 @@ import numpy as np
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.types import M_ETA, M_NU
-from ucat_twin.control.nominal_model import NM_DIAG, NM_M, NOMINAL_P_SIZE, NominalModel, nominal_n_kernel
+from ucat_twin.control.nominal_model import (NM_DIAG, NM_M, NOMINAL_P_SIZE, NominalModel, controller_model,
+                                             nominal_n_kernel)
 from ucat_twin.core.params import SMCGains
 from ucat_twin.control.laws.registry import register
 from ucat_twin.control.laws.base import (
@@ -160,7 +164,8 @@ def smc_step_kernel(p, s, t, meas, ref, tau_out):
 @register("smc")
 class SMC(ControlLaw):
     """Eq. 44. ``gains``: SMCGains (Table 5 by default: K, alpha, A per DOF); ``model``: the
-    nominal Fossen model (default ``NominalModel()`` from HullParams), packed into ``params`` at
+    controller's Fossen model (default ``controller_model()``: the default plant's nominal values,
+    the ``derived`` set; ``NominalModel()`` is the ``lab_sim`` set), packed into ``params`` at
     construction (a model changed later is not seen)."""
 
     compiled = True
@@ -174,7 +179,7 @@ class SMC(ControlLaw):
         alpha = gain_vector("SMCGains.alpha", gains.alpha)
         a = gain_vector("SMCGains.a", gains.a)
         if model is None:
-            model = NominalModel()
+            model = controller_model()
         if not isinstance(model, NominalModel):
             raise ConfigError(f"model must be a NominalModel, got {type(model).__name__}")
         self.model = model
