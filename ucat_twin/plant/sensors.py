@@ -33,7 +33,7 @@ cursor (1: next unread index of z_buf).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,20 +44,25 @@ from ucat_twin.core.layout import Layout, adopt_rows, check_row
 from ucat_twin.core.types import M_ETA, M_FIN, M_FRESH, M_NU, M_SIZE, Measurement, measurement_from_row
 
 
+def _param(default, unit: str, doc: str):
+    """A sensor parameter defined once: default, unit and doc (the field's metadata, which the
+    scenario's ``[sensors]`` section and its field list read)."""
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
 @dataclass(frozen=True)
 class SensorParams:
-    position_rate: float | None = None
-    """Hz, camera position fixes; None = a fix every control tick (ideal). Paper's camera: 10 Hz."""
-    position_noise: float = 0.0
-    """m, std of Gaussian noise on the x, y of a position fix (depth comes from its own sensor)."""
-    depth_noise: float = 0.0
-    """m, std of Gaussian noise on z (depth sensor, every tick)."""
-    attitude_noise: float = 0.0
-    """rad, std on phi, theta, psi."""
-    rate_noise: float = 0.0
-    """m/s and rad/s, std on nu."""
-    fin_angle_noise: float = 0.0
-    """rad, encoder noise on the fin angles."""
+    """The sensor model's parameters (the scenario's ``[sensors]`` section): sampling and Gaussian
+    noise (standard deviations) of the measurements."""
+
+    position_rate: float | None = _param(None, "Hz", "camera position fixes; absent = a fix every control tick "
+                                         "(ideal). Paper's camera: 10 Hz")
+    position_noise: float = _param(0.0, "m", "std of Gaussian noise on the x, y of a position fix (depth comes "
+                                   "from its own sensor)")
+    depth_noise: float = _param(0.0, "m", "std of Gaussian noise on z (depth sensor, every tick)")
+    attitude_noise: float = _param(0.0, "rad", "std of Gaussian noise on phi, theta, psi")
+    rate_noise: float = _param(0.0, "m/s, rad/s", "std of Gaussian noise on nu")
+    fin_angle_noise: float = _param(0.0, "rad", "encoder noise (std) on the fin angles")
 
     def __post_init__(self) -> None:
         r = self.position_rate

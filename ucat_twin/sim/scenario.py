@@ -8,8 +8,10 @@ named by ``base`` and the existence check of ``[model] path``. Every relative pa
 
 Units and frames follow the package convention (:mod:`ucat_twin.core.params`): SI, earth frame NED,
 body frame x forward, y starboard, z down, fin order FR, RR, RL, FL. Numeric defaults come from
-:mod:`ucat_twin.core.params`; the format is documented field by field in the README ("Scenario
-format") and in the docstrings of the section dataclasses below.
+:mod:`ucat_twin.core.params`. Each field is defined once, in its section dataclass below (default,
+unit, allowed values and doc in the field's metadata, :func:`_spec`); the loader's key lists, the
+bounds of its checks, :meth:`Scenario.to_dict` and :func:`scenario_fields` (the field list the
+documentation is generated from) are derived from those definitions.
 
 Every problem raises :class:`~ucat_twin.core.errors.ScenarioError` with a one-line message::
 
@@ -172,6 +174,76 @@ ALLOCATIONS: tuple[str, ...] = NOMINAL_METHODS
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
 
 
+# --------------------------------------------------------------------------- one definition per field
+
+
+def _spec(default: Any = dataclasses.MISSING, *, unit: str = "", doc: str, lo: float | None = None,
+          hi: float | None = None, lo_open: bool = False, hi_open: bool = False, choices: Any = None,
+          allowed: str | None = None, keys: tuple[str, ...] | None = None, dump: Any = None,
+          factory: Any = None) -> Any:
+    """A scenario field, defined once: its default, ``unit``, ``doc`` and what it allows (number
+    bounds ``lo``/``hi``, a vocabulary ``choices``: a tuple or a function that gives it now, or an
+    ``allowed`` text), kept in the dataclass field's metadata. The loader's key lists, the bounds of
+    its checks, :meth:`Scenario.to_dict` and :func:`scenario_fields` are derived from it. ``keys``:
+    the file keys the field is read from when they are not its name; ``dump``: section -> its
+    to_dict items, when they are not ``{name: value}``."""
+    md = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open,
+          "choices": choices, "allowed": allowed, "keys": keys, "dump": dump}
+    if factory is not None:
+        return field(default_factory=factory, metadata=md)
+    return field(default=default, metadata=md)
+
+
+def bounds_text(lo: float | None, hi: float | None, lo_open: bool = False, hi_open: bool = False) -> str:
+    """What a number within bounds allows, as the loader's messages say it ("(0, 3.14159]", ">= 0")."""
+    if lo is not None and hi is not None:
+        return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"a number {'>' if lo_open else '>='} {lo:g}"
+    if hi is not None:
+        return f"a number {'<' if hi_open else '<='} {hi:g}"
+    return "a finite number"
+
+
+def _oneof(choices: tuple[str, ...]) -> str:
+    return " | ".join(choices)
+
+
+def _choices(md: Mapping) -> tuple[str, ...] | None:
+    c = md.get("choices")
+    return c() if callable(c) else c
+
+
+def _allowed_of(md: Mapping) -> str:
+    """The allowed text of a field (its ``allowed``, its vocabulary, or its bounds)."""
+    if md.get("allowed"):
+        return md["allowed"]
+    choices = _choices(md)
+    if choices is not None:
+        return " | ".join(choices)
+    return bounds_text(md.get("lo"), md.get("hi"), md.get("lo_open", False), md.get("hi_open", False))
+
+
+def _meta(cls: type, name: str) -> Mapping:
+    """The metadata of field ``name`` of the section dataclass ``cls``."""
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata
+
+
+def _parameter_sets() -> tuple[str, ...]:
+    from ucat_twin.core.paramsets import PARAMETER_SETS
+
+    return PARAMETER_SETS
+
+
+_NAME_ALLOWED = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
+_DESCRIPTION_ALLOWED = "one line of at most 500 printable characters (no control characters)"
+RENDER_SIZE_ALLOWED = f"an even integer in [{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]"
+"""The documented range of [render] width and height (core.constants, enforced by the renderer too)."""
+_NOMINAL_SCALE_ALLOWED = (f"a table {{AXIS = factor}}: mass_* and inertia_* in "
+                          f"{bounds_text(*scale_allowed('mass_x')[:2], scale_allowed('mass_x')[2])}, damping_* in "
+                          f"{bounds_text(*scale_allowed('damping_x')[:2], scale_allowed('damping_x')[2])}")
+
+
 # --------------------------------------------------------------------------- the dataclasses
 
 
@@ -179,10 +251,11 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
 class SimSection:
     """[sim]: stepping. ``control_period`` must be a whole multiple of ``timestep``."""
 
-    timestep: float = _SIM.timestep
-    """s, physics timestep, in [1e-5, 0.002]."""
-    control_period: float = _SIM.control_period
-    """s, period of the fault-tolerant controller (Paper: 0.01 s), a whole multiple of timestep, <= 0.1."""
+    timestep: float = _spec(_SIM.timestep, unit="s", doc="physics timestep", lo=MIN_TIMESTEP, hi=MAX_TIMESTEP)
+    control_period: float = _spec(
+        _SIM.control_period, unit="s", doc="period of the fault-tolerant controller (Paper: 0.01 s)",
+        lo=MIN_CONTROL_PERIOD, hi=MAX_CONTROL_PERIOD,
+        allowed=f"[{MIN_CONTROL_PERIOD:g}, {MAX_CONTROL_PERIOD:g}], a whole multiple of sim.timestep")
 
     @property
     def substeps(self) -> int:
@@ -199,36 +272,39 @@ class SimSection:
 class ControllerSection:
     """[controller]: which controller drives the robot and how its demand reaches the fins."""
 
-    type: str = "smc"
-    """pid (Eq. 42) | smc (Eq. 44) | open_loop (constant wrench ``tau``)."""
-    tau: tuple[float, float, float, float, float, float] | None = None
-    """N and N m, body-frame wrench [X, Y, Z, K, M, N] of open_loop; required there, else absent."""
-    allocation: str = "heaviside"
-    """heaviside | pseudoinverse | constrained: the allocation strategy of the allocation module."""
-    heading: str = "los"
-    """los (aim from the robot's position at the look-ahead point) | paper (Eq. 49 as printed) |
-    tangent (the path's tangent read of Eq. 49): control.guidance.HEADINGS."""
-    a_max: float = _FIN.a_max
-    """rad, largest fin oscillation amplitude, in (0, pi]."""
-    lookahead_distance: float = _GUID.lookahead_distance
-    """m, line-of-sight look-ahead distance along the path (heading = los), in [0, 5]; 0 aims at
-    the look-ahead point of Eq. 49 itself."""
-    dofs: tuple[str, ...] = ("x", "z", "psi")
-    """controlled degrees of freedom, names from x, y, z, phi, theta, psi (kept in that order)."""
-    nominal_model: str = "plant"
-    """the controller's model M, C, D, g of Eq. 1 (laws that take a model: smc), one of
-    control.nominal_model.NOMINAL_MODELS: plant (the nominal values of [model] parameters' set) |
-    derived | lab_sim (that set's nominal values) | rigid (the plant set's rigid body: no added mass,
-    no damping; g(eta) kept). The designer's belief: the plant's uncertainty (campaign plant.* axes,
-    [water] net_buoyancy) never moves it."""
-    nominal_scale: NominalScale = NominalScale()
-    """factors on the controller's model per DOF (control.nominal_model.NominalScale): mass_x,
-    mass_y, mass_z, inertia_phi, inertia_theta, inertia_psi on M's diagonal, in (0, 10];
-    damping_x ... damping_psi on D's diagonal, in [0, 10]; absent keys 1.0."""
-    gains: PIDGains | SMCGains | None = SMCGains()
-    """the law's gains, resolved: PIDGains for pid (Eq. 42, Table 4 overridden key by key by
-    ``[controller.pid]``), SMCGains for smc (Eq. 44, Table 5 overridden by ``[controller.smc]``),
-    None for a law without a gain table (open_loop, a law registered from Python)."""
+    type: str = _spec("smc", doc="the control law, a registered name: pid (Eq. 42) | smc (Eq. 44) | open_loop "
+                      "(constant wrench tau) | a law registered from Python", choices=controller_types)
+    tau: tuple[float, float, float, float, float, float] | None = _spec(
+        None, unit="N, N m", doc="body-frame wrench [X, Y, Z, K, M, N] of open_loop; required there, else absent",
+        allowed="6 finite numbers [X, Y, Z, K, M, N] in N and N m")
+    allocation: str = _spec("heaviside", doc="the allocation strategy of the allocation module",
+                            choices=ALLOCATIONS)
+    heading: str = _spec("los", doc="los (aim from the robot's position at the look-ahead point) | paper (Eq. 49 "
+                         "as printed) | tangent (the path's tangent read of Eq. 49): control.guidance.HEADINGS",
+                         choices=HEADINGS)
+    a_max: float = _spec(_FIN.a_max, unit="rad", doc="largest fin oscillation amplitude", lo=0.0, hi=math.pi,
+                         lo_open=True)
+    lookahead_distance: float = _spec(
+        _GUID.lookahead_distance, unit="m", doc="line-of-sight look-ahead distance along the path (heading = los); "
+        "0 aims at the look-ahead point of Eq. 49 itself", lo=0.0, hi=5.0)
+    dofs: tuple[str, ...] = _spec(("x", "z", "psi"), doc="controlled degrees of freedom (kept in the order x, y, z, "
+                                  "phi, theta, psi)",
+                                  allowed="a non-empty list of distinct names from " + ", ".join(DOF_NAMES))
+    nominal_model: str = _spec(
+        "plant", doc="the controller's model M, C, D, g of Eq. 1 (laws that take a model: smc): plant (the nominal "
+        "values of [model] parameters' set) | derived | lab_sim (that set's nominal values) | rigid (the plant set's "
+        "rigid body: no added mass, no damping; g(eta) kept). The designer's belief: the plant's uncertainty "
+        "(campaign plant.* axes, [water] net_buoyancy) never moves it", choices=NOMINAL_MODELS)
+    nominal_scale: NominalScale = _spec(
+        NominalScale(), unit="-", doc="factors on the controller's model per DOF (control.nominal_model."
+        "NominalScale): mass_x, mass_y, mass_z, inertia_phi, inertia_theta, inertia_psi on M's diagonal, "
+        "damping_x ... damping_psi on D's diagonal; absent keys 1.0", allowed=_NOMINAL_SCALE_ALLOWED,
+        dump=lambda c: {"nominal_scale": c.nominal_scale.changed()})
+    gains: PIDGains | SMCGains | None = _spec(
+        SMCGains(), doc="the law's gains, resolved: PIDGains for pid (Eq. 42, Table 4 overridden key by key by "
+        "[controller.pid]), SMCGains for smc (Eq. 44, Table 5 overridden by [controller.smc]), None for a law "
+        "without a gain table", keys=tuple(GAIN_TABLES), allowed="[controller.pid] / [controller.smc] tables",
+        dump=lambda c: {} if c.gains is None else {c.type: c.gains_table(all_controlled=False)})
 
     def gains_table(self, all_controlled: bool = True) -> dict[str, dict[str, float]] | None:
         """The gains as the scenario writes them: {gain: {dof: value}} over the controlled DOFs
@@ -283,20 +359,21 @@ class ScheduledFault:
 class FaultHandlingSection:
     """[fault_handling]: how the controller learns of a fault."""
 
-    mode: str = "known"
-    """known (told the fault, as the paper assumes) | detector (isolates it from fin residuals)."""
-    detection_delay: float = 0.0
-    """s, mode known: delay between the fault and the allocation switch, >= 0."""
+    mode: str = _spec("known", doc="known (told the fault, as the paper assumes) | detector (isolates it from fin "
+                      "residuals)", choices=FAULT_MODES)
+    detection_delay: float = _spec(0.0, unit="s", doc="mode known: delay between the fault and the allocation switch",
+                                   lo=0.0, hi=MAX_DURATION)
 
 
 @dataclass(frozen=True)
 class WaterSection:
     """[water]: the environment."""
 
-    current: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """m/s, uniform water velocity, earth frame NED [north, east, down]."""
-    net_buoyancy: float = _HULL.net_buoyancy
-    """N, buoyancy minus weight, positive floats up."""
+    current: tuple[float, float, float] = _spec((0.0, 0.0, 0.0), unit="m/s",
+                                                doc="uniform water velocity, earth frame NED [north, east, down]",
+                                                allowed="3 finite numbers [north, east, down] in m/s")
+    net_buoyancy: float = _spec(_HULL.net_buoyancy, unit="N", doc="buoyancy minus weight, positive floats up (the "
+                                "true plant's: the controller's model keeps its set's nominal value)")
 
 
 SensorSection = SensorParams
@@ -310,57 +387,56 @@ are its fields, so the list of sensor settings lives in one place. ``position_ra
 class InitialSection:
     """[initial]: the robot's initial pose."""
 
-    eta: tuple[float, float, float, float, float, float] | None = None
-    """m and rad, [x, y, z, phi, theta, psi] earth frame NED, 0 <= z <= pool depth; None (key
-    absent) = the pool's recommended start chosen by the twin."""
+    eta: tuple[float, float, float, float, float, float] | None = _spec(
+        None, unit="m, rad", doc="initial pose [x, y, z, phi, theta, psi], earth frame NED; absent = the pool's "
+        "recommended start chosen by the twin",
+        allowed=f"6 finite numbers [x, y, z, phi, theta, psi] in m and rad, NED, 0 <= z <= {_WATER.depth:g} m")
 
 
 @dataclass(frozen=True)
 class ModelSection:
     """[model]: an alternative MJCF model of the robot."""
 
-    path: Path | None = None
-    """absolute path of the model file; in a file it is written relative to that file and must
-    exist. None (key absent) = the package's own model."""
-    parameters: str = "derived"
-    """plant parameter set, one of ucat_twin.core.paramsets.PARAMETER_SETS: "derived" (default:
-    hydrodynamics derived from the geometry) or "lab_sim" (the Lab sim's values)."""
+    path: Path | None = _spec(None, doc="an alternative MJCF model file, written relative to the file that names "
+                              "it (held resolved); absent = the package's own model",
+                              allowed="an existing MJCF file, path relative to the scenario file that names it")
+    parameters: str = _spec("derived", doc="the plant parameter set (ucat_twin.core.paramsets): derived "
+                            "(hydrodynamics derived from the geometry) | lab_sim (the Lab sim's values)",
+                            choices=_parameter_sets)
 
 
 @dataclass(frozen=True)
 class RenderSection:
     """[render]: video settings of ``ucat-twin render``."""
 
-    width: int = 960
-    """px, even integer in [RENDER_SIZE_MIN, RENDER_SIZE_MAX] = [16, 3840] (core.constants)."""
-    height: int = 540
-    """px, even integer in [RENDER_SIZE_MIN, RENDER_SIZE_MAX] = [16, 3840] (core.constants)."""
-    fps: int = 30
-    """frames per second, integer in [1, 120]."""
-    camera: str = "chase"
-    """chase (follows the robot) | top (looks down on the pool)."""
+    width: int = _spec(960, unit="px", doc="video width", allowed=RENDER_SIZE_ALLOWED)
+    height: int = _spec(540, unit="px", doc="video height", allowed=RENDER_SIZE_ALLOWED)
+    fps: int = _spec(30, unit="1/s", doc="frames per second",
+                     allowed=f"an integer in [{FPS_RANGE[0]}, {FPS_RANGE[1]}]")
+    camera: str = _spec("chase", doc="chase (follows the robot) | top (looks down on the pool)", choices=CAMERAS)
 
 
 @dataclass(frozen=True)
 class SceneSection:
     """[scene]: what surrounds the robot."""
 
-    kind: str = "pool"
-    """pool (the paper's pool: walls and a marker floor) | open_water (no wall or floor within reach)."""
+    kind: str = _spec("pool", doc="pool (the paper's pool: walls and a marker floor) | open_water (no wall or floor "
+                      "within reach)", choices=SCENE_KINDS)
 
 
 @dataclass(frozen=True)
 class Scenario:
     """One validated scenario. Build it with :func:`load_scenario` or :func:`scenario_from_dict`."""
 
-    name: str
-    description: str = ""
+    name: str = _spec(doc="the scenario's name (never inherited); default: the file's stem", allowed=_NAME_ALLOWED)
+    description: str = _spec("", doc="one line shown by ucat-twin list (never inherited)",
+                             allowed=_DESCRIPTION_ALLOWED)
     source: Path | None = None
     """the file it was loaded from (resolved), None for a dict."""
-    duration: float = ONE_LAP
-    """s, simulated duration, in (0, 3600]."""
-    seed: int = 0
-    """seed of every random draw of the run (sensor noise), in [0, 2**63 - 1]."""
+    duration: float = _spec(ONE_LAP, unit="s", doc="simulated duration (default one lap, 2 pi / omega_x)", lo=0.0,
+                            hi=MAX_DURATION, lo_open=True)
+    seed: int = _spec(0, doc="seed of every random draw of the run (sensor noise)",
+                      allowed=f"an integer in [0, {SEED_MAX}]")
     sim: SimSection = field(default_factory=SimSection)
     controller: ControllerSection = field(default_factory=ControllerSection)
     faults: tuple[ScheduledFault, ...] = ()
@@ -398,64 +474,69 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON- and TOML-compatible dict that :func:`scenario_from_dict` turns back into an
-        equal scenario (``source`` and ``inherits`` aside). Absent optional values are omitted."""
-        c = self.controller
-        ctl: dict[str, Any] = {
-            "type": c.type,
-            "allocation": c.allocation,
-            "heading": c.heading,
-            "a_max": c.a_max,
-            "lookahead_distance": c.lookahead_distance,
-            "dofs": list(c.dofs),
-        }
-        if c.tau is not None:
-            ctl["tau"] = list(c.tau)
-        ctl["nominal_model"] = c.nominal_model
-        ctl["nominal_scale"] = c.nominal_scale.changed()
-        if c.gains is not None:
-            ctl[c.type] = c.gains_table(all_controlled=False)
+        equal scenario (``source`` and ``inherits`` aside). Absent optional values are omitted.
+        Each section is written from its fields' definitions (:func:`_dump_section`)."""
         faults = []
         for f in self.faults:
             d: dict[str, Any] = {"fin": f.fin, "kind": f.kind, "time": f.time}
             if f.effectiveness is not None:
                 d["effectiveness"] = f.effectiveness
             faults.append(d)
-        sensors = {k: v for k, v in dataclasses.asdict(self.sensors).items() if v is not None}
-        out: dict[str, Any] = {
-            "name": self.name,
-            "description": self.description,
-            "duration": self.duration,
-            "seed": self.seed,
-            "sim": dataclasses.asdict(self.sim),
-            "controller": ctl,
-            "faults": faults,
-            "fault_handling": dataclasses.asdict(self.fault_handling),
-            "water": {"current": list(self.water.current), "net_buoyancy": self.water.net_buoyancy},
-            "sensors": sensors,
-            "initial": {} if self.initial.eta is None else {"eta": list(self.initial.eta)},
-            "model": {**({} if self.model.path is None else {"path": str(self.model.path)}),
-                      "parameters": self.model.parameters},
-            "render": dataclasses.asdict(self.render),
-            "scene": dataclasses.asdict(self.scene),
-        }
+        out: dict[str, Any] = {"name": self.name, "description": self.description, "duration": self.duration,
+                               "seed": self.seed}
+        for key in _SECTIONS:
+            out[key] = _dump_section(getattr(self, key))
+        out["faults"] = faults
         return out
+
+
+def _plain(value: Any) -> Any:
+    """A field value as TOML/JSON data: tuples as lists, paths as strings."""
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _dump_section(section: Any) -> dict[str, Any]:
+    """A section's to_dict table: each field as ``{name: value}`` (its ``dump`` when it has one),
+    fields that are None omitted."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(section):
+        dump = f.metadata.get("dump")
+        if dump is not None:
+            out.update(dump(section))
+            continue
+        value = getattr(section, f.name)
+        if value is not None:
+            out[f.name] = _plain(value)
+    return out
 
 
 # --------------------------------------------------------------------------- the schema
 
 _TOP_KEYS = ("name", "description", "base", "duration", "seed")
-_TABLES: dict[str, tuple[str, ...]] = {
-    "sim": ("timestep", "control_period"),
-    "controller": ("type", "tau", "allocation", "heading", "a_max", "lookahead_distance", "dofs", "nominal_model",
-                   "nominal_scale") + tuple(GAIN_TABLES),
-    "fault_handling": ("mode", "detection_delay"),
-    "water": ("current", "net_buoyancy"),
-    "sensors": tuple(f.name for f in dataclasses.fields(SensorParams)),
-    "initial": ("eta",),
-    "model": ("path", "parameters"),
-    "render": ("width", "height", "fps", "camera"),
-    "scene": ("kind",),
+_SECTIONS: dict[str, type] = {
+    "sim": SimSection,
+    "controller": ControllerSection,
+    "fault_handling": FaultHandlingSection,
+    "water": WaterSection,
+    "sensors": SensorSection,
+    "initial": InitialSection,
+    "model": ModelSection,
+    "render": RenderSection,
+    "scene": SceneSection,
 }
+"""The scenario's [tables], each a dataclass whose fields define its keys (in file order)."""
+
+
+def _file_keys(cls: type) -> tuple[str, ...]:
+    return tuple(k for f in dataclasses.fields(cls) for k in (f.metadata.get("keys") or (f.name,)))
+
+
+_TABLES: dict[str, tuple[str, ...]] = {key: _file_keys(cls) for key, cls in _SECTIONS.items()}
+"""The keys each [table] allows, derived from its dataclass."""
 _NESTED: dict[str, tuple[tuple[str, ...], ...]] = {
     **{f"controller.{law}": (keys, DOF_NAMES) for law, keys in GAIN_TABLES.items()},
     "controller.nominal_scale": (SCALE_AXES,),
@@ -466,7 +547,16 @@ _NESTED_WHAT: dict[str, tuple[str, ...]] = {
     **{f"controller.{law}": ("gain", "degree of freedom") for law in GAIN_TABLES},
     "controller.nominal_scale": ("scale axis",),
 }
-_FAULT_KEYS = ("fin", "kind", "time", "effectiveness")
+_FAULT_FIELDS: tuple[tuple[str, str, Any, str, str], ...] = (
+    ("fin", "", None, _oneof(FIN_NAMES), "the fin that fails (required)"),
+    ("kind", "", None, _oneof(FAULT_KINDS), "dead (produces no thrust) | stuck (hinge frozen where it is) | "
+     "partial (thrust scaled; required)"),
+    ("time", "s", 0.0, "[0, duration)", "when the fault occurs"),
+    ("effectiveness", "-", None, "a number in (0, 1), only with kind = 'partial'",
+     "partial only: the remaining fraction of the fin's thrust (required there)"),
+)
+"""A [[faults]] entry's keys: (key, unit, default, allowed, doc)."""
+_FAULT_KEYS = tuple(f[0] for f in _FAULT_FIELDS)
 _ALL_TOP = _TOP_KEYS + tuple(_TABLES) + ("faults",)
 
 
@@ -530,8 +620,6 @@ def _suggest(word: Any, choices: tuple[str, ...]) -> str:
     return f"; did you mean {lower[hit[0]]!r}?" if hit else ""
 
 
-def _oneof(choices: tuple[str, ...]) -> str:
-    return " | ".join(choices)
 
 
 # --------------------------------------------------------------------------- reading files
@@ -773,6 +861,12 @@ class _Checker:
             raise self.fail(key, f"unknown {what}" + _suggest(s, choices), s, _oneof(choices), fld)
         return s
 
+    def num_spec(self, key: str, cls: type, name: str) -> float:
+        """:meth:`num_field` with the default and bounds of the field ``name`` of ``cls``."""
+        md = _meta(cls, name)
+        f = next(f for f in dataclasses.fields(cls) if f.name == name)
+        return self.num_field(key, f.default, md["lo"], md["hi"], md["lo_open"], md["hi_open"])
+
     def vector(self, key: str, value: Any, n: int, allowed: str) -> tuple[float, ...]:
         if not isinstance(value, (list, tuple)):
             raise self.fail(key, f"wrong type, expected a list of {n} numbers, not {type(value).__name__}",
@@ -784,14 +878,7 @@ class _Checker:
     def num_field(self, key: str, default: float, lo: float | None, hi: float | None,
                   lo_open: bool = False, hi_open: bool = False) -> float:
         """A number in [lo, hi] (open ends as asked); the allowed text is derived from the bounds."""
-        if lo is not None and hi is not None:
-            allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-        elif lo is not None:
-            allowed = f"a number {'>' if lo_open else '>='} {lo:g}"
-        elif hi is not None:
-            allowed = f"a number {'<' if hi_open else '<='} {hi:g}"
-        else:
-            allowed = "a finite number"
+        allowed = bounds_text(lo, hi, lo_open, hi_open)
         if not self.has(key):
             return default
         raw = self.get(key)
@@ -808,7 +895,7 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
     merged, prov, bases = _resolve(data, file, base_dir, chain)
     ck = _Checker(merged, prov, file)
     name, description = _build_identity(data, file, source, ck)
-    duration = ck.num_field("duration", ONE_LAP, 0.0, MAX_DURATION, lo_open=True)
+    duration = ck.num_spec("duration", Scenario, "duration")
     sim = _build_sim(ck)
     if duration < sim.control_period * (1.0 - 1e-9):
         raise ck.fail("duration", f"shorter than one control tick (sim.control_period = {sim.control_period:g} s)",
@@ -819,10 +906,6 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
                     water=_build_water(ck), sensors=_build_sensors(ck, sim), initial=_build_initial(ck),
                     model=_build_model(ck), render=_build_render(ck), scene=_build_scene(ck),
                     inherits=bases)
-
-
-_NAME_ALLOWED = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
-_DESCRIPTION_ALLOWED = "one line of at most 500 printable characters (no control characters)"
 
 
 def _build_identity(data: Mapping, file: str, source: Path | None, ck: "_Checker") -> tuple[str, str]:
@@ -851,7 +934,7 @@ def _build_identity(data: Mapping, file: str, source: Path | None, ck: "_Checker
 
 
 def _build_seed(ck: "_Checker") -> int:
-    allowed = f"an integer in [0, {SEED_MAX}]"
+    allowed = _meta(Scenario, "seed")["allowed"]
     if not ck.has("seed"):
         return 0
     seed = ck.integer("seed", ck.get("seed"), allowed)
@@ -861,8 +944,8 @@ def _build_seed(ck: "_Checker") -> int:
 
 
 def _build_sim(ck: "_Checker") -> SimSection:
-    timestep = ck.num_field("sim.timestep", _SIM.timestep, MIN_TIMESTEP, MAX_TIMESTEP)
-    control_period = ck.num_field("sim.control_period", _SIM.control_period, MIN_CONTROL_PERIOD, MAX_CONTROL_PERIOD)
+    timestep = ck.num_spec("sim.timestep", SimSection, "timestep")
+    control_period = ck.num_spec("sim.control_period", SimSection, "control_period")
     ratio = control_period / timestep
     n_sub = round(ratio)
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(ratio, 1.0):
@@ -878,7 +961,7 @@ def _build_controller(ck: "_Checker") -> ControllerSection:
     ctype = ControllerSection.type
     if ck.has("controller.type"):
         ctype = ck.choice("controller.type", ck.get("controller.type"), controller_types(), "controller type")
-    tau_allowed = "6 finite numbers [X, Y, Z, K, M, N] in N and N m"
+    tau_allowed = _meta(ControllerSection, "tau")["allowed"]
     tau = None
     if ck.has("controller.tau"):
         if ctype != "open_loop":
@@ -895,8 +978,8 @@ def _build_controller(ck: "_Checker") -> ControllerSection:
     heading = ControllerSection.heading
     if ck.has("controller.heading"):
         heading = ck.choice("controller.heading", ck.get("controller.heading"), HEADINGS, "heading mode")
-    a_max = ck.num_field("controller.a_max", _FIN.a_max, 0.0, math.pi, lo_open=True)
-    lookahead = ck.num_field("controller.lookahead_distance", _GUID.lookahead_distance, 0.0, 5.0)
+    a_max = ck.num_spec("controller.a_max", ControllerSection, "a_max")
+    lookahead = ck.num_spec("controller.lookahead_distance", ControllerSection, "lookahead_distance")
     dofs = _build_dofs(ck)
     nominal_model = ControllerSection.nominal_model
     if ck.has("controller.nominal_model"):
@@ -954,7 +1037,7 @@ def _build_dofs(ck: "_Checker") -> tuple[str, ...]:
     if not ck.has("controller.dofs"):
         return ControllerSection.dofs
     raw = ck.get("controller.dofs")
-    allowed = "a non-empty list of distinct names from " + ", ".join(DOF_NAMES)
+    allowed = _meta(ControllerSection, "dofs")["allowed"]
     if not isinstance(raw, (list, tuple)) or not raw:
         raise ck.fail("controller.dofs", "expected a non-empty list of names", raw, allowed)
     seen = []
@@ -1017,16 +1100,15 @@ def _build_fault_handling(ck: "_Checker") -> FaultHandlingSection:
     mode = FaultHandlingSection.mode
     if ck.has("fault_handling.mode"):
         mode = ck.choice("fault_handling.mode", ck.get("fault_handling.mode"), FAULT_MODES, "fault handling mode")
-    delay = ck.num_field("fault_handling.detection_delay", 0.0, 0.0, MAX_DURATION)
+    delay = ck.num_spec("fault_handling.detection_delay", FaultHandlingSection, "detection_delay")
     return FaultHandlingSection(mode=mode, detection_delay=delay)
 
 
 def _build_water(ck: "_Checker") -> WaterSection:
     current = WaterSection.current
     if ck.has("water.current"):
-        current = ck.vector("water.current", ck.get("water.current"), 3,
-                            "3 finite numbers [north, east, down] in m/s")
-    net_buoyancy = ck.num_field("water.net_buoyancy", _HULL.net_buoyancy, None, None)
+        current = ck.vector("water.current", ck.get("water.current"), 3, _meta(WaterSection, "current")["allowed"])
+    net_buoyancy = ck.num_spec("water.net_buoyancy", WaterSection, "net_buoyancy")
     return WaterSection(current=current, net_buoyancy=net_buoyancy)
 
 
@@ -1046,7 +1128,7 @@ def _build_sensors(ck: "_Checker", sim: SimSection) -> SensorSection:
 def _build_initial(ck: "_Checker") -> InitialSection:
     if not ck.has("initial.eta"):
         return InitialSection()
-    allowed = f"6 finite numbers [x, y, z, phi, theta, psi] in m and rad, NED, 0 <= z <= {_WATER.depth:g} m"
+    allowed = _meta(InitialSection, "eta")["allowed"]
     eta = ck.vector("initial.eta", ck.get("initial.eta"), 6, allowed)
     if not 0.0 <= eta[2] <= _WATER.depth:
         raise ck.fail("initial.eta", "depth z outside the water", ck.get("initial.eta")[2], allowed,
@@ -1057,13 +1139,11 @@ def _build_initial(ck: "_Checker") -> InitialSection:
 def _build_model(ck: "_Checker") -> ModelSection:
     parameters = ModelSection.parameters
     if ck.has("model.parameters"):
-        from ucat_twin.core.paramsets import PARAMETER_SETS
-
-        parameters = ck.choice("model.parameters", ck.get("model.parameters"), PARAMETER_SETS, "parameter set")
+        parameters = ck.choice("model.parameters", ck.get("model.parameters"), _parameter_sets(), "parameter set")
     if not ck.has("model.path"):
         return ModelSection(parameters=parameters)
     raw = ck.get("model.path")
-    allowed = "an existing MJCF file, path relative to the scenario file that names it"
+    allowed = _meta(ModelSection, "path")["allowed"]
     if not isinstance(raw, _ModelPath):
         raise ck.fail("model.path", f"wrong type, expected a string, not {type(raw).__name__}", raw, allowed)
     if not raw.raw.strip():
@@ -1077,10 +1157,6 @@ def _build_model(ck: "_Checker") -> ModelSection:
     return ModelSection(path=raw.resolved.resolve(), parameters=parameters)
 
 
-RENDER_SIZE_ALLOWED = f"an even integer in [{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]"
-"""The documented range of [render] width and height (core.constants, enforced by the renderer too)."""
-
-
 def _build_render(ck: "_Checker") -> RenderSection:
     dims = {}
     for k in ("width", "height"):
@@ -1091,7 +1167,7 @@ def _build_render(ck: "_Checker") -> RenderSection:
                 raise ck.fail(f"render.{k}", "not an even size within the limits", v, RENDER_SIZE_ALLOWED)
         dims[k] = v
     fps = RenderSection.fps
-    fps_allowed = f"an integer in [{FPS_RANGE[0]}, {FPS_RANGE[1]}]"
+    fps_allowed = _meta(RenderSection, "fps")["allowed"]
     if ck.has("render.fps"):
         fps = ck.integer("render.fps", ck.get("render.fps"), fps_allowed)
         if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
@@ -1107,6 +1183,87 @@ def _build_scene(ck: "_Checker") -> SceneSection:
     if ck.has("scene.kind"):
         kind = ck.choice("scene.kind", ck.get("scene.kind"), SCENE_KINDS, "scene kind")
     return SceneSection(kind=kind)
+
+
+# --------------------------------------------------------------------------- the fields, listed
+
+
+@dataclass(frozen=True)
+class FieldInfo:
+    """One key a scenario file may hold (:func:`scenario_fields`)."""
+
+    key: str
+    """dotted key: ``duration``, ``controller.a_max``, ``controller.pid.kp`` (a table by DOF),
+    ``controller.nominal_scale.mass_x``, ``faults[].fin``."""
+    unit: str
+    """SI unit ("" for words and counts, "-" for factors)."""
+    default: Any
+    """the default as TOML/JSON data (None: absent unless given)."""
+    allowed: str
+    """what the loader accepts (the text its messages use)."""
+    doc: str
+    """what the key means."""
+
+
+def _info(key: str, f: dataclasses.Field, default: Any) -> FieldInfo:
+    md = f.metadata
+    return FieldInfo(key=key, unit=md.get("unit", ""), default=_plain(default), allowed=_allowed_of(md),
+                     doc=md.get("doc", ""))
+
+
+def _default_of(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+        return f.default_factory()  # type: ignore[misc]
+    return None
+
+
+def scenario_fields():
+    """Every key a scenario file may hold, as :class:`FieldInfo` records (key, unit, default,
+    allowed, doc), in file order: the top-level keys, each [table]'s keys (the gain tables per gain,
+    keyed by DOF; nominal_scale per axis), then the [[faults]] keys. Derived from the field
+    definitions the loader itself uses, so it lists exactly what the loader accepts."""
+    top = {f.name: f for f in dataclasses.fields(Scenario)}
+    for key in _TOP_KEYS:
+        if key == "base":
+            yield FieldInfo("base", "", None, "a path to another scenario file, relative to this file",
+                            "a scenario file this one inherits from: its values first, this file's over them "
+                            "(tables key by key; name and description never inherited)")
+        else:
+            yield _info(key, top[key], _default_of(top[key]) if key != "name" else None)
+    for table, cls in _SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            if table == "controller" and f.name == "gains":
+                for law, gains in GAIN_TABLES.items():
+                    default = GAIN_TYPES[law]()
+                    dofs = ControllerSection.dofs
+                    for g in gains:
+                        vec = getattr(default, g)
+                        yield FieldInfo(
+                            f"controller.{law}.{g}", GAIN_UNITS[g][0] if GAIN_UNITS[g][0] == GAIN_UNITS[g][1] else
+                            f"{GAIN_UNITS[g][0]} (x, y, z), {GAIN_UNITS[g][1]} (phi, theta, psi)",
+                            {d: float(vec[DOF_NAMES.index(d)]) for d in dofs},
+                            f"a table {{DOF = value}} over the controlled DOFs, each {GAIN_ALLOWED}",
+                            f"{GAIN_UNITS[g][2]}, per DOF (controller.type = {law!r} only; default "
+                            f"{GAIN_SOURCES[law]}, key by key)")
+                continue
+            if table == "controller" and f.name == "nominal_scale":
+                for axis in SCALE_AXES:
+                    lo, hi, lo_open = scale_allowed(axis)
+                    what, dof = axis.split("_", 1)
+                    doc = (f"factor on the controller's model: M's {dof} entry (rigid body + added)"
+                           if what != "damping" else f"factor on the controller's model: D's {dof} entry "
+                           "(linear and quadratic)")
+                    yield FieldInfo(f"controller.nominal_scale.{axis}", "-", 1.0, bounds_text(lo, hi, lo_open), doc)
+                continue
+            info = _info(f"{table}.{f.name}", f, _default_of(f))
+            if cls is SensorSection and not f.metadata.get("allowed"):
+                info = dataclasses.replace(info, allowed="(0, control rate]; absent = a fix at every control tick"
+                                           if f.name == "position_rate" else bounds_text(0.0, None))
+            yield info
+    for key, unit, default, allowed, doc in _FAULT_FIELDS:
+        yield FieldInfo(f"faults[].{key}", unit, default, allowed, doc)
 
 
 # --------------------------------------------------------------------------- public API
@@ -1148,6 +1305,9 @@ def list_scenarios(folder: Path = SCENARIO_DIR) -> list[tuple[Path, str, str]]:
 
 
 __all__ = [
+    "FieldInfo",
+    "scenario_fields",
+    "bounds_text",
     "GAIN_TABLES",
     "GAIN_UNITS",
     "gain_unit",
