@@ -111,6 +111,7 @@ from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_pi_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FinParams, WaterParams, thrust_constant
+from ucat_twin.core.robot import N_FINS, ROBOT
 
 WRENCH_NAMES: tuple[str, ...] = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 """Names of the components of tau = [X, Y, Z, K, M, N], as used by ``priorities``."""
@@ -134,7 +135,7 @@ METHOD_NAMES: tuple[str, ...] = ("heaviside", "pseudoinverse", "constrained", "c
 
 PLAN = Layout(
     ("method", 1),
-    ("fault", 4),
+    ("fault", N_FINS),
     ("row_scale", 6),
     ("x_map", 48),
     ("k_thrust", 1),
@@ -162,9 +163,9 @@ P_LEVEL_DOFS = PLAN.offset("level_dofs")
 PLAN_SIZE = PLAN.size
 
 ALLOC_OUT = Layout(
-    ("force", 4),
-    ("zero_direction", 4),
-    ("amplitude", 4),
+    ("force", N_FINS),
+    ("zero_direction", N_FINS),
+    ("amplitude", N_FINS),
     ("saturated", 1),
     ("scale", 1),
     ("achieved", 6),
@@ -183,8 +184,8 @@ AO_SIZE = ALLOC_OUT.size
 # until they are overwritten fin by fin, and the unit demand u in the achieved slots.
 assert AO_AMP == AO_ZERO + 4
 
-FAULT_SETS: tuple[tuple[int, ...], ...] = ((),) + tuple((i,) for i in range(4)) + tuple(
-    itertools.combinations(range(4), 2))
+FAULT_SETS: tuple[tuple[int, ...], ...] = ((),) + tuple((i,) for i in range(N_FINS)) + tuple(
+    itertools.combinations(range(N_FINS), 2))
 """The 11 fault sets of a plan set row, in order: none, each fin, each pair."""
 PLAN_SET_SIZE = len(FAULT_SETS) * PLAN_SIZE
 
@@ -343,17 +344,9 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 # Matrices (Eqs. 6, 7, Table 2)
 
 
-_B_SIGNS = np.array(
-    [  # columns C_h^1..C_h^4, C_v^1..C_v^4 (Eq. 6)
-        [1, -1, -1, 1, 0, 0, 0, 0],
-        [-1, -1, 1, 1, 0, 0, 0, 0],
-        [0, 0, 0, 0, 1, 1, 1, 1],
-        [0, 0, 0, 0, 1, 1, -1, -1],
-        [0, 0, 0, 0, -1, 1, 1, -1],
-        [-1, 1, -1, 1, 0, 0, 0, 0],
-    ],
-    dtype=float,
-)
+# columns C_h^1..C_h^4, C_v^1..C_v^4 (Eq. 6), from the robot description's sign pairs (X: sx,
+# Y: sy, Z: 1, K: -sy, M: -sx, N: sx sy; ucat_twin.core.robot)
+_B_SIGNS = np.array(ROBOT.allocation_signs(), dtype=float)
 _readonly(_B_SIGNS)
 # B's rows are orthogonal with squared norm 4, so B^dagger = B^T (B B^T)^-1 = B^T / 4 (Eq. 7).
 _PINV = _readonly(_B_SIGNS.T / 4.0)
@@ -554,7 +547,7 @@ def _fin_norms(out):
     """f_u,i = hypot(H_i, V_i) of x held in out[AO_ZERO:AO_ZERO + 8] into the force slots;
     returns the largest."""
     f_u_max = 0.0
-    for i in range(4):
+    for i in range(N_FINS):
         f = math.hypot(out[AO_ZERO + i], out[AO_ZERO + 4 + i])
         out[AO_FORCE + i] = f
         if i == 0 or f > f_u_max:
@@ -571,7 +564,7 @@ def _finish(plan, gain, f_u_max, prev, has_prev, out):
     tol = plan[P_ZERO_TOL] * f_u_max
     k_thrust = plan[P_K_THRUST]
     a_max = plan[P_A_MAX]
-    for i in range(4):
+    for i in range(N_FINS):
         f_i = out[AO_FORCE + i]
         h = out[AO_ZERO + i]
         v = out[AO_AMP + i]
@@ -612,7 +605,7 @@ def allocate_kernel(plan, tau, prev, has_prev, out):
             for j in range(6):
                 acc += u[j] * plan[P_X_MAP + 8 * j + i]
             x[i] = acc
-    for i in range(4):
+    for i in range(N_FINS):
         if plan[P_FAULT + i] != 0.0:
             x[i] = 0.0
             x[i + 4] = 0.0
@@ -657,7 +650,7 @@ def allocate_finish_kernel(plan, x, gain, prev, has_prev, out):
 def fault_bits(mask):
     """The 4-bit fault mask of a (4,) 0/1 mask (nonzero = faulty): bit i for fin i (FR = bit 0)."""
     bits = 0
-    for i in range(4):
+    for i in range(N_FINS):
         if mask[i] != 0.0:
             bits |= 1 << i
     return bits
@@ -767,7 +760,7 @@ def _polygon(n_sides: int) -> tuple[np.ndarray, float]:
 def _polygon_constraints(n_sides: int, f_max: float, n_extra: int) -> tuple[np.ndarray, np.ndarray]:
     normals, off = _polygon(n_sides)
     g = np.zeros((4 * n_sides, 8 + n_extra))
-    for i in range(4):
+    for i in range(N_FINS):
         g[i * n_sides : (i + 1) * n_sides, i] = normals[:, 0]
         g[i * n_sides : (i + 1) * n_sides, 4 + i] = normals[:, 1]
     return g, np.full(4 * n_sides, f_max * off)
@@ -944,7 +937,7 @@ def plan_allocation(
         x_map[:] = _two_fault_map(fault_idx, levels).T
     row = PLAN.pack(
         method=METHOD_NAMES.index(used),
-        fault=[1.0 if i in fault_idx else 0.0 for i in range(4)],
+        fault=[1.0 if i in fault_idx else 0.0 for i in range(N_FINS)],
         row_scale=row_scale,
         x_map=x_map,
         k_thrust=k_thrust,
@@ -989,7 +982,7 @@ def plan_set_row(
 def result_from_out(plan: np.ndarray, out: np.ndarray) -> AllocationResult:
     """The AllocationResult of one output row ``out`` (AO_SIZE,) of the plan row ``plan``
     (views into ``out``; method and faulty fins from the plan)."""
-    fault_idx = tuple(i for i in range(4) if plan[P_FAULT + i] != 0.0)
+    fault_idx = tuple(i for i in range(N_FINS) if plan[P_FAULT + i] != 0.0)
     return AllocationResult(
         force=out[AO_FORCE:AO_FORCE + 4],
         zero_direction=out[AO_ZERO:AO_ZERO + 4],

@@ -57,6 +57,7 @@ from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.types import M_FIN, FaultSpec, FinCommand, Measurement, measurement_from_row, measurement_row
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FilterParams, FinParams, WaterParams, fin_index
+from ucat_twin.core.robot import N_FINS
 
 FAULT_MODES: tuple[str, ...] = ("known", "detector")
 """How the controller learns of a fault (module docstring)."""
@@ -150,7 +151,7 @@ _PLAN_SIZE = PLAN_SIZE
 @njit
 def _n_faulty(cs):
     n = 0
-    for i in range(4):
+    for i in range(N_FINS):
         if cs[CS_FAULTY + i] != 0.0:
             n += 1
     return n
@@ -175,11 +176,11 @@ def controller_begin_kernel(cp, cs, t, meas, info):
     law, tau (Eq. 42 / Eq. 44 / open loop). Returns a status code (ST_*)."""
     info[I_T] = t
     s_wt = math.sin(cp[CP_OMEGA] * t)
-    for i in range(4):  # residual = wrap(measured angle - Eq. 4 target of the last command)
+    for i in range(N_FINS):  # residual = wrap(measured angle - Eq. 4 target of the last command)
         info[I_RESIDUAL + i] = wrap_angle_float(meas[M_FIN + i] - (cs[CS_LAST_AMP + i] * s_wt + cs[CS_LAST_ZERO + i]))
     while True:
         best, t_best = -1, math.inf
-        for i in range(4):
+        for i in range(N_FINS):
             tp = cs[CS_PENDING + i]
             if tp <= t + _EPS_T and tp < t_best:
                 best, t_best = i, tp
@@ -192,7 +193,7 @@ def controller_begin_kernel(cp, cs, t, meas, info):
     if cp[CP_MODE] == 1.0:
         detector_update_kernel(cp[CP_DET:_P_DET_END], cs[CS_DET:_S_DET_END], t, info[I_RESIDUAL:I_RESIDUAL + 4],
                                cs[CS_LAST_AMP:CS_LAST_AMP + 4], cs[CS_FIRED:CS_FIRED + 4])
-        for i in range(4):
+        for i in range(N_FINS):
             if cs[CS_FIRED + i] != 0.0 and _n_faulty(cs) < MAX_ALLOCATION_FAULTS:
                 _switch(cs, i, t)
     ref = info[I_REF:I_REF + R_SIZE]
@@ -211,7 +212,7 @@ def controller_allocate_kernel(cp, cs, info):
     for j in range(6):
         if not math.isfinite(info[I_TAU + j]):
             return ST_BAD_TAU
-    for i in range(4):
+    for i in range(N_FINS):
         if cs[CS_FAULTY + i] != 0.0:
             mask += 1 << i
     off = CP_PLANS + plan_offset(mask)
@@ -226,14 +227,14 @@ def controller_allocate_kernel(cp, cs, info):
 def controller_finish_kernel(cp, cs, info):
     """Stage 3: the command filters (Eqs. 33-34) of the allocation's command; the filtered
     command (info's amp_f, zero_f) is what the fins follow (Eq. 4) until the next tick."""
-    for i in range(4):
+    for i in range(N_FINS):
         z = info[I_ALLOC + AO_ZERO + i]
         cs[CS_PREV_ZERO + i] = z
         info[I_AMP_CMD + i] = info[I_ALLOC + AO_AMP + i]
         info[I_ZERO_CMD + i] = z
     filter_step_kernel(cp[CP_F:_P_F_END], cs[CS_F:_S_F_END], info[I_AMP_CMD:I_AMP_CMD + 4],
                        info[I_ZERO_CMD:I_ZERO_CMD + 4], info[I_AMP_F:I_AMP_F + 4], info[I_ZERO_F:I_ZERO_F + 4])
-    for i in range(4):
+    for i in range(N_FINS):
         # Eq. 33 keeps A_f in [0, A_max] exactly; at the dead-beat limit gamma_A dt = 1 (a 0.1 s
         # period) rounding can leave -1 ulp around 0: clip it.
         if info[I_AMP_F + i] < 0.0:

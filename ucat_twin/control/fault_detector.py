@@ -66,6 +66,7 @@ from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES, FinParams, fin_index
+from ucat_twin.core.robot import N_FINS
 
 DET_MAX_WINDOW = 512
 """Most samples in a window (window / dt, rounded): 5.12 s at the paper's 10 ms control period;
@@ -117,7 +118,7 @@ def detector_reset_kernel(p, s):
     """Empty the windows; forget every detection (rms 0, limit = threshold)."""
     for j in range(DET_S_SIZE):
         s[j] = 0.0
-    for i in range(4):
+    for i in range(N_FINS):
         s[DS_LIMIT + i] = p[DP_THRESHOLD]
 
 
@@ -143,7 +144,7 @@ def detector_update_kernel(p, s, t, residual, amplitude, fired_out):
     writes fired_out (4,) and returns the number of fins newly declared faulty."""
     n_w = int(p[DP_N_WINDOW])
     k = int(s[DS_SLOT])
-    for i in range(4):
+    for i in range(N_FINS):
         r = wrap_angle_float(residual[i])
         s[DS_R2 + 4 * k + i] = r * r
         a = amplitude[i]
@@ -152,7 +153,7 @@ def detector_update_kernel(p, s, t, residual, amplitude, fired_out):
     th = p[DP_THRESHOLD]
     rel = p[DP_RELATIVE]
     n_detected = 0
-    for i in range(4):
+    for i in range(N_FINS):
         if s[DS_DETECTED + i] != 0.0:
             n_detected += 1
     # window sums in slot order (as np.add.reduce(ring, axis=0)), the four fins side by side
@@ -170,7 +171,7 @@ def detector_update_kernel(p, s, t, residual, amplitude, fired_out):
         a2 += s[b + 2]
         a3 += s[b + 3]
     n_fired = 0
-    for i in range(4):
+    for i in range(N_FINS):
         c = s[DS_COUNT + i] + 1.0
         if c > n_w:
             c = float(n_w)
@@ -208,7 +209,7 @@ class _Detections(MutableMapping):
 
     def _fins(self) -> list[int]:
         s = self._det.state
-        on = [i for i in range(4) if s[DS_DETECTED + i] != 0.0]
+        on = [i for i in range(N_FINS) if s[DS_DETECTED + i] != 0.0]
         return sorted(on, key=lambda i: (s[DS_DET_SEQ + i], i))
 
     def __getitem__(self, name: str) -> float:
@@ -372,7 +373,7 @@ class FaultDetector:
         n = detector_update_kernel(self.params, self.state, float(t), self._residual, self._amplitude, self._fired)
         if n == 0:
             return ()
-        return tuple(FIN_NAMES[i] for i in range(4) if self._fired[i] != 0.0)
+        return tuple(FIN_NAMES[i] for i in range(N_FINS) if self._fired[i] != 0.0)
 
 
 __all__ = ["FaultDetector", "DET_MAX_WINDOW", "DET_P", "DET_P_SIZE", "DET_S", "DET_S_SIZE", "DP_DT", "DP_WINDOW",

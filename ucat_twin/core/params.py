@@ -18,8 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-FIN_NAMES: tuple[str, str, str, str] = ("FR", "RR", "RL", "FL")
-"""Fin order, the paper's 1..4 (Eq. 4)."""
+from ucat_twin.core.robot import FIN_NAMES, FIN_SIGNS, N_FINS, ROBOT  # the robot's fins and geometry
 
 DOF_NAMES: tuple[str, ...] = ("x", "y", "z", "phi", "theta", "psi")
 NU_NAMES: tuple[str, ...] = ("u", "v", "w", "p", "q", "r")
@@ -29,7 +28,7 @@ GRAVITY = 9.81
 
 
 def fin_index(name: str) -> int:
-    """Index 0..3 of a fin name in FR, RR, RL, FL; ValueError naming the allowed values."""
+    """Index 0..N_FINS-1 of a fin name in FR, RR, RL, FL; ValueError naming the allowed values."""
     try:
         return FIN_NAMES.index(name)
     except ValueError:
@@ -115,20 +114,21 @@ class FinParams:
     :mod:`ucat_twin.core.paramsets` moves the hinges to (0.26, 0.15) m (Eq. 5's arms) and makes the
     blades normal-force plates (fluid_coef, added_inertia)."""
 
-    psi_f: float = math.radians(30.0)
-    """rad, fin orientation angle in the body's horizontal plane (Paper, Eq. 5, Fig. 3)."""
-    mount_x: float = 0.226
-    """m, |x| of the fin hinge points in the body frame (Lab sim)."""
-    mount_y: float = 0.096
-    """m, |y| of the fin hinge points in the body frame (Lab sim)."""
-    mount_z: float = 0.0
-    """m, z of the fin hinge points in the body frame (Lab sim)."""
-    blade_span: float = 0.18
-    """m, blade length along the hinge axis (Lab sim, 0.18 x 0.10 m)."""
-    blade_chord: float = 0.10
-    """m, blade width from the hinge outwards (Lab sim)."""
-    blade_thickness: float = 0.006
-    """m, blade thickness (Twin)."""
+    psi_f: float = ROBOT.psi_f
+    """rad, fin orientation angle in the body's horizontal plane (Paper, Eq. 5, Fig. 3; the robot
+    description, ucat_twin.core.robot)."""
+    mount_x: float = ROBOT.mount_x
+    """m, |x| of the fin hinge points in the body frame (Lab sim; the robot description)."""
+    mount_y: float = ROBOT.mount_y
+    """m, |y| of the fin hinge points in the body frame (Lab sim; the robot description)."""
+    mount_z: float = ROBOT.mount_z
+    """m, z of the fin hinge points in the body frame (Lab sim; the robot description)."""
+    blade_span: float = ROBOT.blade_span
+    """m, blade length along the hinge axis (Lab sim, 0.18 x 0.10 m; the robot description)."""
+    blade_chord: float = ROBOT.blade_chord
+    """m, blade width from the hinge outwards (Lab sim; the robot description)."""
+    blade_thickness: float = ROBOT.blade_thickness
+    """m, blade thickness (Twin; the robot description)."""
     mass: float = 0.1
     """kg, one fin (Twin estimate; part of HullParams.mass)."""
     omega: float = 4.0 * math.pi
@@ -162,14 +162,14 @@ class FinParams:
 
 @dataclass(frozen=True)
 class AllocationParams:
-    psi_f: float = math.radians(30.0)
-    """rad, fin orientation angle (Paper, Eq. 5)."""
-    m_phi: float = 0.15
-    """m, roll moment arm M_Phi (Paper, Eq. 5)."""
-    m_theta: float = 0.26
-    """m, pitch moment arm M_theta (Paper, Eq. 5)."""
-    m_psi: float = 0.29
-    """m, yaw moment arm M_psi (Paper, Eq. 5)."""
+    psi_f: float = ROBOT.psi_f
+    """rad, fin orientation angle (Paper, Eq. 5; the robot description, ucat_twin.core.robot)."""
+    m_phi: float = ROBOT.m_phi
+    """m, roll moment arm M_Phi (Paper, Eq. 5; the robot description)."""
+    m_theta: float = ROBOT.m_theta
+    """m, pitch moment arm M_theta (Paper, Eq. 5; the robot description)."""
+    m_psi: float = ROBOT.m_psi
+    """m, yaw moment arm M_psi (Paper, Eq. 5; the robot description)."""
     zero_force_tol: float = 1e-12
     """-, a fin force at or below zero_force_tol times the largest fin force of the same demand
     is treated as exactly zero (its zero-direction is held; Twin: removes round-off forces)."""
@@ -247,6 +247,8 @@ def thrust_constant(fin: FinParams = FinParams(), water: WaterParams = WaterPara
 
 __all__ = [
     "FIN_NAMES",
+    "FIN_SIGNS",
+    "N_FINS",
     "DOF_NAMES",
     "NU_NAMES",
     "GRAVITY",

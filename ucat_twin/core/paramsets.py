@@ -28,7 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ucat_twin.core import hydro
-from ucat_twin.core.params import FinParams, HullParams, WaterParams
+from ucat_twin.core.params import FIN_SIGNS, FinParams, HullParams, WaterParams
 
 PARAMETER_SETS: tuple[str, ...] = ("derived", "lab_sim")
 """Names of the plant parameter sets; the first is the default (scenario ``[model] parameters``)."""
@@ -148,9 +148,8 @@ def blade_centroids(fin: FinParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     """(4, 3) centroids, normals and span axes of the blades at rest (hinge angle 0), Fossen body
     frame: centroid = hinge + r_c (-h_i), normal = z, span = the hinge axis (ucat_twin.plant.mjcf's
     geometry of Eq. 5, written here without MuJoCo)."""
-    signs = ((1, -1), (-1, -1), (-1, 1), (1, 1))
     cs, ns, ss = [], [], []
-    for sx, sy in signs:
+    for sx, sy in FIN_SIGNS:
         h = np.array([sx * math.cos(fin.psi_f), sy * math.sin(fin.psi_f), 0.0])
         hinge = np.array([sx * fin.mount_x, -sy * fin.mount_y, fin.mount_z])
         cs.append(hinge - fin.r_c * h)

@@ -45,6 +45,7 @@ import numpy as np
 from ucat_twin.core.frames import body_state_to_ned_nb, body_wrench_to_mj_world_nb, world_ned_to_body_ned_nb
 from ucat_twin.core.jit import njit
 from ucat_twin.core.layout import Layout
+from ucat_twin.core.robot import N_FINS
 
 PLANT_MAX_WINDOW = 512
 """Most control ticks in one lock-in window (one fin cycle, 2 pi / (omega T)): 512 ticks, e.g. a
@@ -53,15 +54,15 @@ PLANT_MAX_WINDOW = 512
 PLANT_P = Layout(
     ("omega", 1), ("tc", 1), ("k_thrust", 1), ("n_window", 1), ("periodic", 1), ("wrench", 48),
     ("added_lin", 3), ("basis", 3 * PLANT_MAX_WINDOW), ("current", 3), ("has_current", 1),
-    ("external", 6), ("has_external", 1), ("clamped", 1), ("anchor_quat", 4), ("act_adr", 4),
-    ("servo_id", 4), ("damper_id", 4), ("hinge_q", 4), ("hull_q", 1), ("hull_v", 1), ("hull_body", 1),
+    ("external", 6), ("has_external", 1), ("clamped", 1), ("anchor_quat", 4), ("act_adr", N_FINS),
+    ("servo_id", N_FINS), ("damper_id", N_FINS), ("hinge_q", N_FINS), ("hull_q", 1), ("hull_v", 1), ("hull_body", 1),
     ("mocap", 1),
 )
 PLANT_S = Layout(
-    ("tick", 1), ("eta", 6), ("nu", 6), ("r", 9), ("fin_angle", 4), ("amp", 4), ("zero", 4),
-    ("stuck", 4), ("stuck_angle", 4), ("effectiveness", 4), ("ring", 4 * PLANT_MAX_WINDOW),
-    ("ring_t", PLANT_MAX_WINDOW), ("thrust_body", 6), ("frame_prev", 3), ("amp_real", 4),
-    ("mean_real", 4), ("thrust", 4),
+    ("tick", 1), ("eta", 6), ("nu", 6), ("r", 9), ("fin_angle", N_FINS), ("amp", N_FINS), ("zero", N_FINS),
+    ("stuck", N_FINS), ("stuck_angle", N_FINS), ("effectiveness", N_FINS), ("ring", N_FINS * PLANT_MAX_WINDOW),
+    ("ring_t", PLANT_MAX_WINDOW), ("thrust_body", 6), ("frame_prev", 3), ("amp_real", N_FINS),
+    ("mean_real", N_FINS), ("thrust", N_FINS),
 )
 PLANT_P_SIZE = PLANT_P.size
 PLANT_S_SIZE = PLANT_S.size
@@ -127,7 +128,7 @@ def plant_pre_kernel(pp, ps, tick, amp, zero, act, ctrl, xfrc) -> None:
     # --- fin drive (Eq. 4) along the chord of the sine over this tick
     s0 = math.sin(omega * t0)
     chord = (math.sin(omega * (t0 + tc)) - s0) / tc
-    for i in range(4):
+    for i in range(N_FINS):
         a = amp[i]
         z = zero[i]
         ps[PS_AMP + i] = a
@@ -202,7 +203,7 @@ def plant_state_kernel(pp, ps, qpos, qvel, mocap_pos) -> None:
             mocap_pos[mc, 0], mocap_pos[mc, 1], mocap_pos[mc, 2] = ax, ay, az
             qpos[qb + 4], qpos[qb + 5], qpos[qb + 6] = 0.0, 0.0, 0.0
             qvel[vb + 3], qvel[vb + 4], qvel[vb + 5] = bu, bv, bw
-    for i in range(4):
+    for i in range(N_FINS):
         ps[PS_FIN + i] = qpos[int(pp[PP_HINGE_Q + i])]
 
 
@@ -219,7 +220,7 @@ def lstsq_sincos_kernel(ph, y, n, coef) -> None:
         row[0] = 1.0
         row[1] = math.sin(ph[j])
         row[2] = math.cos(ph[j])
-        for c in range(4):
+        for c in range(N_FINS):
             row[3 + c] = y[4 * j + c]
         for k in range(3):
             b = row[k]
@@ -268,7 +269,7 @@ def lstsq_sincos_kernel(ph, y, n, coef) -> None:
     for c in range(3):
         if s[c] <= cut or s[c] == 0.0:
             continue
-        for f in range(4):
+        for f in range(N_FINS):
             # (U_c . C_f) / s_c with U_c = R[:, c] / s_c, C = Q^T y (columns 3.. of t)
             g = (t[0, c] * t[0, 3 + f] + t[1, c] * t[1, 3 + f] + t[2, c] * t[2, 3 + f]) / (s[c] * s[c])
             for k in range(3):
@@ -285,7 +286,7 @@ def plant_thrust_kernel(pp, ps) -> None:
     if pp[PP_PERIODIC] != 0.0:
         for r_ in range(3):
             base = PP_BASIS + r_ * PLANT_MAX_WINDOW
-            for f in range(4):
+            for f in range(N_FINS):
                 acc = 0.0
                 for j in range(n):
                     acc += pp[base + j] * ps[PS_RING + 4 * j + f]
@@ -300,7 +301,7 @@ def plant_thrust_kernel(pp, ps) -> None:
     k = pp[PP_K]
     for j in range(6):
         ps[PS_THRUST_BODY + j] = 0.0
-    for i in range(4):
+    for i in range(N_FINS):
         mean = coef[i]
         a = math.hypot(coef[4 + i], coef[8 + i])
         ps[PS_AMP_REAL + i] = a
@@ -326,7 +327,7 @@ def plant_post_kernel(pp, ps, tick, qpos, qvel, mocap_pos) -> int:
     plant_state_kernel(pp, ps, qpos, qvel, mocap_pos)
     n = int(pp[PP_NWIN])
     slot = int(tick) % n
-    for i in range(4):
+    for i in range(N_FINS):
         ps[PS_RING + 4 * slot + i] = ps[PS_FIN + i]
     if pp[PP_PERIODIC] == 0.0:
         ps[PS_RING_T + slot] = (tick + 1) * tc

@@ -40,15 +40,12 @@ import numpy as np
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.frames import S, rotmat_to_quat, vec_to_mj
 from ucat_twin.core.resources import data_dir
-from ucat_twin.core.params import FIN_NAMES, GRAVITY, FinParams, HullParams, SimParams, WaterParams, fin_index
+from ucat_twin.core.params import FIN_NAMES, FIN_SIGNS, GRAVITY, N_FINS, FinParams, HullParams, SimParams, WaterParams, fin_index
 
 MODELS_DIR = data_dir("models")
 """Folder of the MJCF files (the repository's models/, shipped in the wheel as ucat_twin/models)."""
 ROBOT_XML = MODELS_DIR / "ucat.xml"
 """The robot's MJCF."""
-
-FIN_SIGNS: tuple[tuple[int, int], ...] = ((1, -1), (-1, -1), (-1, 1), (1, 1))
-"""(sx, sy) of each fin in FR, RR, RL, FL order: the signs of Eq. 5's tau_x and tau_y rows."""
 
 COB_MASS = 1e-3
 """kg, mass of the tiny body that carries the buoyancy at the centre of buoyancy (Twin: a carrier
@@ -99,8 +96,9 @@ def _index(fin: int | str) -> int:
             return fin_index(fin)
         except ValueError as e:
             raise ConfigError(str(e)) from None
-    if fin not in (0, 1, 2, 3):
-        raise ConfigError(f"fin index {fin!r} is out of range; allowed: 0, 1, 2, 3 (FR, RR, RL, FL)")
+    if fin not in range(N_FINS):
+        raise ConfigError(f"fin index {fin!r} is out of range; allowed: "
+                          f"{', '.join(map(str, range(N_FINS)))} ({', '.join(FIN_NAMES)})")
     return int(fin)
 
 
@@ -138,7 +136,7 @@ def fin_wrench_matrix(params: FinParams = FinParams()) -> np.ndarray:
     variables of Eq. 6) to the body wrench [X, Y, Z, K, M, N] about the centre of gravity, with
     each thrust acting at its fin's hinge point: the twin's true version of Eq. 5."""
     b = np.zeros((6, 8))
-    for i in range(4):
+    for i in range(N_FINS):
         r = mount_point(i, params)
         dh = thrust_direction(i, 0.0, params)  # unit H direction
         dv = np.array([0.0, 0.0, 1.0])  # unit V direction
@@ -192,7 +190,7 @@ def hull_inertia(hull: HullParams = HullParams(), fin: FinParams = FinParams()) 
     The fins' products of inertia cancel by the fore-aft and port-starboard symmetry."""
     total = np.zeros((3, 3))
     ib = np.diag(blade_inertia(fin))
-    for i in range(4):
+    for i in range(N_FINS):
         rf = fin_frame(i, fin)
         c = mount_point(i, fin) + rf @ np.array([fin.r_c, 0.0, 0.0])
         total += rf @ ib @ rf.T + fin.mass * (c @ c * np.eye(3) - np.outer(c, c))
@@ -209,7 +207,7 @@ def hull_inertia(hull: HullParams = HullParams(), fin: FinParams = FinParams()) 
 
 def hull_mass(hull: HullParams = HullParams(), fin: FinParams = FinParams()) -> float:
     """kg, mass of the hull body alone (robot mass minus fins and buoyancy carrier)."""
-    m = hull.mass - 4.0 * fin.mass - COB_MASS
+    m = hull.mass - N_FINS * fin.mass - COB_MASS
     if m <= 0:
         raise ConfigError(
             f"hull.mass={hull.mass} kg must exceed the four fins' mass 4 x fin.mass={4 * fin.mass} kg; "

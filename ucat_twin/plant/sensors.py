@@ -41,6 +41,7 @@ from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout, adopt_rows, check_row
+from ucat_twin.core.robot import N_FINS
 from ucat_twin.core.types import M_ETA, M_FIN, M_FRESH, M_NU, M_SIZE, Measurement, measurement_from_row
 
 
@@ -117,7 +118,7 @@ def sensors_kernel(sp, ss, t, eta, nu, fin_angle, z_buf, meas_out) -> int:
         for j in range(6):
             meas_out[M_ETA + j] = eta[j]
             meas_out[M_NU + j] = nu[j]
-        for j in range(4):
+        for j in range(N_FINS):
             meas_out[M_FIN + j] = fin_angle[j]
         meas_out[M_FRESH] = 1.0
         return int(ss[SS_CURSOR])
@@ -167,11 +168,11 @@ def sensors_kernel(sp, ss, t, eta, nu, fin_angle, z_buf, meas_out) -> int:
             meas_out[M_NU + j] = nu[j] + 0.0
     s = sp[SP_FIN_NOISE]
     if s > 0:
-        for j in range(4):
+        for j in range(N_FINS):
             meas_out[M_FIN + j] = fin_angle[j] + (0.0 + s * z_buf[c + j])
         c += 4
     else:
-        for j in range(4):
+        for j in range(N_FINS):
             meas_out[M_FIN + j] = fin_angle[j] + 0.0
     meas_out[M_FRESH] = fresh
     ss[SS_CURSOR] = c

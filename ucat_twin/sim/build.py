@@ -7,15 +7,15 @@ from dataclasses import replace
 import numpy as np
 
 from ucat_twin.core.paramsets import parameter_set  # at import: its SciPy import precedes any run output
-from ucat_twin.core.params import FilterParams, FinParams, GuidanceParams, SimParams, WaterParams
+from ucat_twin.core.params import AllocationParams, FilterParams, FinParams, GuidanceParams, SimParams, WaterParams
 
 
-def _twin_arguments(scenario, *, scene: bool = True, parameters=None) -> dict:
+def _twin_arguments(scenario, *, scene: bool = True, parameters=None, robot=None) -> dict:
     """The Twin keyword arguments that a scenario describes (build_twin's, without ``model``)."""
     s = scenario
     pset = parameters if parameters is not None else parameter_set(s.model.parameters)  # [model] parameters
     hull = replace(pset.hull, net_buoyancy=s.water.net_buoyancy)
-    fin = replace(pset.fin, a_max=s.controller.a_max)
+    fin = replace(pset.fin if robot is None else robot.fin_params(pset.fin), a_max=s.controller.a_max)
     sim = SimParams(timestep=s.sim.timestep, control_period=s.sim.control_period)
     eta0 = None if s.initial.eta is None else np.asarray(s.initial.eta, dtype=float)
     return dict(
@@ -31,15 +31,17 @@ def _twin_arguments(scenario, *, scene: bool = True, parameters=None) -> dict:
     )
 
 
-def build_twin(scenario, *, scene: bool = True, parameters=None, model=None):
+def build_twin(scenario, *, scene: bool = True, parameters=None, model=None, robot=None):
     """The physical twin that a scenario describes (parameters from ucat_twin.core.params, overridden
     by the scenario's fields). ``parameters``: a ucat_twin.core.paramsets.ParameterSet to use instead
     of the scenario's named set (sensitivity studies: a set with varied uncertain values).
-    ``model``: an MjModel compiled from the same arguments, to share (lockstep batches)."""
+    ``model``: an MjModel compiled from the same arguments, to share (lockstep batches).
+    ``robot``: a :class:`ucat_twin.core.robot.RobotDescription` whose fin geometry (psi_f, hinge
+    points, blades) replaces the parameter set's (None: the set's own, U-CAT's)."""
     from ucat_twin.plant.twin import Twin
 
     # model: a lockstep batch's shared model (ucat_twin.sim.engine), compiled from the same key
-    return Twin(**_twin_arguments(scenario, scene=scene, parameters=parameters), model=model)
+    return Twin(**_twin_arguments(scenario, scene=scene, parameters=parameters, robot=robot), model=model)
 
 
 def twin_model_key(scenario, *, scene: bool = True, parameters=None) -> str:
@@ -55,9 +57,11 @@ def twin_model_key(scenario, *, scene: bool = True, parameters=None) -> str:
                      model_path=a["model_path"], rig=False)
 
 
-def build_controller(scenario):
+def build_controller(scenario, *, robot=None):
     """The fault-tolerant controller that a scenario describes; every period in it (control law,
-    guidance, command filters, detector) is the scenario's control period."""
+    guidance, command filters, detector) is the scenario's control period. ``robot``: a
+    :class:`ucat_twin.core.robot.RobotDescription` whose psi_f and Eq. 5 moment arms the allocation
+    uses (None: U-CAT's, the AllocationParams defaults)."""
     from ucat_twin.control.controller import FaultTolerantController
     from ucat_twin.control.guidance import Guidance
 
@@ -74,6 +78,7 @@ def build_controller(scenario):
                           dt=s.sim.control_period, heading=c.heading),
         allocation_method=c.allocation,
         fin=fin,
+        alloc_params=AllocationParams() if robot is None else robot.allocation_params(AllocationParams()),
         filter_params=replace(FilterParams(), dt=s.sim.control_period),
         control_period=s.sim.control_period,
         fault_mode=s.fault_handling.mode,

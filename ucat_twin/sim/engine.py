@@ -48,6 +48,7 @@ from ucat_twin.core.constants import DEFAULT_DECIMATE, LOG_MODES
 from ucat_twin.core.errors import ConfigError, PhysicsError
 from ucat_twin.core.jit import njit
 from ucat_twin.core.params import FIN_NAMES
+from ucat_twin.core.robot import N_FINS
 from ucat_twin.core.types import M_SIZE, measurement_row
 from ucat_twin.plant import kernels as pk
 from ucat_twin.plant.mjc import MJ_STEP, pointers
@@ -85,7 +86,7 @@ def _log_row(k1, T, ps, info, cs, fault_code, row):
         row[rl.L_ETA_D + j] = info[I_REF + R_ETA_D + j]
         row[rl.L_NU + j] = ps[pk.PS_NU + j]
         row[rl.L_TAU + j] = info[I_TAU + j]
-    for i in range(4):
+    for i in range(N_FINS):
         row[rl.L_AMP_CMD + i] = info[I_AMP_F + i]
         row[rl.L_ZERO_CMD + i] = info[I_ZERO_F + i]
         row[rl.L_AMP_REAL + i] = ps[pk.PS_AMP_REAL + i]

@@ -61,6 +61,7 @@ from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_angle, wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES
+from ucat_twin.core.robot import N_FINS
 from ucat_twin.sim.runlog import L_ETA, L_ETA_D, L_SATURATED, L_SCALE, L_SIZE, L_T, L_THRUST
 
 N_SUMS = 11
@@ -130,7 +131,7 @@ def metrics_accumulate_kernel(acc, row):
     _add(acc, MS_POS, ex * ex + ey * ey + ez * ez)
     _add(acc, MS_SAT, row[L_SATURATED])
     _add(acc, MS_SCALE, row[L_SCALE])
-    for i in range(4):
+    for i in range(N_FINS):
         _add(acc, MS_THRUST + i, row[L_THRUST + i])
     _max_abs(acc, 0, ex)
     _max_abs(acc, 1, ey)
