@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from ucat_twin.core.constants import FAULT_KINDS
+from ucat_twin.core.faults import EFFECTIVENESS_KINDS
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import FIN_NAMES, WaterParams
 from ucat_twin.core.paramsets import parameter_set, vary
@@ -347,7 +348,7 @@ def apply_point(base: Scenario, point: dict, duration: float | None = None) -> d
             kind = point.get("fault_kind", first.kind if first else "dead")
             f: dict[str, Any] = {"fin": fin, "kind": kind,
                                  "time": float(point.get("fault_time", first.time if first else 0.0))}
-            if kind == "partial":
+            if kind in EFFECTIVENESS_KINDS:
                 eff = point.get("fault_effectiveness", first.effectiveness if first else None)
                 if eff is not None:
                     f["effectiveness"] = float(eff)
@@ -532,8 +533,8 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
                                  "a fault_fin axis, or base scenarios with a fault")
     if "fault_effectiveness" in names:
         kinds = next((a.values for a in axes if a.name == "fault_kind"), None)
-        partial = ("partial" in kinds) if kinds is not None else any(b.faults and b.faults[0].kind == "partial"
-                                                                     for b in bases)
+        partial = (any(k in EFFECTIVENESS_KINDS for k in kinds) if kinds is not None
+                   else any(b.faults and b.faults[0].kind in EFFECTIVENESS_KINDS for b in bases))
         if not partial:
             raise _error(file, "axes.fault_effectiveness", "no sample has a partial fault to apply it to",
                          "fault_effectiveness", "a fault_kind axis with 'partial', or partial base faults")

@@ -6,12 +6,9 @@ a value enforce, so that what the README allows and what runs can never differ.
 """
 from __future__ import annotations
 
-#: Fault kinds: "dead" (servo off, fin hangs free), "stuck" (locked at its angle),
-#: "partial" (thrust x effectiveness in (0, 1)).
-FAULT_KINDS: tuple[str, ...] = ("dead", "stuck", "partial")
-#: Fault kinds after which the controller switches to the column-elimination allocation
-#: (Eqs. 35-39, Table 2); a partial fault keeps the nominal allocation.
-SWITCHING_KINDS: tuple[str, ...] = ("dead", "stuck")
+#: Fault kinds and the kinds after which the controller switches to the column-elimination
+#: allocation (Eqs. 35-39, Table 2): read from the fault table, ucat_twin.core.faults.
+from ucat_twin.core.faults import FAULT_KINDS, SWITCHING_KINDS  # noqa: E402
 
 #: Cameras of the scene (plant/scene.py defines them in MJCF), used by render and viewer.
 CHASE_CAMERA = "chase"

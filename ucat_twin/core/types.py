@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ucat_twin.core.constants import FAULT_KINDS, SWITCHING_KINDS
+from ucat_twin.core.faults import EFFECTIVENESS_KINDS, fault_kind
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import FIN_NAMES
 
@@ -86,15 +87,15 @@ class FaultSpec:
             raise ConfigError(f"fault kind={self.kind!r} for fin {self.fin} is invalid; "
                               f"allowed: {', '.join(FAULT_KINDS)}")
         e = self.effectiveness
-        if self.kind == "partial":
+        if fault_kind(self.kind).takes_effectiveness:
             ok = isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e)
             if not (ok and 0.0 < e < 1.0):
-                raise ConfigError(f"effectiveness={e!r} for a partial fault of fin {self.fin} is invalid; "
+                raise ConfigError(f"effectiveness={e!r} for a {self.kind} fault of fin {self.fin} is invalid; "
                                   "allowed: a number in (0, 1)")
             object.__setattr__(self, "effectiveness", float(e))
         elif e is not None:
             raise ConfigError(f"effectiveness={e!r} given for a {self.kind!r} fault of fin {self.fin}; "
-                              "allowed: only with kind 'partial'")
+                              f"allowed: only with kind {' or '.join(repr(k) for k in EFFECTIVENESS_KINDS)}")
 
     @property
     def switches_allocation(self) -> bool:

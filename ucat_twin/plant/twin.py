@@ -71,6 +71,7 @@ from ucat_twin.plant import mjcf as mdl
 from ucat_twin.core.errors import ConfigError, PhysicsError
 from ucat_twin.core.frames import pose_to_mj, vec_to_ned, world_ned_to_mj
 from ucat_twin.core.constants import FAULT_KINDS
+from ucat_twin.core.faults import FAULT_TABLE, fault_kind
 from ucat_twin.core.layout import adopt_rows
 from ucat_twin.core.types import FaultSpec, FinCommand, Measurement, TrueState
 from ucat_twin.core.params import FIN_NAMES, FinParams, HullParams, SimParams, WaterParams, fin_index, thrust_constant
@@ -345,19 +346,24 @@ class Twin:
         fin, kind, effectiveness = fault.fin, fault.kind, fault.effectiveness
         i = fin_index(fin)
         self.heal(fin)
-        if kind == "dead":
-            for a in (self._servo[i], self._damper[i]):
-                self._gainprm[a, :3] = 0.0
-                self._biasprm[a, :3] = 0.0
-            # the drag model is the thrust of a *driven* fin: a limp one, swung by the rocking hull,
-            # meets only MuJoCo's fluid forces on its blade (which the twin computes anyway)
-            self.state[PS_EFF + i] = 0.0
-        elif kind == "stuck":
-            self.state[PS_STUCK_ANGLE + i] = self.state[PS_FIN + i]
-            self.state[PS_STUCK + i] = 1.0
-        else:
-            self.state[PS_EFF + i] = float(effectiveness)
+        getattr(self, _PLANT_ACTIONS[fault_kind(kind).plant])(i, effectiveness)  # the fault table's action
         self.faults[fin] = kind
+
+    # the plant behaviour of each fault table action (ucat_twin.core.faults.FaultKind.plant)
+    def _fault_servo_off(self, i: int, effectiveness: float | None) -> None:
+        for a in (self._servo[i], self._damper[i]):
+            self._gainprm[a, :3] = 0.0
+            self._biasprm[a, :3] = 0.0
+        # the drag model is the thrust of a *driven* fin: a limp one, swung by the rocking hull,
+        # meets only MuJoCo's fluid forces on its blade (which the twin computes anyway)
+        self.state[PS_EFF + i] = 0.0
+
+    def _fault_lock(self, i: int, effectiveness: float | None) -> None:
+        self.state[PS_STUCK_ANGLE + i] = self.state[PS_FIN + i]
+        self.state[PS_STUCK + i] = 1.0
+
+    def _fault_scale_thrust(self, i: int, effectiveness: float | None) -> None:
+        self.state[PS_EFF + i] = float(effectiveness)
 
     def heal(self, fin: str | None = None) -> None:
         """Repair one fin (or all with None)."""
@@ -486,5 +492,12 @@ def divergence_error(t: float, arrays, warn: np.ndarray, warn0: np.ndarray) -> P
     return PhysicsError(f"MuJoCo warning {name} at t={t:.3f} s: the physics diverged (MuJoCo reset its state)",
                         t=t, quantity=name)
 
+
+_PLANT_ACTIONS = {"servo_off": "_fault_servo_off", "lock": "_fault_lock", "scale_thrust": "_fault_scale_thrust"}
+"""Method of :class:`Twin` that carries out each plant action of the fault table."""
+_missing = sorted({k.plant for k in FAULT_TABLE} - set(_PLANT_ACTIONS))
+if _missing:  # a fault table row whose plant behaviour is not written
+    raise ImportError(f"fault table plant action(s) {_missing} have no behaviour in the twin; "
+                      f"allowed: {', '.join(sorted(_PLANT_ACTIONS))}")
 
 __all__ = ["Twin", "divergence_error", "FAULT_KINDS", "DEFAULT_ETA0"]

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from ucat_twin.core.faults import FAULT_KINDS, fault_kind
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.report.paper import PAPER_RUNS
 from ucat_twin.report.schema import check_log_header, check_log_values, check_metrics
@@ -152,8 +153,9 @@ def faults_text(faults: list[dict]) -> str:
     for f in faults:
         t = num(f.get("time"))
         kind = f.get("kind", "?")
-        if kind == "partial" and f.get("effectiveness") is not None:
-            kind = f"partial {100 * num(f['effectiveness']):.0f}%"
+        if kind in FAULT_KINDS:
+            eff = f.get("effectiveness")
+            kind = fault_kind(kind).text(None if eff is None else num(eff))
         parts.append(f"{f.get('fin', '?')} {kind} at {t:g} s")
     return ", ".join(parts) if parts else "none"
 

@@ -58,7 +58,7 @@ from ucat_twin.sim import runlog as rl
 from ucat_twin.sim.build import build_controller, build_twin
 from ucat_twin.sim.metrics import MA_SIZE, metrics_accumulate_kernel, metrics_reset_kernel
 
-FAULT_CODE = {None: 0, "dead": 1, "stuck": 2, "partial": 3}
+from ucat_twin.core.faults import FAULT_CODE  # noqa: E402  (the fault table: the log's fault codes)
 """The log's fault_F column: 0 healthy, 1 dead, 2 stuck, 3 partial."""
 
 # status codes of the engine kernels, per sim (beside the controller's ST_*)

@@ -42,6 +42,7 @@ from ucat_twin.control.controller import FAULT_MODES, MAX_ALLOCATION_FAULTS
 from ucat_twin.control.guidance import HEADINGS
 from ucat_twin.control.laws import REGISTRY as _LAW_REGISTRY
 from ucat_twin.core.constants import CAMERAS, FAULT_KINDS, RENDER_SIZE_MAX, RENDER_SIZE_MIN, SWITCHING_KINDS
+from ucat_twin.core.faults import EFFECTIVENESS_KINDS
 from ucat_twin.core.constants import SCENE_KINDS
 from ucat_twin.core.errors import ScenarioError
 from ucat_twin.core.resources import data_dir
@@ -813,16 +814,17 @@ def _build_fault(ck: "_Checker", entry: Mapping, pre: str, duration: float) -> S
         if not 0.0 <= t < duration:
             raise ck.fail("faults", "fault time outside the run", entry["time"], t_allowed, fld=f"{pre}.time")
     eff = None
-    e_allowed = "a number in (0, 1), only with kind = 'partial'"
+    e_kinds = " or ".join(f"kind = {k!r}" for k in EFFECTIVENESS_KINDS)
+    e_allowed = f"a number in (0, 1), only with {e_kinds}"
     if "effectiveness" in entry:
-        if kind != "partial":
-            raise ck.fail("faults", f"only for kind = 'partial' (kind is {kind!r})", entry["effectiveness"],
+        if kind not in EFFECTIVENESS_KINDS:
+            raise ck.fail("faults", f"only for {e_kinds} (kind is {kind!r})", entry["effectiveness"],
                           e_allowed, fld=f"{pre}.effectiveness")
         eff = ck.number("faults", entry["effectiveness"], e_allowed, fld=f"{pre}.effectiveness")
         if not 0.0 < eff < 1.0:
             raise ck.fail("faults", "out of range", entry["effectiveness"], e_allowed, fld=f"{pre}.effectiveness")
-    elif kind == "partial":
-        raise ck.fail("faults", "required by kind = 'partial'", MISSING, e_allowed, fld=f"{pre}.effectiveness")
+    elif kind in EFFECTIVENESS_KINDS:
+        raise ck.fail("faults", f"required by kind = {kind!r}", MISSING, e_allowed, fld=f"{pre}.effectiveness")
     return ScheduledFault(FaultSpec(fin=fin, kind=kind, effectiveness=eff), time=t)
 
 

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from ucat_twin.core.frames import vec_to_mj
+from ucat_twin.core.faults import FAULT_RGBA as _FAULT_RGBA
 from ucat_twin.core.params import FIN_NAMES, GuidanceParams
 
 __all__ = [
@@ -46,8 +47,8 @@ TRAIL_FADE_RGB = (0.10, 0.36, 0.42)
 """the water's colour (the scene's fog), which the trail's oldest end fades into."""
 TRAIL_FADE_MIN = 0.25
 """weight of TRAIL_RGBA at the trail's oldest end (1 at the robot)."""
-FAULT_RGBA = {"dead": (0.95, 0.05, 0.05, 1.0), "stuck": (0.95, 0.05, 0.05, 1.0), "partial": (1.0, 0.45, 0.0, 1.0)}
-"""colour of a faulty fin by fault kind (core.constants.FAULT_KINDS): failed fins red, a partial fin orange."""
+FAULT_RGBA = dict(_FAULT_RGBA)
+"""colour of a faulty fin by fault kind (the fault table, ucat_twin.core.faults): failed fins red, a partial fin orange."""
 ELLIPSE_SEGMENTS = 96
 """line segments of the drawn reference ellipse (one lap of Eqs. 46-47)."""
 TRAIL_SAMPLE_PERIOD = 0.25
