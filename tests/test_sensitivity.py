@@ -58,7 +58,8 @@ def test_cli_writes_the_study_into_out(tmp_path, capsys):
     from ucat_twin.app.cli import main
 
     out = tmp_path / "sens"
-    rc = main(["sensitivity", "--out", str(out), "--jobs", "1", "--duration", "0.5", "--only", "blade_cn"])
+    rc = main(["sensitivity", "--out", str(out), "--jobs", "1", "--duration", "0.5", "--only", "blade_cn",
+               "--store", str(tmp_path / "store")])
     assert rc == 0, capsys.readouterr().err
     study = json.loads((out / "sensitivity.json").read_text())
     assert study["complete"] is True
@@ -66,3 +67,61 @@ def test_cli_writes_the_study_into_out(tmp_path, capsys):
     assert all(p["n_runs"] == 10 for p in study["plants"].values())
     assert [r["id"] for r in study["flips"]] == list(sens.FINDING_IDS)
     assert (out / "sensitivity.md").is_file()
+    assert "30 runs (30 run now, 0 errors)" in capsys.readouterr().out
+    # the runs are the campaign engine's: the nominal and the high-end runs are the ones a single
+    # Simulation of the same scenario and plant gives, bit for bit
+    from ucat_twin.sim.build import build_twin
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+
+    sc = load_scenario(SCENARIO_DIR / "fr_pid.toml").with_overrides(duration=0.5)
+    u = ps.parameter_set("derived").uncertain["blade_cn"]
+    assert study["plants"]["blade_cn:high"]["overrides"] == {"blade_cn": u.high}
+    for label, pset in (("nominal", None), ("blade_cn:high", ps.vary("derived", blade_cn=u.high))):
+        m = Simulation(sc, twin=build_twin(sc, parameters=pset)).run().metrics
+        assert study["plants"][label]["runs"]["fr_pid"]["rms_position"] == m["rms_position"]
+    # a second invocation finds every run in the store, runs none and writes the same study
+    first = (out / "sensitivity.json").read_bytes()
+    rc = main(["sensitivity", "--out", str(out), "--jobs", "1", "--duration", "0.5", "--only", "blade_cn",
+               "--store", str(tmp_path / "store")])
+    assert rc == 0 and "30 runs (0 run now, 0 errors)" in capsys.readouterr().out
+    assert (out / "sensitivity.json").read_bytes() == first
+
+
+def test_the_study_is_a_one_at_a_time_campaign():
+    """scenarios/campaigns/sensitivity.toml: the nominal plant, then each uncertain value alone at
+    the low and the high end of its documented range (the plants() of the study), x the ten runs."""
+    from ucat_twin.campaign.spec import PLANT_PREFIX
+    from ucat_twin.sim.scenario import PAPER_SCENARIOS
+
+    camp = sens.study_campaign()
+    assert camp.sampling == "one_at_a_time"
+    pts = camp.design()
+    want = sens.plants("derived")
+    assert len(pts) == len(want) == 29
+    for pt, (label, ov) in zip(pts, want):
+        assert {k[len(PLANT_PREFIX):]: v for k, v in pt.items()} == ov
+        assert sens._label(pt, camp.axes) == label
+    tasks = camp.tasks()
+    assert len(tasks) == 29 * len(PAPER_SCENARIOS) and {t.base for t in tasks} == set(PAPER_SCENARIOS)
+    only = sens.study_campaign(only=["drag_yaw"], duration=2.0)
+    assert [sens._label(p, only.axes) for p in only.design()] == ["nominal", "drag_yaw:low", "drag_yaw:high"]
+    assert {t.scenario["duration"] for t in only.tasks()} == {2.0}
+    lab = sens.study_campaign("lab_sim")
+    assert {b.model.parameters for b in lab.bases} == {"lab_sim"}
+    assert len(lab.design()) == len(sens.plants("lab_sim"))
+
+
+def test_one_at_a_time_sampling_in_a_campaign_file(tmp_path):
+    from ucat_twin.campaign.spec import CampaignError, load_campaign
+
+    f = tmp_path / "oat.toml"
+    f.write_text('name = "oat"\nbase = "fr_smc"\nsampling = "one_at_a_time"\n'
+                 '[axes.fault_fin]\nvalues = ["FR", "RL"]\n[axes.fault_time]\nrange = [10.0, 20.0]\n')
+    camp = load_campaign(f)
+    assert camp.design() == [{}, {"fault_fin": "FR"}, {"fault_fin": "RL"}, {"fault_time": 10.0},
+                             {"fault_time": 20.0}]
+    f.write_text('name = "oat"\nbase = "fr_smc"\nsampling = "one_at_a_time"\nsamples = 4\n'
+                 '[axes.fault_fin]\nvalues = ["FR"]\n')
+    with pytest.raises(CampaignError, match="samples"):
+        load_campaign(f)

@@ -280,7 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
                        description="Run the ten paper runs on the derived plant at its nominal values and "
-                       "with each uncertain value at the low and high end of its range; write "
+                       "with each uncertain value at the low and high end of its range (the campaign "
+                       "scenarios/campaigns/sensitivity.toml on the campaign engine); write "
                        "OUT/sensitivity.md (which parameters flip which finding) and OUT/sensitivity.json.",
                        epilog="example: ucat-twin sensitivity --jobs 2")
     p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
@@ -289,6 +290,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_float("--duration"), default=None,
                    help="simulated s per run (default: one lap)")
     p.add_argument("--only", nargs="+", default=None, metavar="VALUE", help="only these uncertain values")
+    p.add_argument("--store", type=Path, default=None, metavar="DIR",
+                   help="campaign store of the study's runs (default runs/campaigns/sensitivity; resumed)")
     p.set_defaults(func=cmd_sensitivity)
     return ap
 
@@ -465,7 +468,7 @@ def cmd_sensitivity(args) -> int:
 
     check_writable_dir(args.out)
     return sensitivity.run_cli(args.out, jobs=max(1, args.jobs), set_name=args.parameters, duration=args.duration,
-                               only=args.only)
+                               only=args.only, store=args.store)
 
 
 class Terminated(KeyboardInterrupt):

@@ -3,7 +3,11 @@
 ``ucat-twin sensitivity`` (or ``python -m ucat_twin.app.sensitivity``) runs the paper's ten runs
 (PAPER_SCENARIOS, one lap each) on the ``derived`` plant at its nominal values, then for each
 uncertain value of the set (ucat_twin.core.paramsets.ParameterSet.uncertain) at the low and the
-high end of its range, the others nominal: 1 + 2 x 14 = 29 plants, 290 runs, on a process pool.
+high end of its range, the others nominal: 1 + 2 x 14 = 29 plants, 290 runs. The study is a
+campaign, ``scenarios/campaigns/sensitivity.toml`` (``sampling = "one_at_a_time"`` over the plant
+axes), run by the campaign engine and store (:mod:`ucat_twin.campaign`): lockstep batches on
+worker processes, every finished run kept in the store (``--store``), so that a second invocation
+runs only what is missing.
 Each plant's runs give the five findings (ucat_twin.report findings_from_metrics); a finding that
 holds at the nominal plant but not at some end of a range is *fragile*, named with the parameter
 and end that flip it (and one that fails at the nominal plant but holds at some end is reported
@@ -19,14 +23,17 @@ flip is the plant's doing. The runs are deterministic: the same command gives th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from ucat_twin.campaign.spec import PLANT_PREFIX, Axis, AxisDef, Campaign, load_campaign, resolve_campaign_path
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.io import write_json, write_text
-from ucat_twin.core.paramsets import DEFAULT_SET, parameter_set, vary
+from ucat_twin.core.paramsets import DEFAULT_SET, parameter_set
 
 FINDING_IDS = ("nominal_tracking", "smc_better_under_faults", "fr_hardest_for_pid", "fl_degrades_x",
                "rl_hurts_pid_heading")
@@ -48,35 +55,69 @@ first: the PID's Routh margins, shared/fidelity_notes.md); values of a set not n
 def plants(set_name: str = DEFAULT_SET) -> list[tuple[str, dict]]:
     """(label, uncertain-value overrides) of every plant of the study: "nominal", then
     "NAME:low" and "NAME:high" per uncertain value (in ORDER)."""
-    p = parameter_set(set_name)
     out = [("nominal", {})]
-    names = [n for n in ORDER if n in p.uncertain] + [n for n in p.uncertain if n not in ORDER]
-    for name, u in ((n, p.uncertain[n]) for n in names):
+    for name, u in _ordered(set_name):
         out.append((f"{name}:low", {name: u.low}))
         out.append((f"{name}:high", {name: u.high}))
     return out
 
 
-def _run(job: tuple[str, str, str, dict, float | None]) -> tuple[str, str, dict]:
-    """One run (worker process): (plant label, scenario name, metrics)."""
-    label, scenario_name, set_name, overrides, duration = job
-    from dataclasses import replace
+def _ordered(set_name: str) -> list:
+    """(name, Uncertain) of the set's uncertain values in ORDER (values not named there follow)."""
+    p = parameter_set(set_name)
+    names = [n for n in ORDER if n in p.uncertain] + [n for n in p.uncertain if n not in ORDER]
+    return [(n, p.uncertain[n]) for n in names]
 
-    from ucat_twin.sim.loop import Simulation, build_twin
-    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
-    sc = load_scenario(SCENARIO_DIR / f"{scenario_name}.toml")
-    if duration is not None:
-        sc = replace(sc, duration=duration)
-    if "net_buoyancy" in overrides:  # the scenario's [water] net_buoyancy is what the twin is built with
-        sc = replace(sc, water=replace(sc.water, net_buoyancy=float(overrides["net_buoyancy"])))
-    pset = vary(set_name, **overrides) if overrides else parameter_set(set_name)
-    sim = Simulation(sc, twin=build_twin(sc, parameters=pset))
-    result = sim.run()
-    m = result.metrics
-    keep = {k: m.get(k) for k in ("rms", "rms_position", "saturation_fraction", "complete", "duration_s",
-                                   "duration_requested_s", "error")}
-    return label, scenario_name, keep
+STUDY_CAMPAIGN = "sensitivity"
+"""The study's campaign file, scenarios/campaigns/sensitivity.toml (sampling = "one_at_a_time")."""
+DEFAULT_STORE = Path("runs") / "campaigns" / STUDY_CAMPAIGN
+"""Where the study's campaign store goes by default (relative to the working folder, like
+``ucat-twin campaign``); a second invocation resumes from it."""
+
+_KEEP = ("rms", "rms_position", "saturation_fraction", "complete", "duration_s", "duration_requested_s", "error")
+"""The metrics of a run that the study keeps."""
+
+
+@dataclass(frozen=True)
+class _Study(Campaign):
+    """The study's campaign, with only some uncertain values (``--only``) studied: the points of
+    the others are left out of the design (the store's columns stay the file's)."""
+
+    only: tuple[str, ...] | None = None
+
+    def design(self, samples: int | None = None) -> list[dict]:
+        pts = super().design(samples)
+        if self.only is None:
+            return pts
+        return [p for p in pts if not p or next(iter(p))[len(PLANT_PREFIX):] in self.only]
+
+
+def study_campaign(set_name: str = DEFAULT_SET, duration: float | None = None,
+                   only: list[str] | None = None) -> Campaign:
+    """The study as a campaign: scenarios/campaigns/sensitivity.toml (the ten paper runs, each
+    uncertain value of the derived set alone at both ends of its range), its bases on the plant set
+    ``set_name`` (another set: that set's uncertain values as the axes), ``duration`` s per run
+    (None: the file's, one lap), only the values ``only`` (None: all)."""
+    camp = load_campaign(resolve_campaign_path(STUDY_CAMPAIGN))
+    bases, axes = camp.bases, camp.axes
+    if {b.model.parameters for b in bases} != {set_name}:
+        bases = tuple(replace(b, model=replace(b.model, parameters=set_name)) for b in bases)
+        axes = tuple(Axis(PLANT_PREFIX + n, range=(u.low, u.high),
+                          adef=AxisDef(PLANT_PREFIX + n, "float", u.unit, u.reason, u.low, u.high))
+                     for n, u in ((n, parameter_set(set_name).uncertain[n]) for n, _ in _ordered(set_name)))
+    fields = {f.name: getattr(camp, f.name) for f in dataclasses.fields(Campaign)}
+    fields.update(bases=bases, axes=axes, duration=camp.duration if duration is None else float(duration))
+    return _Study(**fields, only=None if not only else tuple(only))
+
+
+def _label(point: dict, axes) -> str:
+    """The plant label of a design point: "nominal", or "NAME:low" / "NAME:high"."""
+    if not point:
+        return "nominal"
+    (key, value), = point.items()
+    axis = next(a for a in axes if a.name == key)
+    return f"{key[len(PLANT_PREFIX):]}:{'low' if value == axis.range[0] else 'high'}"
 
 
 def _evaluate(results: dict) -> None:
@@ -87,38 +128,41 @@ def _evaluate(results: dict) -> None:
 
 
 def run_study(*, set_name: str = DEFAULT_SET, jobs: int = 2, duration: float | None = None,
-              only: list[str] | None = None, progress=None, on_plant=None) -> dict:
-    """Run every plant's ten paper runs; returns {"plants": {label: {"overrides", "runs", "findings"}}}.
-    ``on_plant(study)`` is called whenever a plant's runs are complete (partial studies can be
-    written as they grow: plants without findings yet are left out of the tables)."""
+              only: list[str] | None = None, store: Path | None = None, progress: bool | None = None,
+              log=None) -> dict:
+    """Run the study's campaign (:func:`study_campaign`) on the campaign engine and store
+    (:func:`ucat_twin.campaign.driver.run_campaign`, ``jobs`` worker processes, the store in
+    ``store``, default :data:`DEFAULT_STORE`: samples already there are not run again); returns
+    {"set", "duration", "plants": {label: {"overrides", "runs", "n_runs", "findings"}}, "campaign"}."""
+    from ucat_twin.campaign.driver import run_campaign
+    from ucat_twin.campaign.store import Store
     from ucat_twin.sim.scenario import PAPER_SCENARIOS
 
-    todo = plants(set_name)
-    if only:
-        todo = [t for t in todo if t[0] == "nominal" or t[0].split(":")[0] in only]
-    work = [(label, name, set_name, ov, duration) for label, ov in todo for name in PAPER_SCENARIOS]
-    results: dict[str, dict] = {label: {"overrides": ov, "runs": {}, "n_runs": len(PAPER_SCENARIOS)}
-                                for label, ov in todo}
-    study = {"set": set_name, "duration": duration, "plants": results}
-
-    def take(label, name, m):
-        results[label]["runs"][name] = m
-        if progress:
-            progress(label, name, m)
-        if len(results[label]["runs"]) == results[label]["n_runs"]:
-            _evaluate(results)
-            if on_plant:
-                on_plant(study)
-
-    if jobs <= 1:
-        for label, name, m in map(_run, work):
-            take(label, name, m)
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as ex:
-            for label, name, m in ex.map(_run, work, chunksize=1):
-                take(label, name, m)
+    camp = study_campaign(set_name, duration, only)
+    folder = Path(store) if store is not None else (
+        DEFAULT_STORE if set_name == DEFAULT_SET else DEFAULT_STORE.with_name(f"{STUDY_CAMPAIGN}_{set_name}"))
+    t0 = time.perf_counter()
+    run = run_campaign(camp, folder, workers=jobs, progress=progress, log=log)
+    tasks = camp.tasks()
+    st = Store.read(folder)
+    try:
+        by_key = {r["key"]: r for r in st.rows()}
+    finally:
+        st.close()
+    results: dict[str, dict] = {}
+    for t in tasks:
+        label = _label(t.point, camp.axes)
+        r = results.setdefault(label, {"overrides": {k[len(PLANT_PREFIX):]: v for k, v in t.point.items()},
+                                       "runs": {}, "n_runs": len(PAPER_SCENARIOS)})
+        row = by_key.get(t.key)
+        if row is not None and row["state"] == "done":
+            r["runs"][t.base] = {k: row["metrics"].get(k) for k in _KEEP}
     _evaluate(results)
-    return study
+    return {"set": set_name, "duration": duration, "plants": results,
+            "campaign": {"file": f"scenarios/campaigns/{STUDY_CAMPAIGN}.toml", "samples": len(tasks)},
+            # this invocation (not written to the study's files, which the same command reproduces)
+            "_run": {"store": str(folder), "ran": run.ran, "errors": run.errors, "workers": run.workers,
+                     "simulated_s": run.simulated_s, "wall_s": time.perf_counter() - t0}}
 
 
 def _done(study: dict) -> dict:
@@ -178,54 +222,51 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ucat-twin sensitivity", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[2] / "renders",
                     help="output folder (default renders/)")
-    ap.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--set", dest="set_name", default=DEFAULT_SET, help="parameter set (default derived)")
     ap.add_argument("--duration", type=float, default=None, help="s per run (default: the scenarios' lap)")
     ap.add_argument("--only", nargs="+", default=None, help="only these uncertain values (and nominal)")
+    ap.add_argument("--store", type=Path, default=None, help=f"campaign store folder (default {DEFAULT_STORE})")
     args = ap.parse_args(argv)
-    return run_cli(args.out, jobs=args.jobs, set_name=args.set_name, duration=args.duration, only=args.only)
+    return run_cli(args.out, jobs=args.jobs, set_name=args.set_name, duration=args.duration, only=args.only,
+                   store=args.store)
 
 
 def run_cli(out: Path, *, jobs: int = 2, set_name: str = DEFAULT_SET, duration: float | None = None,
-            only: list[str] | None = None) -> int:
+            only: list[str] | None = None, store: Path | None = None, progress: bool | None = None) -> int:
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ConfigError(f"--jobs={jobs!r} is invalid; allowed: an integer >= 1")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ConfigError(f"--duration={duration!r} s is invalid; allowed: a number > 0")
-    p = parameter_set(set_name)  # ValueError names the sets
+    p = parameter_set(set_name)  # ConfigError names the sets
     if only:
         bad = [o for o in only if o not in p.uncertain]
         if bad:
             raise ConfigError(f"--only {bad[0]!r} is not an uncertain value of {set_name!r}; allowed: "
                               f"{', '.join(p.uncertain)}")
+    if store is not None and Path(store).exists() and not Path(store).is_dir():
+        raise ConfigError(f"--store {str(store)!r}: not a folder")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    n = [0]
-
-    def progress(label, name, m):
-        n[0] += 1
-        print(f"[{n[0]}] {label:<28} {name:<12} position RMS {_v(m.get('rms_position'))} m", flush=True)
-
-    total = len(plants(set_name)) if not only else 1 + 2 * len(only)
-
-    def write(study, final=False):
-        done = len(_done(study))
-        study["flips"] = flip_table(study)
-        study["complete"] = final or done == total
-        write_json(out / "sensitivity.json", study)
-        md = study_markdown(study)
-        if not study["complete"]:
-            md = f"**Partial: {done} of {total} plants so far.**\n\n" + md
-        write_text(out / "sensitivity.md", md)
-
-    study = run_study(set_name=set_name, jobs=jobs, duration=duration, only=only, progress=progress,
-                      on_plant=write)
-    write(study, final=True)
+    study = run_study(set_name=set_name, jobs=jobs, duration=duration, only=only, store=store, progress=progress)
+    run = study.pop("_run")
+    total = len(study["plants"])
+    done = len(_done(study))
+    study["flips"] = flip_table(study)
+    study["complete"] = done == total
+    write_json(out / "sensitivity.json", study)
+    md = study_markdown(study)
+    if not study["complete"]:
+        md = f"**Partial: {done} of {total} plants evaluated (runs with errors: see the store).**\n\n" + md
+    write_text(out / "sensitivity.md", md)
+    print(f"sensitivity: {study['campaign']['samples']} runs ({run['ran']} run now, {run['errors']} errors) on "
+          f"{run['workers']} workers in {run['wall_s']:.1f} s wall -> {run['store']}")
     print(f"wrote {out / 'sensitivity.json'}\nwrote {out / 'sensitivity.md'}")
-    return 0
+    return 0 if study["complete"] else 1
 
 
-__all__ = ["FINDING_IDS", "plants", "run_study", "flip_table", "study_markdown", "main", "run_cli"]
+__all__ = ["DEFAULT_STORE", "FINDING_IDS", "STUDY_CAMPAIGN", "plants", "study_campaign", "run_study", "flip_table",
+           "study_markdown", "main", "run_cli"]
 
 if __name__ == "__main__":  # pragma: no cover
     os.environ.setdefault("MUJOCO_GL", "egl")

@@ -13,7 +13,7 @@ Format (README, "Campaigns")::
     base = ["nominal_pid", "nominal_smc"]   # scenario names (scenarios/NAME.toml), paths
                                         # relative to this file (*.toml), or "paper" (the ten)
     duration = 104.72                   # s, optional: overrides every base's duration
-    sampling = "grid"                   # grid | sobol | lhs
+    sampling = "grid"                   # grid | sobol | lhs | one_at_a_time
     samples = 64                        # sobol / lhs only: design points drawn
     seed = 0                            # seed of the quasi-random design (same file -> same samples)
 
@@ -26,7 +26,9 @@ Format (README, "Campaigns")::
 The design is a list of points (axis -> value): the full grid (the product of every axis's
 values, in file order), or ``samples`` points of a scrambled Sobol sequence or a Latin hypercube
 (:mod:`scipy.stats.qmc`, seeded by ``seed``) mapped onto each axis (a ``range`` uniformly, a
-``values`` list by equal shares). Every point is crossed with every base scenario: the campaign
+``values`` list by equal shares), or one axis at a time (``one_at_a_time``: the base as it is,
+then each axis alone at each of its values, or at both ends of its ``range``, the other axes at
+the base's values). Every point is crossed with every base scenario: the campaign
 has points x bases samples. Each sample scenario is the base's dict (:meth:`Scenario.to_dict`)
 with the point's overrides, validated again by :func:`ucat_twin.sim.scenario.scenario_from_dict`,
 so that a sample that is not a valid scenario is refused with the scenario loader's message.
@@ -67,7 +69,7 @@ from ucat_twin.sim.scenario import (
 CAMPAIGN_DIR = SCENARIO_DIR / "campaigns"
 """The folder of the shipped campaign files (repository root / scenarios / campaigns)."""
 
-SAMPLINGS = ("grid", "sobol", "lhs")
+SAMPLINGS = ("grid", "sobol", "lhs", "one_at_a_time")
 MAX_SAMPLES = 1_000_000
 """largest number of samples (points x bases) of one campaign (a guard against typos)."""
 MAX_STEPS = 10_000
@@ -287,6 +289,9 @@ class Campaign:
                 idx = np.unique(np.round(np.linspace(0, len(grid) - 1, samples)).astype(int))
                 grid = [grid[i] for i in idx]
             return grid
+        if self.sampling == "one_at_a_time":  # the base, then each axis alone at each value / range end
+            pts = [{}] + [{a.name: v} for a in self.axes for v in (a.values if a.values is not None else a.range)]
+            return pts if samples is None else pts[:samples]
         n = self.samples if samples is None else samples
         d = len(self.axes)
         from scipy.stats import qmc
@@ -479,10 +484,10 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
     if sampling not in SAMPLINGS:
         raise _error(file, "sampling", "unknown sampling", sampling, " | ".join(SAMPLINGS))
     samples = None
-    if sampling == "grid":
+    if sampling in ("grid", "one_at_a_time"):
         if "samples" in data:
             raise _error(file, "samples", "only for sampling = 'sobol' or 'lhs' (a grid's size is the "
-                         "product of its axes)", data["samples"], "no samples key with sampling = 'grid'")
+                         "product of its axes)", data["samples"], f"no samples key with sampling = {sampling!r}")
     else:
         if "samples" not in data:
             raise _error(file, "samples", f"required by sampling = {sampling!r}", "nothing",
