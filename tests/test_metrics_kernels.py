@@ -3,7 +3,6 @@ old NumPy compute_metrics (kept here only, as the oracle), on synthetic logs wit
 and on real short runs; RunLog over an array a kernel fills."""
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,6 +14,8 @@ from ucat_twin.sim.metrics import (MA_DEPTH_MAX, MA_DEPTH_MIN, MA_FINITE, MA_LAS
                                    compute_metrics, metrics_acc, metrics_accumulate_batch_kernel,
                                    metrics_accumulate_kernel, metrics_accumulate_rows_kernel, metrics_from_acc)
 from ucat_twin.sim.runlog import COLUMNS, L_ETA, L_ETA_D, L_SATURATED, L_SCALE, L_SIZE, L_T, L_THRUST, RunLog
+
+from conftest import scenario_stub
 
 
 # -- the oracle: compute_metrics as it was before the kernels (commit b0a5f65), verbatim ---------
@@ -109,8 +110,7 @@ def assert_metrics_agree(new: dict, old: dict, rel: float = 1e-12) -> float:
 
 
 def _scenario(name="synthetic", duration=1.0):
-    return SimpleNamespace(name=name, controller=SimpleNamespace(type="smc"), seed=3, duration=duration,
-                           faults=[SimpleNamespace(fin="RL", kind="stuck", time=0.5, effectiveness=None)])
+    return scenario_stub(name, "smc", [("RL", "stuck", 0.5)], seed=3, duration=duration)
 
 
 def _synthetic_log(n: int, seed: int, bad_rows: int = 0) -> RunLog:

@@ -11,7 +11,6 @@ import csv
 import json
 import math
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -26,18 +25,14 @@ from ucat_twin.sim.metrics import compute_metrics
 from ucat_twin.core.params import FIN_NAMES
 from ucat_twin.sim.runlog import RunLog
 
+from conftest import scenario_stub
+
 DT = 0.1  # s, coarser than the 10 ms control period: keeps the tests fast
 LAP = 2 * math.pi / 0.06
 
 
 def _scenario(name, controller, faults=(), duration=LAP):
-    return SimpleNamespace(
-        name=name,
-        controller=SimpleNamespace(type=controller),
-        faults=[SimpleNamespace(fin=f, kind="dead", time=t, effectiveness=None) for f, t in faults],
-        seed=0,
-        duration=duration,
-    )
+    return scenario_stub(name, controller, [(f, "dead", t) for f, t in faults], duration=duration)
 
 
 def make_log(err=(0.05, 0.02, 0.01, 0.03), faults=(), duration=LAP, stop_at=None):

@@ -2,7 +2,6 @@
 
 import json
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,9 +10,10 @@ from ucat_twin.core.io import atomic_path, write_json
 from ucat_twin.sim.metrics import compute_metrics, rms
 from ucat_twin.sim.runlog import COLUMNS, RunLog
 
+from conftest import scenario_stub
 
-def _scenario():
-    return SimpleNamespace(name="synthetic", controller=SimpleNamespace(type="smc"), faults=(), seed=0, duration=1.0)
+
+_scenario = scenario_stub
 
 
 def _log(n=100, ex=0.1, ez=-0.05, epsi=0.0):

@@ -519,10 +519,7 @@ class FaultTolerantController:
         if fin is None:
             names = FIN_NAMES
         else:
-            try:
-                fin_index(fin)
-            except ValueError as err:
-                raise ConfigError(str(err)) from None
+            fin_index(fin)  # ConfigError naming the fins
             names = (fin,)
         s = self.state
         for n in names:

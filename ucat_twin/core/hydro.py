@@ -42,6 +42,8 @@ import math
 import numpy as np
 from scipy import special
 
+from ucat_twin.core.errors import ConfigError
+
 # DNV-RP-C205 (2010), Appendix D, Table D-2: added mass of rectangular plates normal to the plate,
 # C_A for b/a (long side over short side), reference volume V_R = pi/4 a^2 b.
 DNV_PLATE_RATIO: tuple[float, ...] = (1.00, 1.25, 1.50, 1.59, 2.00, 2.50, 3.00, 4.00, 5.00, 6.25, 8.00, 10.00)
@@ -55,7 +57,7 @@ def tuckerman(a: float, b: float, c: float) -> tuple[float, float, float]:
     R_D(b^2, c^2, a^2) (Carlson's R_D; Lamb sec. 114)."""
     for name, v in (("a", a), ("b", b), ("c", c)):
         if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"semi-axis {name}={v!r} m is invalid; allowed: a finite number > 0")
+            raise ConfigError(f"semi-axis {name}={v!r} m is invalid; allowed: a finite number > 0")
     a2, b2, c2 = a * a, b * b, c * c
     k = 2.0 / 3.0 * a * b * c
     return (
@@ -98,7 +100,7 @@ def spheroid_coefficients(aspect: float) -> tuple[float, float, float]:
     lateral added mass over rho V, and the added inertia about a transverse axis over the
     spheroid's own (solid, density rho) moment of inertia rho V (a^2 + b^2) / 5 (Newman Table 4.2)."""
     if not (math.isfinite(aspect) and aspect >= 1.0):
-        raise ValueError(f"aspect={aspect!r} is invalid; allowed: a finite number >= 1")
+        raise ConfigError(f"aspect={aspect!r} is invalid; allowed: a finite number >= 1")
     a, b = float(aspect), 1.0
     m11, m22, _, _, i55, _ = ellipsoid_added_mass(a, b, b, rho=1.0)
     v = 4.0 / 3.0 * math.pi * a * b * b
@@ -109,7 +111,7 @@ def plate_added_mass_coefficient(span: float, chord: float) -> float:
     """-, C_A of a rectangular plate moving normal to itself (DNV-RP-C205 Table D-2, linear in b/a
     between the table's rows; b/a beyond 10 takes the last row)."""
     if not (math.isfinite(span) and math.isfinite(chord) and span > 0 and chord > 0):
-        raise ValueError(f"plate span={span!r}, chord={chord!r} m are invalid; allowed: finite numbers > 0")
+        raise ConfigError(f"plate span={span!r}, chord={chord!r} m are invalid; allowed: finite numbers > 0")
     ratio = max(span, chord) / min(span, chord)
     return float(np.interp(ratio, DNV_PLATE_RATIO, DNV_PLATE_CA))
 

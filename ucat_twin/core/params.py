@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
+from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.robot import FIN_NAMES, FIN_SIGNS, N_FINS, ROBOT  # the robot's fins and geometry
 
 DOF_NAMES: tuple[str, ...] = ("x", "y", "z", "phi", "theta", "psi")
@@ -28,11 +29,11 @@ GRAVITY = 9.81
 
 
 def fin_index(name: str) -> int:
-    """Index 0..N_FINS-1 of a fin name in FR, RR, RL, FL; ValueError naming the allowed values."""
+    """Index 0..N_FINS-1 of a fin name in FR, RR, RL, FL; ConfigError naming the allowed values."""
     try:
         return FIN_NAMES.index(name)
     except ValueError:
-        raise ValueError(f"unknown fin {name!r}; allowed: {', '.join(FIN_NAMES)}") from None
+        raise ConfigError(f"unknown fin {name!r}; allowed: {', '.join(FIN_NAMES)}") from None
 
 
 @dataclass(frozen=True)

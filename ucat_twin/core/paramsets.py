@@ -28,6 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ucat_twin.core import hydro
+from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import FIN_SIGNS, FinParams, HullParams, WaterParams
 
 PARAMETER_SETS: tuple[str, ...] = ("derived", "lab_sim")
@@ -368,7 +369,7 @@ def _build(name: str, values: Mapping[str, float] | None, water: WaterParams) ->
         desc = "the Lab sim's added mass, the first landing's calibrated drag, blades and hinge points"
         sources = _LAB_SIM_SOURCES
     else:
-        raise ValueError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
+        raise ConfigError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
     v = dict(nominal)
     if values:
         v.update(values)
@@ -382,7 +383,7 @@ def _build(name: str, values: Mapping[str, float] | None, water: WaterParams) ->
 def parameter_set(name: str = DEFAULT_SET, water: WaterParams = WaterParams()) -> ParameterSet:
     """The named plant parameter set at its nominal values (ValueError naming the allowed names)."""
     if name not in PARAMETER_SETS:
-        raise ValueError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
+        raise ConfigError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
     return _build(name, None, water)
 
 
@@ -392,13 +393,13 @@ def vary(pset: ParameterSet | str, water: WaterParams = WaterParams(), **values:
     base = parameter_set(pset, water) if isinstance(pset, str) else pset
     for k, x in values.items():
         if k not in base.uncertain:
-            raise ValueError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
+            raise ConfigError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
                              f"{', '.join(base.uncertain)}")
         u = base.uncertain[k]
         ok = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
         tol = 1e-9 * max(1.0, abs(u.high))
         if not (ok and u.low - tol <= x <= u.high + tol):
-            raise ValueError(f"{k}={x!r} {u.unit} is outside the range of set {base.name!r}; allowed: "
+            raise ConfigError(f"{k}={x!r} {u.unit} is outside the range of set {base.name!r}; allowed: "
                              f"{u.low:.6g} to {u.high:.6g} {u.unit}")
     merged = dict(base.values)
     merged.update({k: float(x) for k, x in values.items()})
@@ -411,10 +412,10 @@ def scaled(pset: ParameterSet | str, water: WaterParams = WaterParams(), **facto
     vals = {}
     for k, f in factors.items():
         if k not in base.uncertain:
-            raise ValueError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
+            raise ConfigError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
                              f"{', '.join(base.uncertain)}")
         if not (isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f)):
-            raise ValueError(f"factor {k}={f!r} is invalid; allowed: a finite number")
+            raise ConfigError(f"factor {k}={f!r} is invalid; allowed: a finite number")
         vals[k] = base.uncertain[k].nominal * f
     return vary(base, water, **vals)
 

@@ -13,6 +13,8 @@ import os
 from importlib import resources
 from pathlib import Path
 
+from ucat_twin.core.errors import ConfigError
+
 DATA_FOLDERS = ("models", "scenarios")
 """The shipped data folders (repository root / NAME, or ucat_twin / NAME in a wheel)."""
 
@@ -24,7 +26,7 @@ def data_dir(name: str) -> Path:
     neither exists, the in-package path is returned (so a broken install names where it looked).
     """
     if name not in DATA_FOLDERS:
-        raise ValueError(f"data folder {name!r}: allowed {', '.join(DATA_FOLDERS)}")
+        raise ConfigError(f"data folder {name!r}: allowed {', '.join(DATA_FOLDERS)}")
     # A wheel is installed unpacked, and a checkout is a folder: the package root is a real path.
     pkg = Path(os.fspath(resources.files("ucat_twin")))
     inside = pkg / name

@@ -92,10 +92,7 @@ def damper_name(name: str) -> str:
 # --------------------------------------------------------------------------------------------
 def _index(fin: int | str) -> int:
     if isinstance(fin, str):
-        try:
-            return fin_index(fin)
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
+        return fin_index(fin)  # ConfigError naming the fins
     if fin not in range(N_FINS):
         raise ConfigError(f"fin index {fin!r} is out of range; allowed: "
                           f"{', '.join(map(str, range(N_FINS)))} ({', '.join(FIN_NAMES)})")

@@ -370,10 +370,7 @@ class Twin:
         if fin is None:
             names = list(self.faults)
         else:
-            try:
-                fin_index(fin)
-            except ValueError as e:
-                raise ConfigError(str(e)) from None
+            fin_index(fin)  # ConfigError naming the fins
             names = [fin] if fin in self.faults else []
         for name in names:
             i = fin_index(name)

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.io import atomic_path
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import DOF_NAMES, FIN_NAMES, NU_NAMES
@@ -174,7 +175,7 @@ class RunLog:
         with path.open() as fh:
             header = fh.readline().strip().split(",")
         if header != COLUMNS:
-            raise ValueError(f"{path}: not a ucat-twin run log (columns differ)")
+            raise ConfigError(f"{path}: not a ucat-twin run log (columns differ)")
         import warnings
 
         with warnings.catch_warnings():  # a log of no rows (``run --log none``) is a valid, empty log
