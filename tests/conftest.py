@@ -1,4 +1,4 @@
-"""Shared test helpers: scenarios for the tests (stubs, bundled scenarios, scenario files).
+"""Shared test fixtures: scenarios for the tests (stubs, bundled scenarios, scenario files).
 
 Imported by the test modules as ``from conftest import ...`` (pytest puts this folder on the path)."""
 

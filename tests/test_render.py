@@ -25,6 +25,8 @@ from ucat_twin.sim.loop import Simulation
 from ucat_twin.sim.runlog import RunLog
 from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
+from conftest import bundled_scenario
+
 PY = sys.executable
 REPO = Path(__file__).resolve().parents[1]
 SMALL = dict(width=320, height=180, fps=30)
@@ -54,7 +56,7 @@ needs_egl = pytest.mark.skipif(not _EGL[0], reason=_EGL[1] or "EGL unavailable")
 
 
 def _scenario(name: str = "fr_smc", duration: float = DURATION):
-    return load_scenario(SCENARIO_DIR / f"{name}.toml").with_overrides(duration=duration)
+    return bundled_scenario(name, duration)
 
 
 # ---------------------------------------------------------------------------- no GL needed

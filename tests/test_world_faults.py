@@ -27,6 +27,8 @@ from ucat_twin.core.constants import RENDER_SIZE_MAX, RENDER_SIZE_MIN
 from ucat_twin.core.errors import ScenarioError
 from ucat_twin.sim.scenario import MAX_CONTROL_PERIOD, SCENARIO_DIR, load_scenario
 
+from conftest import scenario_file
+
 REPO = Path(__file__).resolve().parents[1]
 GOOD_MODEL = (REPO / "models" / "ucat.xml").read_text()
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
@@ -40,10 +42,7 @@ def _default_sigint() -> None:
 
 
 
-def _scenario(folder: Path, name: str, body: str = "", duration: float = 0.1) -> Path:
-    f = folder / f"{name}.toml"
-    f.write_text(f'name = "{name}"\nduration = {duration}\n{body}')
-    return f
+_scenario = scenario_file
 
 
 def _files(folder: Path) -> list[str]:

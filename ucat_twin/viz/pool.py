@@ -158,8 +158,6 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
     signal handler in force raises, e.g. the CLI's Terminated).
     ``progress``: None = a bar when stderr is a terminal (tqdm's ``disable=None``), True/False forces.
     """
-    from tqdm import tqdm
-
     scenarios = list(scenarios)
     targets = [Path(t) for t in targets]
     if len(targets) != len(scenarios):
@@ -173,45 +171,64 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
     if not isinstance(processes, int) or processes < 1:
         raise ConfigError(f"processes = {processes!r} is not allowed; it must be an integer >= 1")
     processes = min(processes, len(scenarios))
-    runs = None if runs_dir is None else str(runs_dir)
-    env = worker_environment()
+    return _RenderJob(scenarios, targets, resolved, processes, None if runs_dir is None else str(runs_dir),
+                      progress).run()
 
-    ctx = mp.get_context("spawn")
-    results: list[dict | None] = [None] * len(scenarios)
-    temps: dict[int, list[str]] = {}
-    running: dict[int, Any] = {}
-    conns: dict[int, Any] = {}  # index -> the parent's (reading) end of that worker's pipe
-    pending = list(range(len(scenarios)))
-    total = sum(int(sc.n_ticks) for sc in scenarios)
-    disable = None if progress is None else (not progress)
-    bar = tqdm(total=total, desc=f"render {len(scenarios)} scenario{'s' * (len(scenarios) > 1)}", unit="tick",
-               file=sys.stderr, disable=disable, dynamic_ncols=True)
 
-    def handle(msg) -> None:
+class _RenderJob:
+    """The parent's side of one :func:`render_many`: the workers, their pipes and temporary files,
+    the progress bar, and the stop signals (module docstring)."""
+
+    def __init__(self, scenarios: list, targets: list[Path], resolved: list, processes: int, runs: str | None,
+                 progress: bool | None):
+        from tqdm import tqdm
+
+        self.scenarios, self.targets, self.resolved, self.processes, self.runs = (
+            scenarios, targets, resolved, processes, runs)
+        self.env = worker_environment()
+        self.ctx = mp.get_context("spawn")
+        self.results: list[dict | None] = [None] * len(scenarios)
+        self.temps: dict[int, list[str]] = {}
+        self.running: dict[int, Any] = {}
+        self.conns: dict[int, Any] = {}  # index -> the parent's (reading) end of that worker's pipe
+        self.pending = list(range(len(scenarios)))
+        total = sum(int(sc.n_ticks) for sc in scenarios)
+        disable = None if progress is None else (not progress)
+        self.bar = tqdm(total=total, desc=f"render {len(scenarios)} scenario{'s' * (len(scenarios) > 1)}",
+                        unit="tick", file=sys.stderr, disable=disable, dynamic_ncols=True)
+        # A stop signal to the parent: remember it, then do what the handler in force does (the
+        # CLI's raises Terminated, Python's SIGINT handler KeyboardInterrupt); should that exception
+        # be lost (a signal inside a finaliser prints "Exception ignored" and goes on), the loop
+        # raises it again at its next turn.
+        self.stopped: list[int] = []
+        self.previous: dict[int, Any] = {}
+
+    # -- messages from the workers -------------------------------------------------------------
+    def handle(self, msg) -> None:
         kind, i, payload = msg
         if kind == "tick":
-            bar.update(payload)
+            self.bar.update(payload)
         elif kind == "temp":
-            temps.setdefault(i, []).append(payload)
+            self.temps.setdefault(i, []).append(payload)
         elif kind == "done":
-            results[i] = payload
+            self.results[i] = payload
 
-    def drain(timeout: float) -> None:
+    def drain(self, timeout: float) -> None:
         from multiprocessing.connection import wait
 
-        if not conns:
+        if not self.conns:
             return
-        for c in wait(list(conns.values()), timeout=timeout):
-            i = next(k for k, v in conns.items() if v is c)
+        for c in wait(list(self.conns.values()), timeout=timeout):
+            i = next(k for k, v in self.conns.items() if v is c)
             try:
                 while c.poll():
-                    handle(c.recv())
+                    self.handle(c.recv())
             except (EOFError, OSError):  # the worker ended (its end of the pipe is closed)
                 c.close()
-                del conns[i]
+                del self.conns[i]
 
-    def remove_temps(i: int) -> None:
-        for t in temps.pop(i, ()):
+    def remove_temps(self, i: int) -> None:
+        for t in self.temps.pop(i, ()):
             try:
                 os.unlink(t)
             except FileNotFoundError:
@@ -219,91 +236,104 @@ def render_many(scenarios: Sequence, targets: Sequence[str | os.PathLike], optio
             except OSError:  # pragma: no cover - nothing more can be done
                 pass
 
-    # A stop signal to the parent: remember it, then do what the handler in force does (the CLI's
-    # raises Terminated, Python's SIGINT handler KeyboardInterrupt); should that exception be lost
-    # (a signal inside a finaliser prints "Exception ignored" and goes on), the loop below raises
-    # it again at its next turn.
-    stopped: list[int] = []
-    previous: dict[int, Any] = {}
-
-    def on_signal(signum, frame):
-        stopped.append(signum)
-        prev = previous.get(signum)
+    # -- stop signals --------------------------------------------------------------------------
+    def on_signal(self, signum, frame):
+        self.stopped.append(signum)
+        prev = self.previous.get(signum)
         if callable(prev):
             prev(signum, frame)
         raise KeyboardInterrupt(f"signal {signum}")
 
-    def reraise() -> None:
-        signum = stopped[-1]
-        prev = previous.get(signum)
+    def reraise(self) -> None:
+        signum = self.stopped[-1]
+        prev = self.previous.get(signum)
         if callable(prev):
             prev(signum, None)
         raise KeyboardInterrupt(f"signal {signum}")
 
-    if threading.current_thread() is threading.main_thread():
+    def install_signals(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
         for sig in _STOP_SIGNALS:
             prev = signal.getsignal(sig)
             if prev is signal.SIG_IGN or prev is None:
                 continue
-            previous[sig] = prev if callable(prev) else None
-            signal.signal(sig, on_signal)
-    try:
-        while pending or running:
-            if stopped:
-                reraise()
-            while pending and len(running) < processes:
-                i = pending.pop(0)
-                reader, writer = ctx.Pipe(duplex=False)
-                p = ctx.Process(target=_child, name=f"ucat-render-{scenarios[i].name}",
-                                args=(i, os.getpid(), env, scenarios[i], str(targets[i]), resolved[i], runs, writer))
-                conns[i] = reader
-                try:
-                    p.start()
-                finally:
-                    writer.close()  # the worker holds the only writing end: EOF when it ends
-                running[i] = p
-            drain(0.2)
-            for i, p in list(running.items()):
-                if results[i] is not None or not p.is_alive():
-                    p.join(timeout=30 if results[i] is not None else 1)
-                    if results[i] is None:
-                        drain(0.5)
-                    if i in conns:
-                        drain(0.0)
-                    if results[i] is None:
-                        results[i] = {"ok": False, "video": str(targets[i]), "metrics": {},
-                                      "error": f"render process for {scenarios[i].name} exited with code {p.exitcode}"}
-                    if p.exitcode != 0:
-                        remove_temps(i)
-                    temps.pop(i, None)
-                    c = conns.pop(i, None)
-                    if c is not None:
-                        c.close()
-                    del running[i]
-        drain(0.0)
-    except BaseException:
-        for sig in previous:  # a second signal must not cut the clean-up short
-            signal.signal(sig, lambda signum, frame: stopped.append(signum))
-        for p in running.values():
+            self.previous[sig] = prev if callable(prev) else None
+            signal.signal(sig, self.on_signal)
+
+    # -- the workers ---------------------------------------------------------------------------
+    def start(self, i: int) -> None:
+        reader, writer = self.ctx.Pipe(duplex=False)
+        sc = self.scenarios[i]
+        p = self.ctx.Process(target=_child, name=f"ucat-render-{sc.name}",
+                             args=(i, os.getpid(), self.env, sc, str(self.targets[i]), self.resolved[i], self.runs,
+                                   writer))
+        self.conns[i] = reader
+        try:
+            p.start()
+        finally:
+            writer.close()  # the worker holds the only writing end: EOF when it ends
+        self.running[i] = p
+
+    def reap(self, i: int, p) -> None:
+        """A worker that reported or ended: joined, its result (or its exit code) recorded."""
+        results = self.results
+        p.join(timeout=30 if results[i] is not None else 1)
+        if results[i] is None:
+            self.drain(0.5)
+        if i in self.conns:
+            self.drain(0.0)
+        if results[i] is None:
+            results[i] = {"ok": False, "video": str(self.targets[i]), "metrics": {},
+                          "error": f"render process for {self.scenarios[i].name} exited with code {p.exitcode}"}
+        if p.exitcode != 0:
+            self.remove_temps(i)
+        self.temps.pop(i, None)
+        c = self.conns.pop(i, None)
+        if c is not None:
+            c.close()
+        del self.running[i]
+
+    def stop_all(self) -> None:
+        """Stop every running worker (SIGTERM, then SIGKILL) and delete what they left."""
+        for sig in self.previous:  # a second signal must not cut the clean-up short
+            signal.signal(sig, lambda signum, frame: self.stopped.append(signum))
+        for p in self.running.values():
             if p.is_alive():
                 p.terminate()  # SIGTERM: the worker leaves at once, its ffmpeg and temporary MP4 gone
-        for i, p in running.items():
+        for i, p in self.running.items():
             p.join(timeout=STOP_TIMEOUT)
             if p.is_alive():
                 p.kill()
                 p.join(timeout=5)
         try:
-            drain(0.0)
+            self.drain(0.0)
         except BaseException:  # noqa: BLE001 - a broken pipe must not hide the interrupt
             pass
-        for i in list(running):
-            remove_temps(i)  # only a killed worker can have left one
-        raise
-    finally:
-        for sig, prev in previous.items():
-            signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
-        bar.close()
-        for c in conns.values():
-            c.close()
-    return [r if r is not None else {"ok": False, "video": str(t), "metrics": {}, "error": "not rendered"}
-            for r, t in zip(results, targets)]
+        for i in list(self.running):
+            self.remove_temps(i)  # only a killed worker can have left one
+
+    def run(self) -> list[dict]:
+        self.install_signals()
+        try:
+            while self.pending or self.running:
+                if self.stopped:
+                    self.reraise()
+                while self.pending and len(self.running) < self.processes:
+                    self.start(self.pending.pop(0))
+                self.drain(0.2)
+                for i, p in list(self.running.items()):
+                    if self.results[i] is not None or not p.is_alive():
+                        self.reap(i, p)
+            self.drain(0.0)
+        except BaseException:
+            self.stop_all()
+            raise
+        finally:
+            for sig, prev in self.previous.items():
+                signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
+            self.bar.close()
+            for c in self.conns.values():
+                c.close()
+        return [r if r is not None else {"ok": False, "video": str(t), "metrics": {}, "error": "not rendered"}
+                for r, t in zip(self.results, self.targets)]

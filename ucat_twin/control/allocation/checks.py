@@ -15,7 +15,7 @@ from ucat_twin.control.allocation.layout import DEFAULT_PRIORITIES, WRENCH_NAMES
 
 
 # --------------------------------------------------------------------------------------------
-# Validation helpers
+# Validation
 
 
 def _check_allocation_params(params: AllocationParams) -> None:
