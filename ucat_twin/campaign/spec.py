@@ -13,7 +13,7 @@ Format (README, "Campaigns")::
     base = ["nominal_pid", "nominal_smc"]   # scenario names (scenarios/NAME.toml), paths
                                         # relative to this file (*.toml), or "paper" (the ten)
     duration = 104.72                   # s, optional: overrides every base's duration
-    sampling = "grid"                   # grid | sobol | lhs
+    sampling = "grid"                   # grid | sobol | lhs | one_at_a_time
     samples = 64                        # sobol / lhs only: design points drawn
     seed = 0                            # seed of the quasi-random design (same file -> same samples)
 
@@ -34,7 +34,9 @@ Format (README, "Campaigns")::
 The design is a list of points (axis -> value): the full grid (the product of every axis's
 values, in file order), or ``samples`` points of a scrambled Sobol sequence or a Latin hypercube
 (:mod:`scipy.stats.qmc`, seeded by ``seed``) mapped onto each axis (a ``range`` uniformly, a
-``values`` list by equal shares). Every point is crossed with every base scenario: the campaign
+``values`` list by equal shares), or one axis at a time (``one_at_a_time``: the base as it is,
+then each axis alone at each of its values, or at both ends of its ``range``, the other axes at
+the base's values). Every point is crossed with every base scenario: the campaign
 has points x bases samples. Each sample scenario is the base's dict (:meth:`Scenario.to_dict`)
 with the point's overrides, validated again by :func:`ucat_twin.sim.scenario.scenario_from_dict`,
 so that a sample that is not a valid scenario is refused with the scenario loader's message.
@@ -59,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from ucat_twin.core.constants import FAULT_KINDS
+from ucat_twin.core.faults import EFFECTIVENESS_KINDS
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import DOF_NAMES, FIN_NAMES, WaterParams
 from ucat_twin.core.paramsets import parameter_set, vary
@@ -80,7 +83,7 @@ from ucat_twin.sim.scenario import (
 CAMPAIGN_DIR = SCENARIO_DIR / "campaigns"
 """The folder of the shipped campaign files (repository root / scenarios / campaigns)."""
 
-SAMPLINGS = ("grid", "sobol", "lhs")
+SAMPLINGS = ("grid", "sobol", "lhs", "one_at_a_time")
 MAX_SAMPLES = 1_000_000
 """largest number of samples (points x bases) of one campaign (a guard against typos)."""
 MAX_STEPS = 10_000
@@ -311,6 +314,9 @@ class Campaign:
                 idx = np.unique(np.round(np.linspace(0, len(grid) - 1, samples)).astype(int))
                 grid = [grid[i] for i in idx]
             return grid
+        if self.sampling == "one_at_a_time":  # the base, then each axis alone at each value / range end
+            pts = [{}] + [{a.name: v} for a in self.axes for v in (a.values if a.values is not None else a.range)]
+            return pts if samples is None else pts[:samples]
         n = self.samples if samples is None else samples
         d = len(self.axes)
         from scipy.stats import qmc
@@ -372,7 +378,7 @@ def apply_point(base: Scenario, point: dict, duration: float | None = None) -> d
             kind = point.get("fault_kind", first.kind if first else "dead")
             f: dict[str, Any] = {"fin": fin, "kind": kind,
                                  "time": float(point.get("fault_time", first.time if first else 0.0))}
-            if kind == "partial":
+            if kind in EFFECTIVENESS_KINDS:
                 eff = point.get("fault_effectiveness", first.effectiveness if first else None)
                 if eff is not None:
                     f["effectiveness"] = float(eff)
@@ -515,10 +521,10 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
     if sampling not in SAMPLINGS:
         raise _error(file, "sampling", "unknown sampling", sampling, " | ".join(SAMPLINGS))
     samples = None
-    if sampling == "grid":
+    if sampling in ("grid", "one_at_a_time"):
         if "samples" in data:
             raise _error(file, "samples", "only for sampling = 'sobol' or 'lhs' (a grid's size is the "
-                         "product of its axes)", data["samples"], "no samples key with sampling = 'grid'")
+                         "product of its axes)", data["samples"], f"no samples key with sampling = {sampling!r}")
     else:
         if "samples" not in data:
             raise _error(file, "samples", f"required by sampling = {sampling!r}", "nothing",
@@ -579,8 +585,8 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
                                  "a fault_fin axis, or base scenarios with a fault")
     if "fault_effectiveness" in names:
         kinds = next((a.values for a in axes if a.name == "fault_kind"), None)
-        partial = ("partial" in kinds) if kinds is not None else any(b.faults and b.faults[0].kind == "partial"
-                                                                     for b in bases)
+        partial = (any(k in EFFECTIVENESS_KINDS for k in kinds) if kinds is not None
+                   else any(b.faults and b.faults[0].kind in EFFECTIVENESS_KINDS for b in bases))
         if not partial:
             raise _error(file, "axes.fault_effectiveness", "no sample has a partial fault to apply it to",
                          "fault_effectiveness", "a fault_kind axis with 'partial', or partial base faults")

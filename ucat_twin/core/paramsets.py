@@ -29,7 +29,8 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ucat_twin.core import hydro
-from ucat_twin.core.params import FinParams, HullParams, WaterParams
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.params import FIN_SIGNS, FinParams, HullParams, WaterParams
 
 PARAMETER_SETS: tuple[str, ...] = ("derived", "lab_sim")
 """Names of the plant parameter sets; the first is the default (scenario ``[model] parameters``)."""
@@ -149,9 +150,8 @@ def blade_centroids(fin: FinParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     """(4, 3) centroids, normals and span axes of the blades at rest (hinge angle 0), Fossen body
     frame: centroid = hinge + r_c (-h_i), normal = z, span = the hinge axis (ucat_twin.plant.mjcf's
     geometry of Eq. 5, written here without MuJoCo)."""
-    signs = ((1, -1), (-1, -1), (-1, 1), (1, 1))
     cs, ns, ss = [], [], []
-    for sx, sy in signs:
+    for sx, sy in FIN_SIGNS:
         h = np.array([sx * math.cos(fin.psi_f), sy * math.sin(fin.psi_f), 0.0])
         hinge = np.array([sx * fin.mount_x, -sy * fin.mount_y, fin.mount_z])
         cs.append(hinge - fin.r_c * h)
@@ -370,7 +370,7 @@ def _build(name: str, values: Mapping[str, float] | None, water: WaterParams) ->
         desc = "the Lab sim's added mass, the first landing's calibrated drag, blades and hinge points"
         sources = _LAB_SIM_SOURCES
     else:
-        raise ValueError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
+        raise ConfigError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
     v = dict(nominal)
     if values:
         v.update(values)
@@ -384,7 +384,7 @@ def _build(name: str, values: Mapping[str, float] | None, water: WaterParams) ->
 def parameter_set(name: str = DEFAULT_SET, water: WaterParams = WaterParams()) -> ParameterSet:
     """The named plant parameter set at its nominal values (ValueError naming the allowed names)."""
     if name not in PARAMETER_SETS:
-        raise ValueError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
+        raise ConfigError(f"parameter set {name!r} is unknown; allowed: {', '.join(PARAMETER_SETS)}")
     return _build(name, None, water)
 
 
@@ -394,13 +394,13 @@ def vary(pset: ParameterSet | str, water: WaterParams = WaterParams(), **values:
     base = parameter_set(pset, water) if isinstance(pset, str) else pset
     for k, x in values.items():
         if k not in base.uncertain:
-            raise ValueError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
+            raise ConfigError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
                              f"{', '.join(base.uncertain)}")
         u = base.uncertain[k]
         ok = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
         tol = 1e-9 * max(1.0, abs(u.high))
         if not (ok and u.low - tol <= x <= u.high + tol):
-            raise ValueError(f"{k}={x!r} {u.unit} is outside the range of set {base.name!r}; allowed: "
+            raise ConfigError(f"{k}={x!r} {u.unit} is outside the range of set {base.name!r}; allowed: "
                              f"{u.low:.6g} to {u.high:.6g} {u.unit}")
     merged = dict(base.values)
     merged.update({k: float(x) for k, x in values.items()})
@@ -413,10 +413,10 @@ def scaled(pset: ParameterSet | str, water: WaterParams = WaterParams(), **facto
     vals = {}
     for k, f in factors.items():
         if k not in base.uncertain:
-            raise ValueError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
+            raise ConfigError(f"uncertain value {k!r} is unknown in set {base.name!r}; allowed: "
                              f"{', '.join(base.uncertain)}")
         if not (isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f)):
-            raise ValueError(f"factor {k}={f!r} is invalid; allowed: a finite number")
+            raise ConfigError(f"factor {k}={f!r} is invalid; allowed: a finite number")
         vals[k] = base.uncertain[k].nominal * f
     return vary(base, water, **vals)
 
