@@ -10,7 +10,7 @@ from setuptools import find_packages, setup
 
 ROOT = Path(__file__).resolve().parent
 #: package name -> repository folder holding its data, and the file patterns shipped from it.
-DATA = {"ucat_twin.models": ("models", ["*.xml"]), "ucat_twin.scenarios": ("scenarios", ["*.toml"])}
+DATA = {"ucat_twin.models": ("models", ["*.xml", "*.npz"]), "ucat_twin.scenarios": ("scenarios", ["*.toml"])}
 
 
 def _data_packages():

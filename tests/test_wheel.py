@@ -31,8 +31,10 @@ _NOT_SOURCE = shutil.ignore_patterns(".git", ".venv", "venv", "runs", "renders",
 
 
 def _shipped_data() -> set[str]:
-    """Wheel paths the package data must have: every model and every scenario (subfolders too)."""
-    out = {f"ucat_twin/models/{p.relative_to(REPO / 'models').as_posix()}" for p in (REPO / "models").rglob("*.xml")}
+    """Wheel paths the package data must have: every model, the scenes' shipped textures and every
+    scenario (subfolders too)."""
+    out = {f"ucat_twin/models/{p.relative_to(REPO / 'models').as_posix()}"
+           for pattern in ("*.xml", "*.npz") for p in (REPO / "models").rglob(pattern)}
     out |= {f"ucat_twin/scenarios/{p.relative_to(REPO / 'scenarios').as_posix()}"
             for p in (REPO / "scenarios").rglob("*.toml")}
     return out

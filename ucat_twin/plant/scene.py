@@ -45,6 +45,7 @@ L_x = 1.2 m, L_y = 0.75 m) is centred on the pool's centre and starts along its 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -67,6 +68,8 @@ __all__ = [
     "code_bits",
     "marker_layout",
     "marker_floor_texture",
+    "SCENE_ARTEFACTS",
+    "write_scene_artefacts",
     "add_pool",
     "configure_scene",
     "SCENE_KINDS",
@@ -111,6 +114,102 @@ _SURFACE_BELOW_EMISSION = 0.38
 UNDERSIDE_GROUP = 3
 """geom group of ``water_surface_underside`` (hidden by MuJoCo's default MjvOption, groups 0-2 shown)."""
 _TOP_FOVY_MARGIN = 0.12  # m added around the outer wall faces in the top camera's view
+
+
+# --- deterministic artefacts, drawn once and shipped ----------------------------------------
+SCENE_ARTEFACTS = "scene_textures.npz"
+"""File in ``models/`` (:func:`ucat_twin.core.resources.data_dir`) holding what the scenes draw
+from their parameters alone, for the default parameters: the floor's marker codes
+(:func:`marker_codes`), its grey-level image (:func:`marker_floor_texture`) and the open-water
+seabed tile (:func:`seabed_texture`). Drawing them costs about a tenth of a second per process
+(the codes alone took 0.8-1.3 s before their draw was made incremental); reading them, a few
+milliseconds. Each array is stored with a key naming every parameter it was drawn from, and is
+used only when the key of the request is equal (any other parameters are drawn as before), so a
+model compiles to the same bytes from the file or from the drawing (tested), and a missing,
+unreadable or stale file only costs the drawing. Written by :func:`write_scene_artefacts`."""
+
+_ARTEFACT_FORMAT = 1
+"""Version of the drawing code in every key: a change of any drawing function raises it."""
+
+_SHIPPED: dict | None = None
+
+
+def _codes_key(n: int, bits: int, seed: int, min_distance: int) -> str:
+    return repr((_ARTEFACT_FORMAT, "codes", n, bits, seed, min_distance))
+
+
+def _floor_key(px_per_m: int, water: WaterParams, pool: PoolParams) -> str:
+    return repr((_ARTEFACT_FORMAT, "floor", int(px_per_m), water.pool_x, water.pool_y, pool.big_marker,
+                 pool.small_marker, pool.tiles, pool.marker_bits, pool.marker_seed, _INK, _PAPER))
+
+
+def _seabed_key(px: int, seed: int) -> str:
+    return repr((_ARTEFACT_FORMAT, "seabed", int(px), seed, tuple(_SEABED_SAND.tolist())))
+
+
+def _load_artefacts(path=None) -> dict:
+    """{name: (key, array)} from :data:`SCENE_ARTEFACTS` (or ``path``); {} when the file is
+    missing or unreadable (truncated, not a zip, not NumPy's)."""
+    import zipfile
+    import zlib
+
+    from ucat_twin.core.resources import data_dir
+
+    out = {}
+    try:
+        with np.load(data_dir("models") / SCENE_ARTEFACTS if path is None else path, allow_pickle=False) as z:
+            for name in ("codes", "floor", "seabed"):
+                if f"{name}_key" in z.files and name in z.files:
+                    out[name] = (str(z[f"{name}_key"]), z[name])
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error):
+        return {}
+    return out
+
+
+def _shipped(name: str, key: str) -> np.ndarray | None:
+    """The shipped array ``name`` if it was drawn with ``key`` (read once per process), else None.
+    Callers copy it before handing it out."""
+    global _SHIPPED
+    if _SHIPPED is None:
+        _SHIPPED = _load_artefacts()
+    got = _SHIPPED.get(name)
+    return got[1] if got is not None and got[0] == key else None
+
+
+def _floor_codes(n: int, bits: int, seed: int, min_distance: int = 3) -> list[int]:
+    """:func:`marker_codes`, from :data:`SCENE_ARTEFACTS` when these are the shipped ones."""
+    codes = _shipped("codes", _codes_key(n, bits, seed, min_distance))
+    if codes is not None and codes.shape == (n,) and codes.dtype == np.int64:
+        return [int(c) for c in codes]
+    return marker_codes(n, bits, seed, min_distance)
+
+
+def write_scene_artefacts(path=None) -> "Path":
+    """Draw the default parameters' artefacts and write :data:`SCENE_ARTEFACTS` (``path``: another
+    file), atomically; returns the path. Run after changing a drawing function or a default
+    (tests/test_startup.py fails until then, naming this function)."""
+    from pathlib import Path
+
+    from ucat_twin.core.io import atomic_path
+    from ucat_twin.core.resources import data_dir
+
+    water, pool = WaterParams(), PoolParams()
+    n = 4 * pool.tiles[0] * pool.tiles[1]
+    arrays = {
+        "codes_key": np.array(_codes_key(n, pool.marker_bits, pool.marker_seed, 3)),
+        "codes": np.array(marker_codes(n, pool.marker_bits, pool.marker_seed, 3), dtype=np.int64),
+        "floor_key": np.array(_floor_key(480, water, pool)),
+        "floor": _draw_floor(480, water, pool),
+        "seabed_key": np.array(_seabed_key(256, 7)),
+        "seabed": _draw_seabed(256, 7),
+    }
+    path = Path(path) if path is not None else data_dir("models") / SCENE_ARTEFACTS
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+    global _SHIPPED
+    _SHIPPED = None
+    return path
 
 
 @dataclass(frozen=True)
@@ -164,8 +263,14 @@ def _check_pool(water: WaterParams, pool: PoolParams) -> None:
         )
 
 
-def _rotations(bits: np.ndarray) -> list[np.ndarray]:
-    return [np.rot90(bits, k) for k in range(4)]
+def _rotation_perms(bits: int) -> np.ndarray:
+    """(4, bits * bits) indices: a grid's rotation k (``np.rot90(grid, k)``), raveled, is
+    ``grid.ravel()[perms[k]]``."""
+    return np.stack([np.rot90(np.arange(bits * bits).reshape(bits, bits), k).ravel() for k in range(4)])
+
+
+_TABLE_MAX_BITS = 20
+"""Codes of at most this many bits are checked against a table of every code (2**bits flags)."""
 
 
 def marker_codes(n: int, bits: int = 4, seed: int = 2023, min_distance: int = 3) -> list[int]:
@@ -175,26 +280,50 @@ def marker_codes(n: int, bits: int = 4, seed: int = 2023, min_distance: int = 3)
     under every one of the four rotations, and every code against its own rotations differ in at
     least ``min_distance`` cells, so a marker's identity and orientation can be read back.
     Deterministic: the same arguments give the same list. Raises ConfigError when the codes run out.
+
+    The draw: grids of ``bits x bits`` fair bits from ``numpy.random.default_rng(seed)``, one
+    ``integers(0, 2, (bits, bits))`` call each, in turn; a grid is kept when it is at least
+    ``min_distance`` cells from its own rotations and from every rotation of every kept grid.
+    (A kept grid's rotations block every code within ``min_distance - 1`` cells of them in a
+    table of all codes, so a draw costs the same however many are kept; grids of more than
+    _TABLE_MAX_BITS bits are compared with the kept rotations one by one. The same draws, the
+    same choices.)
     """
     if not (isinstance(n, int) and n >= 0):
         raise ConfigError(f"n = {n!r} is not allowed; it must be an integer >= 0")
     nbits = bits * bits
-    weights = 1 << np.arange(nbits)
+    weights = 1 << np.arange(nbits, dtype=np.int64)
     rng = np.random.default_rng(seed)
+    perms = _rotation_perms(bits)
+    table = nbits <= _TABLE_MAX_BITS
+    if table:
+        near = [0]  # every mask of fewer than min_distance set bits: c, t are too close iff c ^ t is one
+        for k in range(1, min(min_distance, nbits + 1)):
+            near += [sum(1 << i for i in comb) for comb in itertools.combinations(range(nbits), k)]
+        masks = np.array(near, dtype=np.int64)
+        blocked = np.zeros(1 << nbits, dtype=bool)
+    else:
+        taken = np.empty((4 * n, nbits), dtype=np.int64)  # every rotation of every accepted code
     accepted: list[int] = []
-    taken: list[np.ndarray] = []  # every rotation of every accepted code, as bit vectors
     budget = 50 * max(n, 1) + 5_000
     for _ in range(budget):
         if len(accepted) == n:
             return accepted
-        grid = rng.integers(0, 2, size=(bits, bits), dtype=np.int64)
-        rots = [r.ravel() for r in _rotations(grid)]
-        if min(int(np.sum(rots[0] != r)) for r in rots[1:]) < min_distance:
+        flat = rng.integers(0, 2, size=(bits, bits), dtype=np.int64).ravel()
+        rots = flat[perms]
+        if int(np.count_nonzero(rots[1:] != flat, axis=1).min()) < min_distance:
             continue
-        if taken and int(np.min(np.sum(np.asarray(taken) != rots[0], axis=1))) < min_distance:
-            continue
-        accepted.append(int(rots[0] @ weights))
-        taken.extend(rots)
+        if table:
+            codes = rots @ weights
+            if blocked[codes[0]]:
+                continue
+            blocked[(codes[:, None] ^ masks[None, :]).ravel()] = True
+        else:
+            m = 4 * len(accepted)
+            if m and int(np.count_nonzero(taken[:m] != flat, axis=1).min()) < min_distance:
+                continue
+            taken[m:m + 4] = rots
+        accepted.append(int(flat @ weights))
     raise ConfigError(
         f"n = {n} codes of {bits}x{bits} bits at min_distance = {min_distance} could not be drawn "
         f"(got {len(accepted)}); allowed: fewer codes, more bits or a smaller distance"
@@ -219,7 +348,7 @@ def marker_layout(water: WaterParams = WaterParams(), pool: PoolParams = PoolPar
     nx, ny = pool.tiles
     px, py = water.pool_x / nx, water.pool_y / ny
     gap = (px - pool.big_marker - pool.small_marker) / 2.0
-    codes = marker_codes(4 * nx * ny, pool.marker_bits, pool.marker_seed)
+    codes = _floor_codes(4 * nx * ny, pool.marker_bits, pool.marker_seed)
     markers: list[Marker] = []
     for j in range(ny):
         for i in range(nx):
@@ -260,8 +389,18 @@ def marker_floor_texture(
     the right and east down, as the ``top`` camera shows it. Markers are near-black (16) on
     near-white (240) and grey-level (the three channels equal). With the default 480 px/m the image
     is 1920 x 1440 and the cells are 8 px (0.1 m markers, 48 px) and 20 px (0.25 m markers, 120 px).
+    The image of the default parameters is read from :data:`SCENE_ARTEFACTS` (drawn once and
+    shipped, see :func:`write_scene_artefacts`); any other is drawn here.
     """
     _check_px_per_m(px_per_m, pool)
+    grey = _shipped("floor", _floor_key(px_per_m, water, pool))
+    if grey is None or grey.shape != (round(water.pool_y * px_per_m), round(water.pool_x * px_per_m)):
+        grey = _draw_floor(px_per_m, water, pool)
+    return np.repeat(grey[:, :, None], 3, axis=2)
+
+
+def _draw_floor(px_per_m: int, water: WaterParams, pool: PoolParams) -> np.ndarray:
+    """The grey-level floor image of :func:`marker_floor_texture`, drawn (one channel)."""
     markers = marker_layout(water, pool)
     width, height = round(water.pool_x * px_per_m), round(water.pool_y * px_per_m)
     img = np.full((height, width), _PAPER, dtype=np.uint8)
@@ -276,7 +415,7 @@ def marker_floor_texture(
         pattern[1:-1, 1:-1] = code_bits(m.code, bits).astype(bool)
         block = np.where(np.kron(pattern, np.ones((cell_px, cell_px), dtype=bool)), _INK, _PAPER)
         img[r0 : r0 + side, c0 : c0 + side] = block
-    return np.repeat(img[:, :, None], 3, axis=2)
+    return img
 
 
 def _mj_quat_from_axes(x_axis: np.ndarray, y_axis: np.ndarray) -> np.ndarray:
@@ -529,9 +668,18 @@ def _periodic_noise(rng: np.random.Generator, px: int, cutoff: float) -> np.ndar
 def seabed_texture(px: int = 256, seed: int = 7) -> np.ndarray:
     """One seamless tile of sand seabed, (px, px, 3) uint8, deterministic: ripples (8 crests per
     tile, i.e. 0.25 m apart with the 2 m tile, wavy along their length), blotches of lighter and
-    darker sand and scattered pebbles. Visual only: it shows motion in open water."""
+    darker sand and scattered pebbles. Visual only: it shows motion in open water. The tile of the default arguments is read from
+    :data:`SCENE_ARTEFACTS` (drawn once and shipped); any other is drawn here."""
     if not (isinstance(px, (int, np.integer)) and 16 <= px <= 2048):
         raise ConfigError(f"px = {px!r} is not allowed; it must be an integer in [16, 2048]")
+    img = _shipped("seabed", _seabed_key(px, seed))
+    if img is None or img.shape != (px, px, 3):
+        img = _draw_seabed(px, seed)
+    return img.copy()
+
+
+def _draw_seabed(px: int, seed: int) -> np.ndarray:
+    """The tile of :func:`seabed_texture`, drawn."""
     rng = np.random.default_rng(seed)
     u = np.arange(px) / px
     warp = 0.06 * _periodic_noise(rng, px, 2.0)
