@@ -169,3 +169,14 @@ def test_vary_and_scaled_change_the_plant_and_check_the_range():
         ps.vary("derived", thrust=1.0)
     with pytest.raises(ValueError, match="'nope'.*allowed: derived, lab_sim"):
         ps.parameter_set("nope")
+
+
+def test_known_elliprd_values_are_scipys_bit_for_bit():
+    from scipy import special
+
+    a, b, c = ps.HULL_SEMI_AXES
+    triples = {(b * b, c * c, a * a), (a * a, c * c, b * b), (a * a, b * b, c * c)}
+    assert set(hydro._ELLIPRD_KNOWN) == triples  # the derived hull's, squared as tuckerman squares them
+    for args, value in hydro._ELLIPRD_KNOWN.items():
+        assert value == float(special.elliprd(*args)) and hydro.elliprd(*args) == value
+    assert hydro.elliprd(1.0, 2.0, 3.0) == float(special.elliprd(1.0, 2.0, 3.0))  # any other: SciPy's

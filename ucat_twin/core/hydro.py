@@ -40,7 +40,30 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import special
+
+_ELLIPRD_KNOWN: dict[tuple[float, float, float], float] = {
+    (float.fromhex(x), float.fromhex(y), float.fromhex(z)): float.fromhex(v)
+    for x, y, z, v in (
+        ("0x1.be0ded288ce71p-6", "0x1.47ae147ae147cp-7", "0x1.41205bc01a36fp-4", "0x1.91a19f985d7c9p+6"),
+        ("0x1.41205bc01a36fp-4", "0x1.47ae147ae147cp-7", "0x1.be0ded288ce71p-6", "0x1.90bcd8a6af500p+7"),
+        ("0x1.41205bc01a36fp-4", "0x1.be0ded288ce71p-6", "0x1.47ae147ae147cp-7", "0x1.5c92efee765fdp+8"),
+    )
+}
+"""``scipy.special.elliprd`` at the three argument triples of the ``derived`` plant's hull
+(paramsets.HULL_SEMI_AXES, squared), exact (hexadecimal floats): every run builds that plant, and
+importing scipy.special costs a run a tenth of a second or more. tests/test_hydro.py checks each
+value against SciPy bit for bit; any other argument is SciPy's."""
+
+
+def elliprd(x: float, y: float, z: float) -> float:
+    """Carlson's symmetric elliptic integral R_D(x, y, z): ``scipy.special.elliprd`` (imported
+    only for arguments outside :data:`_ELLIPRD_KNOWN`)."""
+    known = _ELLIPRD_KNOWN.get((x, y, z))
+    if known is not None:
+        return known
+    from scipy import special
+
+    return float(special.elliprd(x, y, z))
 
 # DNV-RP-C205 (2010), Appendix D, Table D-2: added mass of rectangular plates normal to the plate,
 # C_A for b/a (long side over short side), reference volume V_R = pi/4 a^2 b.
@@ -59,9 +82,9 @@ def tuckerman(a: float, b: float, c: float) -> tuple[float, float, float]:
     a2, b2, c2 = a * a, b * b, c * c
     k = 2.0 / 3.0 * a * b * c
     return (
-        float(k * special.elliprd(b2, c2, a2)),
-        float(k * special.elliprd(a2, c2, b2)),
-        float(k * special.elliprd(a2, b2, c2)),
+        float(k * elliprd(b2, c2, a2)),
+        float(k * elliprd(a2, c2, b2)),
+        float(k * elliprd(a2, b2, c2)),
     )
 
 
@@ -185,6 +208,7 @@ __all__ = [
     "DNV_PLATE_RATIO",
     "DNV_PLATE_CA",
     "tuckerman",
+    "elliprd",
     "ellipsoid_added_mass",
     "spheroid_coefficients",
     "plate_added_mass_coefficient",
