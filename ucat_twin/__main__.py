@@ -1,5 +1,3 @@
-import sys
+from ucat_twin.app.cli import entry
 
-from ucat_twin.app.cli import main
-
-sys.exit(main())
+entry()

@@ -625,5 +625,28 @@ def _main(argv: list[str] | None) -> int:
         return 128 + signum
 
 
+GC_THRESHOLD0 = 10_000
+"""Allocations between two young-generation collections in the program (Python's default: 700).
+A command's start-up builds a large heap that lives to the end (NumPy, MuJoCo, numba's typing
+and lowering registries: about 130,000 objects); with the default the collector walked it 289
+times during a `run` of one lap (0.16 CPU s), with this 20 times (0.09 CPU s). Cycles are still
+collected, later."""
+
+
+def entry() -> None:
+    """The program (the ``ucat-twin`` script and ``python -m ucat_twin``): :func:`main` with the
+    garbage collector tuned for a command line, then exit with its code. After the command, every
+    object left is frozen (``gc.freeze``): the interpreter's shutdown then skips walking and
+    finalising the heap one object at a time, which took 0.7-1.3 s of wall time after a `run`
+    (its outputs are all written and closed by then; 0.08-0.12 s frozen). :func:`main` itself,
+    which tests call in one process many times, changes no collector setting."""
+    import gc
+
+    gc.set_threshold(GC_THRESHOLD0, *gc.get_threshold()[1:])
+    rc = main()
+    gc.freeze()  # the standard streams are still flushed at shutdown, as before
+    sys.exit(rc)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
