@@ -132,3 +132,135 @@ def test_written_file_is_complete_or_absent(tmp_path):
     path = scene.write_scene_artefacts(tmp_path / "a.npz")
     assert [p.name for p in tmp_path.iterdir()] == ["a.npz"]  # no temporary left beside it
     assert set(scene._load_artefacts(path)) == {"codes", "floor", "seabed"}
+
+
+# -- commands import only what they use ------------------------------------------------------
+_HEAVY = ("dask", "distributed", "matplotlib", "scipy.optimize", "scipy.special", "scipy.stats", "imageio", "PIL",
+          "sqlite3")
+
+
+def _modules_after(argv: list[str], cwd) -> tuple[int, set[str]]:
+    """Run ``main(argv)`` in a fresh interpreter; its exit code and the modules it imported."""
+    import json
+    import os
+    from pathlib import Path
+
+    code = ("import json, sys\n"
+            "from ucat_twin.app.cli import main\n"
+            f"rc = main({argv!r})\n"
+            "print(json.dumps([rc, sorted(sys.modules)]))\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    p = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, env=env, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    rc, mods = json.loads(p.stdout.strip().splitlines()[-1])
+    return rc, set(mods)
+
+
+def _top(mods: set[str], name: str) -> bool:
+    return name in mods or any(m.startswith(name + ".") for m in mods)
+
+
+def test_run_imports_only_what_it_uses(tmp_path):
+    rc, mods = _modules_after(["run", "fr_smc", "--duration", "0.5", "--out", str(tmp_path / "runs")], tmp_path)
+    assert rc == 0 and (tmp_path / "runs" / "fr_smc" / "log.csv").is_file()
+    assert "mujoco" in mods and "numba" in mods  # it did run
+    assert [m for m in _HEAVY if _top(mods, m)] == []
+
+
+def test_list_imports_only_what_it_uses(tmp_path):
+    rc, mods = _modules_after(["list"], tmp_path)
+    assert rc == 0
+    assert [m for m in (*_HEAVY, "mujoco", "tqdm") if _top(mods, m)] == []
+
+
+# -- warm: after it, no command compiles anything ----------------------------------------------
+def test_warm_from_an_empty_cache_leaves_nothing_for_run_to_compile(tmp_path):
+    """``ucat-twin warm`` into an empty numba cache (NUMBA_CACHE_DIR) compiles the kernels; a
+    ``run`` and a lockstep batch after it load every kernel from that cache and compile none."""
+    import os
+    from pathlib import Path
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+           "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    p = subprocess.run([sys.executable, "-m", "ucat_twin", "warm"], cwd=tmp_path, capture_output=True, text=True,
+                       env=env, timeout=1800)
+    assert p.returncode == 0, p.stderr[-2000:]
+    compiled = int(p.stdout.split(" signatures compiled now")[0].rsplit("(", 1)[1])
+    assert compiled > 0, p.stdout  # the cache was empty: warm compiled
+    assert str(tmp_path / "cache") in p.stdout  # and says where the kernels went
+    code = ("import sys\n"
+            "from ucat_twin.app.cli import main\n"
+            "from ucat_twin.app.startup import kernels\n"
+            "from ucat_twin.sim.engine import Engine\n"
+            "from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario\n"
+            "assert main(['run', 'fr_smc', '--duration', '2', '--out', 'runs']) == 0\n"
+            "scs = [load_scenario(SCENARIO_DIR / f'{n}.toml').with_overrides(duration=0.5, seed=i)\n"
+            "       for i, n in enumerate(['nominal_smc', 'fr_pid', 'fr_smc'])]\n"
+            "Engine(scs, log='none').run()\n"
+            "ks = kernels()\n"
+            "print(sum(sum(k.stats.cache_misses.values()) for k in ks), sum(sum(k.stats.cache_hits.values()) for k in ks))\n")
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
+                       timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    misses, hits = map(int, p.stdout.strip().splitlines()[-1].split())
+    assert hits > 0 and misses == 0, p.stdout
+
+
+# -- the start-up figures measure what `run` does ----------------------------------------------
+def test_probe_does_what_run_does_and_its_phases_add_up(tmp_path):
+    from ucat_twin.app import startup
+
+    lap = startup.cli_lap("fr_smc", tmp_path / "cli", args=("--duration", "5"))
+    r = startup.probe("fr_smc", tmp_path / "probe", duration=5.0)
+    # the same run: the probe's files are the CLI's, byte for byte
+    for name in ("log.csv", "metrics.json"):
+        assert (tmp_path / "probe" / "fr_smc" / name).read_bytes() == (tmp_path / "cli" / "fr_smc" / name).read_bytes()
+    assert r["simulated_s"] == 5.0 and r["complete"] and lap["wall_s"] > 0
+    ph = r["phases"]
+    assert list(ph) != [] and set(ph) == set(startup.PHASES)
+    assert all(w >= 0 for w, _ in ph.values()) and all(c >= 0 for _, c in ph.values() if c is not None)
+    # exclusive phases: together they are the whole process, from before its start to its end
+    total = sum(w for w, _ in ph.values())
+    assert abs(total - r["wall_s"]) < 0.02 + 0.01 * r["wall_s"], (total, r["wall_s"])
+    # numba's set-up is paid at the first kernel call, in the twin's reset, whichever kernel that is
+    loads = r["numba_loads"]
+    assert loads and loads[0][0] == "plant_state_kernel"
+    assert abs(sum(x[1] for x in loads) - ph["numba"][0]) < 1e-6
+
+
+def test_bench_startup_quick_prints_the_figures_beside_their_targets(tmp_path):
+    import os
+    import re
+    from pathlib import Path
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    p = subprocess.run([sys.executable, "-m", "ucat_twin", "bench", "--startup", "--quick"], cwd=tmp_path,
+                       capture_output=True, text=True, env=env, timeout=900)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = p.stdout
+    m = re.search(r"6\. CLI lap +: `ucat-twin run fr_smc` \(104\.7 s simulated, .*\) (\d+\.\d\d) s wall, .* = "
+                  r"(\d+\.\d\d) of the floor by wall time, \d+\.\d\d by CPU time .*\[target >= 0\.25: ", out)
+    assert m and float(m.group(1)) > 0 and float(m.group(2)) > 0, out
+    m = re.search(r"start-up +: (\d+\.\d\d) s wall .*\[target <= 1\.0: (met|NOT met)\]; by phase \(s wall\): "
+                  r"python [\d.]+, imports [\d.]+, scenario [\d.]+, model [\d.]+, numba [\d.]+, prepare [\d.]+, "
+                  r"stepping [\d.]+, log [\d.]+, exit [\d.]+", out)
+    assert m and float(m.group(1)) > 0, out
+    assert re.search(r"numba +: [\d.]+ s wall, [\d.]+ CPU s = the first kernel call \(plant_state_kernel", out), out
+    assert not (tmp_path / "renders").exists()  # --quick prints only
+
+
+def test_startup_markdown_has_every_phase_and_the_targets():
+    from ucat_twin.app import startup
+
+    ph = {k: [0.1 * (i + 1), 0.05 * (i + 1)] for i, k in enumerate(startup.PHASES)}
+    ph["python"][1] = ph["exit"][1] = None
+    r = {"scenario": "fr_smc", "reps": 3, "lap_wall_s": 2.0, "lap_cpu_s": 1.8, "simulated_s": 104.7,
+         "floor_wall": 400.0, "floor_cpu": 420.0,
+         "probe": {"phases": ph, "wall_s": 4.5, "numba_loads": [["plant_state_kernel", 0.3, 0.25], ["k", 0.1, 0.1]]}}
+    text = startup.startup_markdown(r, "a machine", "0.00 0.00 0.00")
+    for k in startup.PHASES:
+        assert f"| {k} | " in text
+    start = sum(ph[k][0] for k in startup.PHASES if k != "stepping")
+    assert f"| **start-up** (all but stepping) | **{start:.3f}** |" in text and "not met" in text
+    assert f"**{104.7 / 2.0 / 400.0:.2f}** by wall time" in text  # the lap's rate over the floor's
+    assert ">= 0.25: **not met**" in text

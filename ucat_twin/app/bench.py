@@ -825,7 +825,63 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
     own = peak_memory_mib()
     say(f"   peak memory     : {own['self_mib']:.0f} MiB resident (this process), "
         f"{own['children_mib']:.0f} MiB (largest measurement process)")
+
+    startup_figure(say, quick=quick)  # 6. start-up
     say(f"bench took {time.perf_counter() - t_start:.0f} s")
+    return 0
+
+
+def startup_figure(say, quick: bool = False, out_dir: Path = Path("renders")) -> dict:
+    """6. Start-up (:mod:`ucat_twin.app.startup`): ``ucat-twin run fr_smc`` as a user runs it, as
+    a fraction of the floor (measured just before and after, on the same CPU as the laps), and
+    phase by phase; without ``quick`` also the first run with numba's cache empty and
+    ``ucat-twin warm``, and the figures written to OUT_DIR/bench_startup.md and .json
+    (docs/startup.md includes the Markdown; a folder that cannot be written is said, not fatal)."""
+    from ucat_twin.app import startup
+    from ucat_twin.core.errors import OutputError
+    from ucat_twin.core.io import write_json, write_text
+
+    try:
+        cpu = sorted(os.sched_getaffinity(0))[-1]  # the CPU _pin_one_core gives the floor
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        cpu = None
+
+    def floor():
+        f = _measure_in_child("floor", {"seconds": 0.6, "reps": 1}, pin=True)
+        return f["floor_sim_s_per_wall_s"], f["floor_sim_s_per_cpu_s"]
+
+    r = startup.measure_startup(reps=1 if quick else 3, cold=not quick, cpu=cpu, floor=floor)
+    for line in startup.startup_lines(r):
+        say(line)
+    try:
+        load = "{:.2f} {:.2f} {:.2f} (1, 5, 15 min)".format(*os.getloadavg())
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        load = "unknown"
+    r["machine"], r["load"] = machine_description(), load
+    if quick:  # a quick look is printed only: the files keep the last full measurement
+        return r
+    try:
+        write_text(out_dir / f"{startup.STARTUP_FILE}.md", startup.startup_markdown(r, r["machine"], load))
+        write_json(out_dir / f"{startup.STARTUP_FILE}.json", r)
+        say(f"   wrote {out_dir / startup.STARTUP_FILE}.md and .json")
+    except OutputError as err:
+        say(f"   could not write the start-up figures: {err}")
+    return r
+
+
+def startup_main(quick: bool = False, out=None) -> int:
+    """``ucat-twin bench --startup``: only the start-up figures (:func:`startup_figure`)."""
+    out = sys.stdout if out is None else out
+
+    def say(text=""):
+        print(text, file=out, flush=True)
+
+    say(f"machine: {machine_description()}")
+    try:
+        say("load   : {:.2f} {:.2f} {:.2f} (1, 5, 15 min) at the start".format(*os.getloadavg()))
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        pass
+    startup_figure(say, quick=quick)
     return 0
 
 

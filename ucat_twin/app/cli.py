@@ -276,7 +276,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="campaign throughput on all cores against the mj_step floor x cores (instead)")
     p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
                    help="one-lap runs in the --campaign measurement (default 1000)")
+    p.add_argument("--startup", action="store_true",
+                   help="only the start-up figures: a CLI lap by phase, cold and warm numba cache (instead)")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("warm", help="compile every kernel into numba's cache (once after installing)",
+                       description="Compile every numba kernel of every command into numba's cache (beside the "
+                       "package, or in NUMBA_CACHE_DIR when set), so that no later command compiles anything: the "
+                       "first run after an install otherwise compiles the kernels it calls.",
+                       epilog="example: ucat-twin warm")
+    p.set_defaults(func=cmd_warm)
 
     p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
                        description="Run the ten paper runs on the derived plant at its nominal values and "
@@ -457,7 +466,15 @@ def cmd_bench(args) -> int:
         if args.campaign_laps < 1:
             raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
         return bench.campaign_main(laps=args.campaign_laps)
+    if getattr(args, "startup", False):
+        return bench.startup_main(quick=args.quick)
     return bench.main(quick=args.quick, main_job=args.main_job)
+
+
+def cmd_warm(args) -> int:
+    from ucat_twin.app.startup import warm_cli
+
+    return warm_cli()
 
 
 def cmd_sensitivity(args) -> int:

@@ -18,7 +18,6 @@ Two stages, both before the first output of a command:
 from __future__ import annotations
 
 import re
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ucat_twin.core.errors import ConfigError, ScenarioError
@@ -67,6 +66,8 @@ def check_model_file(path: str | Path) -> None:
         raw = path.read_bytes()
     except OSError as err:
         raise ConfigError(f"cannot read the model file ({err.strerror or err})") from None
+    import xml.etree.ElementTree as ET  # only for a scenario with its own model file
+
     try:
         root = ET.fromstring(raw)
     except ET.ParseError as err:
