@@ -645,8 +645,8 @@ def _main(argv: list[str] | None) -> int:
 GC_THRESHOLD0 = 10_000
 """Allocations between two young-generation collections in the program (Python's default: 700).
 A command's start-up builds a large heap that lives to the end (NumPy, MuJoCo, numba's typing
-and lowering registries: about 130,000 objects); with the default the collector walked it 289
-times during a `run` of one lap (0.16 CPU s), with this 20 times (0.09 CPU s). Cycles are still
+and lowering registries: about 130,000 objects); with the default the collector ran 289 times
+during a `run` of one lap (0.16 CPU s in all), with this 20 times (0.09 CPU s). Cycles are still
 collected, later."""
 
 
