@@ -858,6 +858,7 @@ def startup_figure(say, quick: bool = False, out_dir: Path = Path("renders")) ->
     except (AttributeError, OSError):  # pragma: no cover - not Unix
         load = "unknown"
     r["machine"], r["load"] = machine_description(), load
+    r["measured_at"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     if quick:  # a quick look is printed only: the files keep the last full measurement
         return r
     try:

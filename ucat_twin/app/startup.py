@@ -244,6 +244,15 @@ def measure_startup(scenario: str = STARTUP_SCENARIO, reps: int = 3, cold: bool 
     return out
 
 
+def _shared_note(r: dict) -> str:
+    """A note when the laps had the CPU for less than 90% of their wall time (a shared machine)."""
+    share = r["lap_cpu_s"] / r["lap_wall_s"]
+    if share >= 0.9:
+        return ""
+    return (f"; the CPU was shared (the lap on CPU {100 * share:.0f}% of its wall time): the CPU-time ratio "
+            "and the CPU column are the steadier figures")
+
+
 def startup_lines(r: dict) -> list[str]:
     """The bench's lines for :func:`measure_startup`'s result (targets beside the figures)."""
     ph = r["probe"]["phases"]
@@ -257,9 +266,11 @@ def startup_lines(r: dict) -> list[str]:
                      f"of the floor by wall time, {ratio_cpu:.2f} by CPU time (floor here "
                      f"{r['floor_wall']:.0f} sim s/wall s) [target >= {CLI_LAP_TARGET}: "
                      f"{'met' if ratio >= CLI_LAP_TARGET else 'NOT met'} by wall time, "
-                     f"{'met' if ratio_cpu >= CLI_LAP_TARGET else 'NOT met'} by CPU time]")
+                     f"{'met' if ratio_cpu >= CLI_LAP_TARGET else 'NOT met'} by CPU time]{_shared_note(r)}")
     parts = ", ".join(f"{k} {ph[k][0]:.2f}" for k in PHASES)
-    lines.append(f"   start-up        : {start_wall:.2f} s wall (everything but stepping, warm cache) "
+    start_cpu = sum(ph[k][1] for k in PHASES if k != "stepping" and ph[k][1] is not None)
+    lines.append(f"   start-up        : {start_wall:.2f} s wall, {start_cpu:.2f} CPU s (everything but stepping, "
+                 "warm cache; Python's start and the exit by wall time only) "
                  f"[target <= {STARTUP_TARGET_S}: {'met' if start_wall <= STARTUP_TARGET_S else 'NOT met'}]; "
                  f"by phase (s wall): {parts}; the probe's whole lap {r['probe']['wall_s']:.2f} s against "
                  f"the CLI's {lap:.2f} s")
@@ -291,7 +302,8 @@ def startup_markdown(r: dict, machine: str, load: str) -> str:
         rows.append(f"| {k} | {w:.3f} | {'' if c is None else f'{c:.3f}'} | {PHASE_TEXT[k]} |")
     rows.append(f"| **start-up** (all but stepping) | **{start_wall:.3f}** | {start_cpu:.3f} | target <= "
                 f"{STARTUP_TARGET_S} s: **{'met' if start_wall <= STARTUP_TARGET_S else 'not met'}** |")
-    text = [f"Measured by `ucat-twin bench` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: {machine}; "
+    when = r.get("measured_at") or time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    text = [f"Measured by `ucat-twin bench` on {when}: {machine}; "
             f"load {load}.", "",
             f"`ucat-twin run {r['scenario']}` ({sim:.1f} s simulated, full log), phase by phase (the probe that "
             f"does what `run` does, timed; the run least disturbed of {r['reps']} by CPU time; Python's own start "
@@ -310,7 +322,8 @@ def startup_markdown(r: dict, machine: str, load: str) -> str:
                  f"wall, {r['lap_cpu_s']:.2f} CPU s | |",
                  f"| its rate against the bare `mj_step` floor ({r['floor_wall']:.0f} sim s per wall s here) | "
                  f"**{ratio:.2f}** by wall time, {ratio_cpu:.2f} by CPU time | >= {CLI_LAP_TARGET}: "
-                 f"**{'met' if ratio >= CLI_LAP_TARGET else 'not met'}** |"]
+                 f"**{'met' if ratio >= CLI_LAP_TARGET else 'not met'}** by wall time, "
+                 f"**{'met' if ratio_cpu >= CLI_LAP_TARGET else 'not met'}** by CPU time{_shared_note(r)} |"]
         if "cold_lap" in r:
             text += [f"| first run after an install (numba's cache empty) | {r['cold_lap']['wall_s']:.1f} s wall, "
                      f"{r['cold_lap']['cpu_s']:.1f} CPU s; the next run {r['cold_lap_warm_after']['wall_s']:.2f} s | |",
