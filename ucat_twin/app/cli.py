@@ -276,7 +276,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="campaign throughput on all cores against the mj_step floor x cores (instead)")
     p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
                    help="one-lap runs in the --campaign measurement (default 1000)")
+    p.add_argument("--startup", action="store_true",
+                   help="only the start-up figures: a CLI lap by phase, cold and warm numba cache (instead)")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("warm", help="compile every kernel into numba's cache (once after installing)",
+                       description="Compile every numba kernel of every command into numba's cache (beside the "
+                       "package, or in NUMBA_CACHE_DIR when set), so that no later command compiles anything: the "
+                       "first run after an install otherwise compiles the kernels it calls.",
+                       epilog="example: ucat-twin warm")
+    p.set_defaults(func=cmd_warm)
 
     p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
                        description="Run the ten paper runs on the derived plant at its nominal values and "
@@ -477,7 +486,15 @@ def cmd_bench(args) -> int:
         if args.campaign_laps < 1:
             raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
         return bench.campaign_main(laps=args.campaign_laps)
+    if getattr(args, "startup", False):
+        return bench.startup_main(quick=args.quick)
     return bench.main(quick=args.quick, main_job=args.main_job)
+
+
+def cmd_warm(args) -> int:
+    from ucat_twin.app.startup import warm_cli
+
+    return warm_cli()
 
 
 def cmd_sensitivity(args) -> int:
@@ -645,5 +662,28 @@ def _main(argv: list[str] | None) -> int:
         return 128 + signum
 
 
+GC_THRESHOLD0 = 10_000
+"""Allocations between two young-generation collections in the program (Python's default: 700).
+A command's start-up builds a large heap that lives to the end (NumPy, MuJoCo, numba's typing
+and lowering registries: about 130,000 objects); with the default the collector ran 289 times
+during a `run` of one lap (0.16 CPU s in all), with this 20 times (0.09 CPU s). Cycles are still
+collected, later."""
+
+
+def entry() -> None:
+    """The program (the ``ucat-twin`` script and ``python -m ucat_twin``): :func:`main` with the
+    garbage collector tuned for a command line, then exit with its code. After the command, every
+    object left is frozen (``gc.freeze``): the interpreter's shutdown then skips walking and
+    finalising the heap one object at a time, which took 0.7-1.3 s of wall time after a `run`
+    (its outputs are all written and closed by then; 0.08-0.12 s frozen). :func:`main` itself,
+    which tests call in one process many times, changes no collector setting."""
+    import gc
+
+    gc.set_threshold(GC_THRESHOLD0, *gc.get_threshold()[1:])
+    rc = main()
+    gc.freeze()  # the standard streams are still flushed at shutdown, as before
+    sys.exit(rc)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
