@@ -22,6 +22,10 @@ unpinned. Every ratio is measured within this one run and printed beside its tar
    moved inside the short run) with ``log="none"``, N = 1, 16, 64, 256, 1024: simulated seconds
    per wall second over all sims as a fraction of the one-core floor, on one thread pinned to
    one core (target >= 0.85 at N >= 64) and with ``nthread=2`` unpinned (target >= 1.7);
+3b. the tuner (``ucat-twin tune``): one generation of the tuner, a population of nominal laps
+   with gains drawn from the tuning box (seeded), evaluated as the tuner does (one lockstep batch,
+   ucat_twin.app.tune.evaluate, one thread pinned to one core): nominal laps per wall second and
+   simulated seconds per wall second as a fraction of the floor measured around it;
 4. render throughput through EGL at 640 x 360 and 960 x 540 (frames per second, render only and
    render + H.264 encode; the simulation advanced by ``Simulation.tick`` between frames, as
    ``render`` does), today's renderer against the one before issue 10 (RENDER_VARIANTS), the CPU
@@ -60,6 +64,8 @@ MEMORY_SIMS = {False: 1000, True: 250}
 """Sims in the memory figure (full, quick); reported per 1,000 sims."""
 MEMORY_TICKS = 50
 """Ticks the memory figure's engine is stepped after it is built."""
+TUNE_FIGURE = {False: (36, None), True: (12, 5.0)}
+"""(population, lap duration in s: None for the whole lap) of the tuner figure, full and quick."""
 TARGETS = {"run": 0.8, "lockstep_1": 0.85, "lockstep_1_from_n": 64, "lockstep_2": 1.7, "main_job_min": 8.0}
 """Issue 10's targets, printed beside the figures (never asserted)."""
 
@@ -435,6 +441,42 @@ def measure_lockstep(n: int, duration: float, nthread: int = 1, pool: list[str] 
         floors[2 * best], floors[2 * best + 1], float(scs[0].sim.timestep))
 
 
+def measure_tune(controller: str = "smc", population: int = 36, duration: float | None = None, reps: int = 1,
+                 seed: int = 0) -> dict:
+    """One generation of ``ucat-twin tune``: ``population`` nominal laps of ``controller`` (cut to
+    ``duration`` s if given) with gains drawn uniformly from the tuning box in log space (seeded),
+    evaluated as the tuner does (:func:`ucat_twin.app.tune.evaluate`: one lockstep batch, one
+    thread), after a warm-up, best of ``reps``: nominal laps (evaluations) per wall second, and
+    simulated seconds per wall (and CPU) second against the floor measured just before and after."""
+    from ucat_twin.app import tune
+    from ucat_twin.sim.scenario import ONE_LAP
+
+    sc = _scenario(tune.DEFAULT_SCENARIO[controller], duration)
+    space = tune.GainSpace(controller)
+    rng = np.random.default_rng(seed)
+    gains = [space.gains(rng.uniform(-1.0, 1.0, space.size)) for _ in range(population)]
+    tune.evaluate(sc.with_overrides(duration=0.2), controller, gains[:2])  # kernels loaded before timing
+    samples, floors, diverged = [], [], 0
+    for _ in range(reps):
+        gc.collect()
+        floors.append(local_floor())
+        t = _clocks()
+        ms = tune.evaluate(sc, controller, gains, threads=1)
+        samples.append(_since(t))
+        floors.append(local_floor())
+        diverged = sum(not m.get("complete") for m in ms)
+    sim_s = sum(float(m.get("duration_s") or 0.0) for m in ms)
+    wall, cpu = min(x[0] for x in samples), min(x[1] for x in samples)
+    best = min(range(reps), key=lambda k: samples[k][0])
+    return _with_local_floor({"controller": controller, "population": population, "lap_s": float(sc.duration),
+                              "simulated_s": sim_s, "laps_per_wall_s": population / wall,
+                              "laps_per_cpu_s": population / cpu, "sim_s_per_wall_s": sim_s / wall,
+                              "sim_s_per_cpu_s": sim_s / cpu, "full_laps_per_wall_s": sim_s / wall / ONE_LAP,
+                              "diverged": diverged, "reps": reps,
+                              "others_cpus": _others(samples)},
+                             floors[2 * best], floors[2 * best + 1], float(sc.sim.timestep))
+
+
 def _rss_mib() -> float:
     """This process's resident set size now (Linux /proc; else its peak)."""
     try:
@@ -640,7 +682,7 @@ def peak_memory_mib() -> dict:
 
 
 MEASUREMENTS = {"floor": measure_floor, "run": measure_run, "lockstep": measure_lockstep, "memory": measure_memory,
-                "render": measure_render}
+                "render": measure_render, "tune": measure_tune}
 """What a measurement process can be asked for (_child_main)."""
 
 
@@ -764,6 +806,16 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
                 f"{two['sim_s_per_cpu_s'] / two['local_floor_sim_s_per_cpu_s']:.2f} of the floor per CPU second) "
                 f"[target >= {TARGETS['lockstep_2']}: {_mark(r2, TARGETS['lockstep_2'])}]"
                 + (f"; {two['diverged']} sims diverged" if two["diverged"] else ""))
+
+    # 3b. the tuner
+    pop, lap = TUNE_FIGURE[quick]
+    for ctrl in ("pid", "smc"):
+        tn = _measure_in_child("tune", {"controller": ctrl, "population": pop, "duration": lap, "reps": 1}, pin=True)
+        say(f"3b. tune {ctrl}       : {tn['laps_per_wall_s']:.2f} evaluations per wall s ({tn['laps_per_cpu_s']:.2f} per "
+            f"CPU s; one generation of {tn['population']} nominal laps of {tn['lap_s']:g} s, gains drawn from the "
+            f"tuning box, one batch, one thread) = {tn['full_laps_per_wall_s']:.2f} whole laps per wall s = "
+            f"{tn['sim_s_per_wall_s']:.0f} sim s/wall s = {ratios(tn, None)}"
+            + (f"; {tn['diverged']} laps diverged" if tn["diverged"] else ""))
 
     # 4. rendering and the main job
     gl_env = {"MUJOCO_GL": worker_environment()["MUJOCO_GL"]}

@@ -266,6 +266,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", action="store_true", help="also write the robustness maps and summary.md")
     p.set_defaults(func=cmd_campaign)
 
+    p = sub.add_parser("tune", help="tune a controller's gains on the nominal lap (the paper's protocol)",
+                       description="Tune the gains of the PID (Kp, Ki, Kd) or the SMC (K, alpha, A) for x, z and psi "
+                       "on the nominal lap only, as the paper did (the fault runs are never evaluated: a scenario "
+                       "with faults is refused), with differential evolution; each generation is one lockstep "
+                       "batch of laps. Objective: sqrt((rms_x^2 + rms_y^2 + rms_z^2 + (0.28 m rms_psi)^2) / 4) "
+                       "+ 0.1 m x saturated fraction; a diverged lap costs 10 m. Box: Table 4/5 / 10 to x 10, "
+                       "log-spaced. Writes a gains TOML ([controller.pid] or [controller.smc]) that scenarios "
+                       "base on.",
+                       epilog="examples:\n  ucat-twin tune pid --budget 720 --seed 0 --out scenarios/gains/tuned_pid.toml\n"
+                       "  ucat-twin tune smc --budget 20 --duration 5     # a quick look: 20 laps of 5 s",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("controller", metavar="CONTROLLER", help="pid or smc")
+    p.add_argument("--budget", default="720", metavar="N",
+                   help="nominal laps to evaluate, an integer >= 5 (default 720: 20 generations of 36)")
+    p.add_argument("--seed", default="0", metavar="N", help="the optimizer's seed (default 0)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="the gains file to write (default runs/tuned_CONTROLLER.toml)")
+    p.add_argument("--scenario", default=None, metavar="SCENARIO",
+                   help="the nominal lap to tune on (default nominal_pid / nominal_smc); one with faults is refused")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="shorten the lap, s (a quick look; the tuned files use the whole lap)")
+    p.add_argument("--threads", type=_nonneg_int("--threads"), default=None,
+                   help="engine threads per batch (default or 0: all cores)")
+    p.set_defaults(func=cmd_tune)
+
     p = sub.add_parser("bench", help="benchmark: physics floor, one run, lockstep batches, renderer, memory",
                        description="Measure the twin against its physics floor and print the figures "
                        "(ratios measured in one run).",
@@ -458,6 +483,45 @@ def cmd_bench(args) -> int:
             raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
         return bench.campaign_main(laps=args.campaign_laps)
     return bench.main(quick=args.quick, main_job=args.main_job)
+
+
+def _int_option(name: str, text: str, lo: int) -> int:
+    """An integer option checked here, so that a bad value is one line (exit 2)."""
+    try:
+        v = int(text)
+    except (TypeError, ValueError):
+        raise BadInput(f"{name}: must be an integer >= {lo}, got {text!r}") from None
+    if v < lo:
+        raise BadInput(f"{name}: must be an integer >= {lo}, got {text!r}")
+    return v
+
+
+def cmd_tune(args) -> int:
+    from ucat_twin.app import tune
+
+    if args.controller not in tune.CONTROLLERS:
+        raise BadInput(f"tune: unknown controller {_shown(args.controller)}; allowed: {', '.join(tune.CONTROLLERS)}")
+    budget = _int_option("--budget", args.budget, tune.POPULATION_MIN)
+    seed = _int_option("--seed", args.seed, 0)
+    if seed >= 2**63:
+        raise BadInput(f"--seed: must be an integer in [0, 2^63 - 1], got {args.seed!r}")
+    threads = args.threads if args.threads else _cpu_count()
+    out = args.out if args.out is not None else Path("runs") / f"tuned_{args.controller}.toml"
+    command = " ".join(["ucat-twin tune", args.controller, "--budget", str(budget), "--seed", str(seed)]
+                       + (["--scenario", args.scenario] if args.scenario else [])
+                       + (["--duration", f"{args.duration:g}"] if args.duration else []) + ["--out", str(out)])
+    r = tune.run_cli(args.controller, budget=budget, seed=seed, out=out, scenario_arg=args.scenario,
+                     duration=args.duration, threads=threads, command=command)
+    print(f"tune {args.controller}: best cost {r.cost:.6f} m after {r.evaluations} laps ({r.generations} generations "
+          f"of {r.population}; {tune.TABLE_NAME[args.controller]}: {r.table_cost:.6f} m) -> {out}")
+    return EXIT_OK
+
+
+def _cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
 
 
 def cmd_sensitivity(args) -> int:
