@@ -96,8 +96,11 @@ def test_a_batch_gives_each_member_its_lap_alone(controller):
     alone = [tune.evaluate(sc, controller, [g])[0] for g in gains]
     for b, a in zip(batch, alone):
         assert b == a
-    # the gains reach the law: three gain sets, three different laps
+    # the gains reach the law through the scenario's gain table: three gain sets, three different laps
     assert len({tune.lap_cost(m) for m in batch}) == 3
+    for g, m in zip(gains, batch):
+        table = tune.candidate(sc, controller, g).controller.gains_table()
+        assert table == space.tables(g) == m["gains"]
     # Table 4/5 is the scenario's own run
     eng = Engine([sc], log="none")
     eng.run()

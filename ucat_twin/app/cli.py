@@ -512,7 +512,7 @@ def cmd_tune(args) -> int:
     out = args.out if args.out is not None else Path("runs") / f"tuned_{args.controller}.toml"
     command = " ".join(["ucat-twin tune", args.controller, "--budget", str(budget), "--seed", str(seed)]
                        + (["--scenario", args.scenario] if args.scenario else [])
-                       + (["--duration", f"{args.duration:g}"] if args.duration else []) + ["--out", str(out)])
+                       + (["--duration", repr(args.duration)] if args.duration else []))  # what decides the gains
     r = tune.run_cli(args.controller, budget=budget, seed=seed, out=out, scenario_arg=args.scenario,
                      duration=args.duration, threads=threads, command=command)
     print(f"tune {args.controller}: best cost {r.cost:.6f} m after {r.evaluations} laps ({r.generations} generations "

@@ -176,21 +176,22 @@ def check_scenario(scenario, controller: str) -> None:
 
 
 # -- evaluation: one lockstep batch per generation ------------------------------------------------
-def _law_rows(controller: str) -> dict[str, int]:
-    """Offsets of the gain tables in a law's parameter row (ucat_twin.control.laws.base)."""
-    from ucat_twin.control.laws import base
+def candidate(scenario, controller: str, g):
+    """``scenario`` with the tuned gains ``g`` (n,) in its gain table (``[controller.pid]`` or
+    ``[controller.smc]``, ucat_twin.sim.scenario): the scenario's own gains with the tuned DOFs'
+    entries replaced, exactly as a file basing on the gains file gets them."""
+    import dataclasses
 
-    if controller == "pid":
-        return {"kp": base.PID_KP, "ki": base.PID_KI, "kd": base.PID_KD}
-    return {"k": base.SMC_K, "alpha": base.SMC_ALPHA, "a": base.SMC_A}
-
-
-def _set_gains(engine, i: int, controller: str, tables: dict) -> None:
-    law = engine.controllers[i].controller
-    rows = _law_rows(controller)
-    for name, per_dof in tables.items():
-        for dof, value in per_dof.items():
-            law.params[rows[name] + _dof_index(dof)] = value
+    space = GainSpace(controller)
+    own = scenario.controller.gains
+    values = {f.name: list(getattr(own, f.name)) for f in dataclasses.fields(own)}
+    for name, per_dof in space.tables(g).items():
+        for dof, v in per_dof.items():
+            if not (math.isfinite(v) and v > 0.0):
+                raise ConfigError(f"gain {name}.{dof} = {v!r} is invalid; allowed: a finite number > 0")
+            values[name][_dof_index(dof)] = v
+    gains = type(own)(**{k: tuple(v) for k, v in values.items()})
+    return dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, gains=gains))
 
 
 def evaluate(scenario, controller: str, gains, *, threads: int = 1, check=None) -> list[dict]:
@@ -198,18 +199,19 @@ def evaluate(scenario, controller: str, gains, *, threads: int = 1, check=None) 
     batch (``log="none"``); ``check`` is called between stretches of ticks (signals)."""
     from ucat_twin.sim.engine import Engine
 
-    space = GainSpace(controller)
     gains = np.atleast_2d(np.asarray(gains, dtype=float))
-    engine = Engine([scenario] * len(gains), log="none", nthread=max(1, min(int(threads), len(gains))))
-    for i, g in enumerate(gains):
-        _set_gains(engine, i, controller, space.tables(g))
+    scenarios = [candidate(scenario, controller, g) for g in gains]
+    engine = Engine(scenarios, log="none", nthread=max(1, min(int(threads), len(gains))))
     n = int(engine.n_ticks.max())
-    step = 500
     while engine.tick_count < n and engine.active.any():
-        engine.run_until(min(n, engine.tick_count + step))
+        engine.run_until(min(n, engine.tick_count + CHECK_TICKS))
         if check is not None:
             check()
     return [engine.metrics(i) for i in range(len(gains))]
+
+
+CHECK_TICKS = 500
+"""Ticks an evaluation batch runs between signal checks (5 s of the lap at the default period)."""
 
 
 # -- the tuner --------------------------------------------------------------------------------
@@ -325,8 +327,8 @@ def gains_toml(result: TuneResult, command: str | None = None) -> str:
         f"# optimizer: scipy.optimize.differential_evolution (best1bin, mutation 0.5-1, recombination 0.7, "
         f"vectorized), population {result.population}, {result.generations} generations, "
         f"{result.evaluations} laps (budget {result.budget}), seed {result.seed}",
-        f"# best cost: {result.cost:.6f} m ({_rms_text(result.metrics)})",
-        f"# {TABLE_NAME[c]}'s gains on the same lap: cost {result.table_cost:.6f} m ({_rms_text(result.table_metrics)})",
+        f"# best cost: {result.cost!r} m ({_rms_text(result.metrics)})",
+        f"# {TABLE_NAME[c]}'s gains on the same lap: cost {result.table_cost!r} m ({_rms_text(result.table_metrics)})",
         f"# code version: {code_version()}",
     ]
     if command:
