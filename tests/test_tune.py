@@ -203,3 +203,4 @@ def test_help_has_an_example(capsys):
     assert exc.value.code == 0
     out = capsys.readouterr().out
     assert "example" in out and "ucat-twin tune pid" in out and "nominal lap only" in out
+

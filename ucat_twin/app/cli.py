@@ -274,12 +274,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "+ 0.1 m x saturated fraction; a diverged lap costs 10 m. Box: Table 4/5 / 10 to x 10, "
                        "log-spaced. Writes a gains TOML ([controller.pid] or [controller.smc]) that scenarios "
                        "base on.",
-                       epilog="examples:\n  ucat-twin tune pid --budget 720 --seed 0 --out scenarios/gains/tuned_pid.toml\n"
+                       epilog="examples:\n  ucat-twin tune pid --budget 540 --seed 0 --out scenarios/gains/tuned_pid.toml\n"
                        "  ucat-twin tune smc --budget 20 --duration 5     # a quick look: 20 laps of 5 s",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("controller", metavar="CONTROLLER", help="pid or smc")
-    p.add_argument("--budget", default="720", metavar="N",
-                   help="nominal laps to evaluate, an integer >= 5 (default 720: 20 generations of 36)")
+    p.add_argument("--budget", default="540", metavar="N",
+                   help="nominal laps to evaluate, an integer >= 5 (default 540: 15 generations of 36)")
     p.add_argument("--seed", default="0", metavar="N", help="the optimizer's seed (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help="the gains file to write (default runs/tuned_CONTROLLER.toml)")

@@ -316,10 +316,12 @@ def gains_toml(result: TuneResult, command: str | None = None) -> str:
     c = result.controller
     sc = result.scenario
     space = result.space
+    model = getattr(sc.controller, "nominal_model", None) if c == "smc" else None
     lines = [
         f"# Gains of the {c.upper()} tuned by `ucat-twin tune {c}` on the nominal lap only (the paper's protocol,",
         "# Sec. 4.1: tune in the nominal case, then run every other scenario with the same gains).",
-        f"# lap: scenario {sc.name}, {sc.duration:g} s, plant parameters {sc.model.parameters}",
+        f"# lap: scenario {sc.name}, {sc.duration:g} s, plant parameters {sc.model.parameters}"
+        + (f", the SMC's model of Eq. 1: {model}" if model is not None else ""),
         "# objective: J = sqrt((rms_x^2 + rms_y^2 + rms_z^2 + (L rms_psi)^2) / 4) + W sat, in m;",
         f"#   L = {HEADING_LENGTH_M:g} m (half the hull length), W = {SATURATION_WEIGHT_M:g} m, sat = fraction of "
         f"ticks saturated; a diverged lap costs {DIVERGED_COST_M:g} m",
@@ -333,7 +335,10 @@ def gains_toml(result: TuneResult, command: str | None = None) -> str:
     ]
     if command:
         lines.append(f"# command: {command}")
-    lines += ["", "[controller]", f'type = "{c}"', "", f"[controller.{c}]"]
+    lines += ["", "[controller]", f'type = "{c}"']
+    if model is not None:  # Eq. 44 scales K and alpha by M: the gains belong with the model they were tuned with
+        lines.append(f'nominal_model = "{model}"')
+    lines += ["", f"[controller.{c}]"]
     for name, per_dof in space.tables(result.gains).items():
         body = ", ".join(f"{d} = {_num(v)}" for d, v in per_dof.items())
         lines.append(f"{name} = {{ {body} }}")
