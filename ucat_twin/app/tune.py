@@ -388,6 +388,9 @@ def run_cli(controller: str, *, budget: int, seed: int, out: Path, scenario_arg:
     (sc,) = load_scenarios([scenario_arg or DEFAULT_SCENARIO[controller]], duration)
     check_scenario(sc, controller)
     check_out(out)
+    from ucat_twin.campaign.runner import code_version
+
+    code_version()  # taken now (and cached): the code that runs, even if the checkout changes meanwhile
     with tqdm(total=pop * gens, desc=f"tune {controller}", unit="lap", leave=False, disable=None, file=stream) as bar:
         result = tune(controller, sc, budget=budget, seed=seed, threads=threads, progress=bar, check=check_signals)
     check_signals()
