@@ -513,8 +513,9 @@ def cmd_tune(args) -> int:
     command = " ".join(["ucat-twin tune", args.controller, "--budget", str(budget), "--seed", str(seed)]
                        + (["--scenario", args.scenario] if args.scenario else [])
                        + (["--duration", repr(args.duration)] if args.duration else []))  # what decides the gains
-    r = tune.run_cli(args.controller, budget=budget, seed=seed, out=out, scenario_arg=args.scenario,
-                     duration=args.duration, threads=threads, command=command)
+    (sc,) = load_scenarios([args.scenario or tune.DEFAULT_SCENARIO[args.controller]], args.duration)
+    r = tune.run_cli(args.controller, sc, budget=budget, seed=seed, out=out, threads=threads, command=command,
+                     check=check_signals)
     print(f"tune {args.controller}: best cost {r.cost:.6f} m after {r.evaluations} laps ({r.generations} generations "
           f"of {r.population}; {tune.TABLE_NAME[args.controller]}: {r.table_cost:.6f} m) -> {out}")
     return EXIT_OK

@@ -375,25 +375,24 @@ def write_gains(path: Path, text: str) -> None:
     write_text(path, text)
 
 
-def run_cli(controller: str, *, budget: int, seed: int, out: Path, scenario_arg: str | None,
-            duration: float | None, threads: int, command: str | None = None, stream=sys.stderr) -> TuneResult:
-    """The command: check every input, tune with a progress bar on ``stream``, write ``out``."""
+def run_cli(controller: str, scenario, *, budget: int, seed: int, out: Path, threads: int, command: str | None = None,
+            check=None, stream=sys.stderr) -> TuneResult:
+    """The command (ucat_twin.app.cli's ``tune``) once its scenario is loaded: check every input,
+    tune with a progress bar on ``stream``, write ``out``. ``check`` raises a signal received."""
     from tqdm import tqdm
 
-    from ucat_twin.app.cli import check_signals, load_scenarios
+    from ucat_twin.campaign.runner import code_version
 
     if controller not in CONTROLLERS:
         raise ConfigError(f"tune: controller {controller!r} cannot be tuned; allowed: {', '.join(CONTROLLERS)}")
     pop, gens = plan(budget)
-    (sc,) = load_scenarios([scenario_arg or DEFAULT_SCENARIO[controller]], duration)
-    check_scenario(sc, controller)
+    check_scenario(scenario, controller)
     check_out(out)
-    from ucat_twin.campaign.runner import code_version
-
     code_version()  # taken now (and cached): the code that runs, even if the checkout changes meanwhile
     with tqdm(total=pop * gens, desc=f"tune {controller}", unit="lap", leave=False, disable=None, file=stream) as bar:
-        result = tune(controller, sc, budget=budget, seed=seed, threads=threads, progress=bar, check=check_signals)
-    check_signals()
+        result = tune(controller, scenario, budget=budget, seed=seed, threads=threads, progress=bar, check=check)
+    if check is not None:
+        check()
     write_gains(out, gains_toml(result, command))
     return result
 
