@@ -83,6 +83,9 @@ def test_the_tuner_refuses_anything_but_a_nominal_lap_of_its_controller():
     with pytest.raises(ConfigError, match="cannot be tuned"):
         tune.check_scenario(load_scenario(SCENARIO_DIR / "nominal_pid.toml"), "lqr")
     tune.check_scenario(load_scenario(SCENARIO_DIR / "nominal_pid.toml"), "pid")
+    # the evaluation itself refuses a fault run, before any lap
+    with pytest.raises(ConfigError, match="nominal lap only"):
+        tune.evaluate(load_scenario(SCENARIO_DIR / "rl_smc.toml"), "smc", [tune.GainSpace("smc").centre])
 
 
 # -- evaluation -----------------------------------------------------------------------------------

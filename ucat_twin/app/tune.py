@@ -196,9 +196,11 @@ def candidate(scenario, controller: str, g):
 
 def evaluate(scenario, controller: str, gains, *, threads: int = 1, check=None) -> list[dict]:
     """The metrics of one nominal lap per row of ``gains`` (S, n), all S laps one lockstep engine
-    batch (``log="none"``); ``check`` is called between stretches of ticks (signals)."""
+    batch (``log="none"``); ``check`` is called between stretches of ticks (signals). A scenario
+    with faults is refused here too (:func:`check_scenario`): the tuner cannot evaluate a fault run."""
     from ucat_twin.sim.engine import Engine
 
+    check_scenario(scenario, controller)
     gains = np.atleast_2d(np.asarray(gains, dtype=float))
     scenarios = [candidate(scenario, controller, g) for g in gains]
     engine = Engine(scenarios, log="none", nthread=max(1, min(int(threads), len(gains))))
