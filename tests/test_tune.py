@@ -207,3 +207,23 @@ def test_help_has_an_example(capsys):
     out = capsys.readouterr().out
     assert "example" in out and "ucat-twin tune pid" in out and "nominal lap only" in out
 
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc"])
+def test_the_committed_tuned_gains_are_a_scenario_base_inside_the_box(tmp_path, controller):
+    path = SCENARIO_DIR / "gains" / f"tuned_{controller}.toml"
+    text = path.read_text()
+    assert f"# command: ucat-twin tune {controller} --budget " in text
+    assert "lap: scenario nominal_" + controller + ", 104.72 s" in text
+    assert re.search(r"# best cost: \S+ m", text) and "# code version: " in text
+    child = tmp_path / "fr.toml"
+    child.write_text(f'name = "fr"\nbase = "{path.as_posix()}"\n[[faults]]\nfin = "FR"\nkind = "dead"\n')
+    sc = load_scenario(child)
+    # only the controller comes from the gains file: the lap is the paper's (the same ticks as fr_pid's)
+    assert sc.controller.type == controller and sc.n_ticks == load_scenario(SCENARIO_DIR / "fr_pid.toml").n_ticks
+    assert [f.fin for f in sc.faults] == ["FR"] and sc.model.parameters == "derived"
+    space = tune.GainSpace(controller)
+    table = sc.controller.gains_table()
+    got = np.array([table[g][d] for g in tune.GAIN_NAMES[controller] for d in tune.TUNED_DOFS])
+    assert np.all(got >= space.low) and np.all(got <= space.high)
+    assert table == tomllib.loads(text)["controller"][controller]
