@@ -64,7 +64,7 @@ MEMORY_SIMS = {False: 1000, True: 250}
 """Sims in the memory figure (full, quick); reported per 1,000 sims."""
 MEMORY_TICKS = 50
 """Ticks the memory figure's engine is stepped after it is built."""
-TUNE_FIGURE = {False: (36, None), True: (12, 5.0)}
+TUNE_FIGURE = {False: (36, None), True: (12, 10.0)}
 """(population, lap duration in s: None for the whole lap) of the tuner figure, full and quick."""
 TARGETS = {"run": 0.8, "lockstep_1": 0.85, "lockstep_1_from_n": 64, "lockstep_2": 1.7, "main_job_min": 8.0}
 """Issue 10's targets, printed beside the figures (never asserted)."""
