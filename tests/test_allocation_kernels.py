@@ -1,4 +1,4 @@
-"""The allocation's compiled kernels (issue 10): plan rows, output rows, the plan set of all fault
+"""The allocation's compiled kernels: plan rows, output rows, the plan set of all fault
 sets, and the kernels' numbers (Eq. 5 residuals, analytic values, an independent NumPy oracle of
 Eqs. 5-39 + saturation, batch == single bit for bit, the LP hand-off of "constrained")."""
 

@@ -1,4 +1,4 @@
-"""Campaigns (issue 13): the design, bad files, the Dask driver, the store's resume, the report.
+"""Campaigns: the design, bad files, the Dask driver, the store's resume, the report.
 
 Sample counts and durations are small (1-3 s runs) so that the file runs in well under a minute.
 """

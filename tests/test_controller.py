@@ -283,8 +283,8 @@ def fin_loop(controller: str, faulty=(), n: int = 2500):
 
 
 def test_smc_fin_loop_tracks_nominal_and_with_fr_dead():
-    # Through the fins and their filters the SMC is saturated much of the time (K M is large,
-    # ../shared/paper_notes.md), so the bound is looser than with a direct wrench: measured
+    # Through the fins and their filters the SMC is saturated much of the time (K M is large:
+    # Table 5's K times the nominal model's inertia), so the bound is looser than with a direct wrench: measured
     # position RMS after 10 s 0.11 m nominal and 0.10 m with FR dead (25 s runs).
     for faulty in ((), ("FR",)):
         errors, forces, eta = fin_loop("smc", faulty)

@@ -5,7 +5,7 @@ The reference (tests/data/loop_reference.{json,npz}) was recorded from the per-o
 commit ca82092 (NumPy/float arithmetic in Python, one mj_step(nstep) call per tick), before any
 kernel existed: full-run metrics of every shipped scenario and eta at every tick of the first
 30 s. The engine must reproduce them: position RMS within 1e-6 m and the trajectory within 1e-9 m
-over the first 30 s (issue 10). The kernels are the same equations in a different operation
+over the first 30 s. The kernels are the same equations in a different operation
 order in places (libm's sin/atan2 instead of NumPy's, compensated sums in the metrics), so the
 numbers differ by round-off, which a closed loop amplifies at its own rate: the test prints
 nothing, it asserts the bounds, and tests/test_engine.py::test_chaotic_growth_documented

@@ -1,4 +1,4 @@
-"""The fault detector's kernels (issue 10) against the NumPy detector they replace (kept here only,
+"""The fault detector's kernels against the NumPy detector they replace (kept here only,
 as the oracle), bit for bit; adopted rows; the kernels called directly as the engine will."""
 
 import math

@@ -1,4 +1,4 @@
-"""One path for a fault (issue 11): a validated FaultSpec goes from a viewer key or the scenario's
+"""One path for a fault: a validated FaultSpec goes from a viewer key or the scenario's
 schedule through Simulation.fail, which asks the controller first and changes the twin only when
 the controller accepted. After any key sequence the twin and the controller hold the same faults.
 

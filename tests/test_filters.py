@@ -187,7 +187,7 @@ def test_reversals_by_exactly_pi_swing_through_zero_and_never_wind_up():
     assert float(g.target_zero_direction[0]) == pytest.approx(2 * math.pi - 3.0)
 
 
-# -- the compiled kernels (issue 10) ------------------------------------------------------------
+# -- the compiled kernels -------------------------------------------------------------------
 from ucat_twin.control import filters as fm  # noqa: E402
 from ucat_twin.core.kinematics import wrap_pi_float  # noqa: E402
 

@@ -200,7 +200,7 @@ def test_reference_fields_are_six_vectors():
         assert a.shape == (6,)
 
 
-# -- the compiled kernels (issue 10) ------------------------------------------------------------
+# -- the compiled kernels -------------------------------------------------------------------
 from ucat_twin.control import guidance as gm  # noqa: E402
 from ucat_twin.core.kinematics import wrap_angle_float  # noqa: E402
 

@@ -1,5 +1,5 @@
 """Effective damping of the twin with the fins flapping, and the Routh test of Eq. 42's PID loops
-(ucat_twin.app.identify; shared/paper_notes.md, "The paper's PID gains and the robot's inertia")."""
+(ucat_twin.app.identify; docs/model.md, "The PID's Routh condition on both plants")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The control laws' compiled kernels (issue 10): the dispatcher is the classes' own arithmetic,
+"""The control laws' compiled kernels: the dispatcher is the classes' own arithmetic,
 rows adopted into stacked arrays step exactly as the objects alone, and the shared kernels give
 the analytic values of Eqs. 1, 3 and 40."""
 

@@ -1,5 +1,5 @@
-"""Closed loop: the twin driven by the fault-tolerant controller through the allocation (issue 4), and the
-run-level reliability of issue 6 (determinism, divergence stops the run and keeps the log)."""
+"""Closed loop: the twin driven by the fault-tolerant controller through the allocation, and the
+run-level reliability (determinism, divergence stops the run and keeps the log)."""
 
 import json
 import math

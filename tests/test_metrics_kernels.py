@@ -1,4 +1,4 @@
-"""The metrics accumulator kernel and the run-log row layout (issue 10): the kernel against the
+"""The metrics accumulator kernel and the run-log row layout: the kernel against the
 old NumPy compute_metrics (kept here only, as the oracle), on synthetic logs with non-finite rows
 and on real short runs; RunLog over an array a kernel fills."""
 

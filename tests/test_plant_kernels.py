@@ -1,4 +1,4 @@
-"""The twin's and the sensors' compiled kernels (issue 10): sensors bit-identical to the NumPy
+"""The twin's and the sensors' compiled kernels: sensors bit-identical to the NumPy
 model they replaced (kept here as the oracle), the least-squares lock-in against
 numpy.linalg.lstsq, adopted rows stepping bit for bit like the twin's own, divergence codes."""
 
@@ -20,7 +20,7 @@ from ucat_twin.plant.twin import Twin
 
 
 class _OldSensorModel:
-    """The NumPy sensor model before issue 10 (test oracle only)."""
+    """The NumPy sensor model before the kernels (test oracle only)."""
 
     _EPS = 1e-9
 

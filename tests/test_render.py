@@ -436,7 +436,7 @@ def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
         m = re.search(rf"4\. render +{size}: (\d+) frames/s rendering, (\d+) frames/s with H\.264 encoding", out)
         assert m and int(m.group(1)) > 0 and int(m.group(2)) > 0, out
     assert "one-core figures pinned to CPU" in out
-    # every figure of issue 10's benchmark, measured (a number) with its target beside it
+    # every figure of the benchmark, measured (a number) with its target beside it
     assert re.search(r"1\. physics floor +: [\d,]+ mj_step/s", out), out
     m = re.search(r"2\. one run +: (\d+\.\d) simulated s per wall s .* = (\d+\.\d\d) of the floor by wall time, "
                   r"\d+\.\d\d by CPU time \[target >= 0\.8: (met|NOT met) by wall time", out)
@@ -455,7 +455,7 @@ def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
     assert re.search(r"main job \(est\.\) : \d+\.\d min wall", out), out
 
 
-# ---------------------------------------------------------------------------- the look (issue 10)
+# ---------------------------------------------------------------------------------------- the look
 @needs_egl
 def test_chase_view_in_the_pool_draws_no_skybox_and_no_slab_and_the_top_view_keeps_both():
     import mujoco

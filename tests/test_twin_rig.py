@@ -78,7 +78,7 @@ def test_flapping_fins_damp_positively_like_normal_force_paddles(derived, axis):
 
 def test_the_lab_sim_blades_push_the_robot_along():
     """The first landing's blades (C_Kutta 1.0 > C_blunt 0.6) damp surge negatively at 0.4 rad: the
-    artefact the derived set removes (shared/fidelity_notes.md measured -5.3 N s/m)."""
+    artefact the derived set removes (docs/model.md, the towing rig)."""
     p = ps.parameter_set("lab_sim")
     assert rig.linear_damping("surge", 0.4, hull=p.hull, fin=p.fin) < -2.0
 

@@ -1,4 +1,4 @@
-"""The wheel installs anywhere (issue 11, section 3).
+"""The wheel installs anywhere.
 
 The wheel is built from a copy of the checkout (``pip wheel . --no-deps``), installed with its
 dependencies into a fresh virtual environment outside the checkout (no system site-packages, so the

@@ -3,7 +3,7 @@
 Prints, with the machine it ran on, figures each measured in its own fresh process (so no
 figure inherits another's CPU pin, patched functions, memory, GL context or Mesa threads); the
 one-core figures pinned to one CPU where the OS allows, the both-core and render figures
-unpinned. Every ratio is measured within this one run and printed beside its target (issue 10):
+unpinned. Every ratio is measured within this one run and printed beside its target:
 
 1. the physics floor: bare ``mj_step`` throughput of the twin's own model at its timestep, one
    core: one Python call per step, ``nstep`` steps per call as a tick steps it, and a compiled
@@ -24,7 +24,7 @@ unpinned. Every ratio is measured within this one run and printed beside its tar
    one core (target >= 0.85 at N >= 64) and with ``nthread=2`` unpinned (target >= 1.7);
 4. render throughput through EGL at 640 x 360 and 960 x 540 (frames per second, render only and
    render + H.264 encode; the simulation advanced by ``Simulation.tick`` between frames, as
-   ``render`` does), today's renderer against the one before issue 10 (RENDER_VARIANTS), the CPU
+   ``render`` does), today's renderer against the earlier one (RENDER_VARIANTS), the CPU
    per frame of physics, rendering and encoding, the main job's wall time estimated from it
    (target <= 8 min), and optionally the whole ten-scenario main job measured;
 5. memory: the peak resident set size of an Engine of 1,000 sims built and stepped a few ticks,
@@ -485,7 +485,7 @@ def measure_memory(n: int = 1000, ticks: int = MEMORY_TICKS, pool: list[str] | N
 
 
 RENDER_VARIANTS = {
-    # the renderer as it was before issue 10: skybox and translucent slab drawn, the model's
+    # the earlier renderer: skybox and translucent slab drawn, the model's
     # 1920 x 1080 offscreen buffer, x264 "veryfast", llvmpipe with its default threads
     "before": {"options": {"skybox": True, "water_slab": True, "offscreen": "model", "preset": "veryfast"},
                "env": {"LP_NUM_THREADS": None}},
@@ -786,7 +786,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
                     f"frames/s with H.264 encoding (GL: {rr['gl_renderer']})")
             if "before" in got:
                 b = got["before"]
-                line += (f"; before issue 10: {b['render_fps']:.0f} and {b['render_encode_fps']:.0f} "
+                line += (f"; the earlier renderer: {b['render_fps']:.0f} and {b['render_encode_fps']:.0f} "
                          f"= {rr['render_fps'] / b['render_fps']:.2f}x and "
                          f"{rr['render_encode_fps'] / b['render_encode_fps']:.2f}x")
             say(line + (" [target >= 60 at 640x360]" if w == 640 else ""))
@@ -802,7 +802,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         parts = ", ".join(f"{k} {v / 60:.1f}" for k, v in est["cpu_s"].items())
         before = ""
         if (960, 540, "before") in measured:
-            before = f"; before issue 10: {estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s'] / 60:.1f} min"
+            before = f"; the earlier renderer: {estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s'] / 60:.1f} min"
         m = est["wall_s"] / 60
         say(f"   main job (est.) : {m:.1f} min wall for `render --all` ({est['scenarios']} scenarios, "
             f"{est['frames']:,} frames at 960x540 on {cores} cores; CPU min: {parts}; report not included{before}) "

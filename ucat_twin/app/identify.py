@@ -1,6 +1,6 @@
 """Identification of the twin's effective damping with the fins flapping, and the Routh test of the
-PID loops of Eq. 42 with Table 4's gains (shared/paper_notes.md, "The paper's PID gains and the
-robot's inertia").
+PID loops of Eq. 42 with Table 4's gains (docs/model.md, "The PID's
+Routh condition on both plants").
 
 One axis of Eq. 42's loop, with effective inertia m (rigid body + added mass, HullParams.mass +
 added_mass or inertia + added_mass), linear damping d and gains (Kp, Kd, Ki), closes as
@@ -373,7 +373,7 @@ def routh_margins(fits, *, gains: PIDGains = PIDGains(), hull: HullParams = Hull
 
 # ------------------------------------------------------------------------------ per parameter set
 RIG_AMPLITUDES: tuple[float, ...] = (0.2, 0.4, 0.8, 1.2)
-"""rad, amplitudes of the towing-rig table (issue 9)."""
+"""rad, amplitudes of the towing-rig table."""
 
 
 def rig_damping_table(set_name: str = "derived", amplitudes=RIG_AMPLITUDES) -> dict[str, list[float]]:

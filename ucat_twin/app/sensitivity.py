@@ -42,7 +42,7 @@ ORDER = ("added_inertia_yaw", "drag_surge", "blade_cn", "added_mass_heave", "add
          "net_buoyancy", "cob_height", "drag_yaw", "drag_heave", "added_mass_sway", "blade_ca",
          "added_inertia_roll", "added_inertia_pitch")
 """Order in which the uncertain values are studied (the yaw and surge loops' inertia and damping
-first: the PID's Routh margins, shared/fidelity_notes.md); values of a set not named here follow."""
+first: the PID's Routh margins, docs/model.md); values of a set not named here follow."""
 
 
 def plants(set_name: str = DEFAULT_SET) -> list[tuple[str, dict]]:

@@ -10,7 +10,7 @@ Fin i produces a mean force f_i >= 0 along its zero-direction phi_i. With H_i = 
 and V_i = f_i sin(phi_i) the wrench is linear (Eq. 5): B [H; V] = tau_n (Eq. 6), where
 tau_n = tau / [c psi_f, s psi_f, 1, M_Phi, M_theta, M_psi] is the normalised wrench.
 
-Reading of the paper (see shared/paper_notes.md):
+Reading of the paper (docs/paper-map.md):
 - Angles come from atan2(V_i, H_i), never atan(V_i / H_i) (Eqs. 16-19, 24-27, 39 print atan):
   with f_i >= 0, atan loses the sign of H_i and the fin pushes the wrong way.
 - Eqs. 28-31 place the factor 2 ambiguously. The self-consistent form (the one for which Eq. 5

@@ -22,7 +22,7 @@ What it cannot see:
   after a reset (the window must fill), so its detection delay is at least ``persistence`` (and
   ``window`` at the start of a run).
 
-Kernels (issue 10): the detector is three compiled kernels over two packed rows; the class
+Kernels: the detector is three compiled kernels over two packed rows; the class
 validates and configures them, and the lockstep engine calls the same kernels over a batch axis.
 
 Parameter row ``DET_P`` (float64 (DET_P_SIZE,) = (8,), never changed after construction):

@@ -30,7 +30,7 @@ the fin's zero-direction 0 of its current turn (2 pi round(target / 2 pi)), i.e.
 fin's forward direction rather than through its backward one: the fin swings back and forth
 instead of winding.
 
-Compiled kernels (issue 10): the arithmetic is written once, as numba kernels over packed
+Compiled kernels: the arithmetic is written once, as numba kernels over packed
 float64 rows (:mod:`ucat_twin.core.jit`); :class:`CommandFilter` validates and packs its
 configuration into ``params``, keeps its values in ``state`` and calls the kernels. One row
 holds FILTER_N = 4 channels (the fins FR, RR, RL, FL); the lockstep engine stacks N filters'

@@ -3,7 +3,7 @@
 Conventions: earth frame NED, eta = [x, y, z, phi, theta, psi] (m, rad), see :mod:`ucat_twin.core.params`.
 
 Eq. 45 is printed ``eta_d'' + 2 gamma eta_d' = gamma^2 (eta_d - eta_p)``, which is unstable
-(positive feedback on eta_d, ../shared/paper_notes.md). This module uses the critically damped
+(positive feedback on eta_d: s^2 + 2 gamma s - gamma^2 has the root (sqrt 2 - 1) gamma > 0). This module uses the critically damped
 filter
 
     eta_d'' = -2 gamma eta_d' - gamma^2 (eta_d - eta_p)                     (Eq. 45, corrected)
@@ -49,7 +49,7 @@ vector is shorter than ``min_aim_distance`` (e.g. at t = 0, when the robot sits 
 the previous psi_p is held. Roll and pitch set-points are 0 (passively stable, Sec. 4.1).
 
 
-Compiled kernels (issue 10): the arithmetic of every tick is written once, as numba kernels over
+Compiled kernels: the arithmetic of every tick is written once, as numba kernels over
 packed float64 rows (:mod:`ucat_twin.core.jit`, :mod:`ucat_twin.core.layout`); the classes below
 validate and pack their configuration into ``params``, keep their mutable values in ``state``,
 and call the kernels. The lockstep engine stacks N objects' rows into (N, size) arrays and calls

@@ -9,7 +9,7 @@ Frames (see :mod:`ucat_twin.core.params`): body x forward, y starboard, z down; 
 centre of gravity (r_g = 0), the centre of buoyancy is BG above it, r_b = [0, 0, -BG].
 
 - M = M_RB + M_A (Fossen 2011, Eqs. 3.44 and 6.50): M_RB = diag(m, m, m, Ixx, Iyy, Izz) at the
-  CG (products of inertia below 6e-4 kg m^2 are neglected, ../shared/ucat_parameters.md),
+  CG (products of inertia below 6e-4 kg m^2 are neglected, as the Lab sim does),
   M_A = diag(-X_udot, -Y_vdot, -Z_wdot, -K_pdot, -M_qdot, -N_rdot).
 - C(nu) = C_RB(nu) + C_A(nu), the skew-symmetric form (Fossen 2011, Eq. 6.43), which for a
   diagonal M = blockdiag(M11, M22) is

@@ -1,6 +1,6 @@
 """Fossen kinematics of Eqs. 1-3: R(eta), T(eta), J(eta) and J(eta)^-1 (pure NumPy).
 
-Eq. 2 and Eq. 3 as printed have slips (../shared/paper_notes.md): R's elements (1,3) and (3,1)
+Eq. 2 and Eq. 3 as printed have slips (against Fossen 2011, Handbook of Marine Craft Hydrodynamics and Motion Control, Section 2.2): R's elements (1,3) and (3,1)
 are Fossen's zyx values here, and J^-1 = blockdiag(R^T, T^-1), since T is not orthogonal.
 """
 

@@ -126,7 +126,7 @@ def blade_fluid_coef(fin: FinParams, c_n: float, rho: float = 997.0) -> tuple[fl
       velocity: a flat plate at the flapping blade's angle of attack (about 85 degrees) carries
       only a normal force. With C_Kutta > C_blunt (the first landing's 1.0 > 0.6) the in-plane
       component of the body's motion is damped negatively and the blades push the robot along
-      (shared/fidelity_notes.md); with C_Kutta < C_blunt there would be an in-plane drag that a
+      (docs/model.md, the towing rig); with C_Kutta < C_blunt there would be an in-plane drag that a
       plate does not have;
     * C_slender = C_f A_rect / A_ell: skin friction on both faces, rho C_f A_rect v^2;
     * C_angular = 0: MuJoCo's angular drag -rho omega (C_ang I_D . omega) mixes the blade's hinge rate
@@ -256,8 +256,8 @@ def _derived_uncertain(nominal: Mapping[str, float]) -> dict[str, Uncertain]:
     return {x.name: x for x in (
         u("added_mass_surge", 0.8 * n["added_mass_surge"], 1.7 * n["added_mass_surge"], "kg",
           "the hull is an ellipsoid only roughly: a boxier hull of the same envelope (the 0.56 x 0.33 x 0.20 m "
-          "planform with flat sides) has up to 1.7x the ellipsoid's axial added mass (shared/fidelity_notes.md: "
-          "upper bracket 6 kg)"),
+          "planform with flat sides) has up to 1.7x the ellipsoid's axial added mass (Lamb's "
+          "coefficients of a thicker ellipsoid and of a flat plate: upper bracket 6 kg)"),
         u("added_mass_sway", 0.8 * n["added_mass_sway"], 1.4 * n["added_mass_sway"], "kg",
           "as surge: a boxier hull up to 12 kg; the low end allows for the ellipsoid overstating a tapered hull"),
         u("added_mass_heave", 0.8 * n["added_mass_heave"], 1.45 * n["added_mass_heave"], "kg",
@@ -300,7 +300,7 @@ def _lab_sim_uncertain(nominal: Mapping[str, float]) -> dict[str, Uncertain]:
 
     out = {x.name: x for x in (
         *(u(k, 0.1, 1.0, "kg" if "mass" in k else "kg m^2",
-            "the Lab sim's strip-theory values are 6-45x potential flow (shared/fidelity_notes.md): the range "
+            "the Lab sim's strip-theory values are 6-45x potential flow (core/hydro.py's values): the range "
             "reaches down to the derived values") for k in
           ("added_mass_surge", "added_mass_sway", "added_mass_heave", "added_inertia_roll",
            "added_inertia_pitch", "added_inertia_yaw")),

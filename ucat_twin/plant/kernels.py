@@ -1,4 +1,4 @@
-"""The twin's per-tick arithmetic as compiled kernels over one simulation's packed rows (issue 10).
+"""The twin's per-tick arithmetic as compiled kernels over one simulation's packed rows.
 
 One control tick k (from t = k T to (k + 1) T, T the control period) of one simulation is::
 

@@ -449,7 +449,7 @@ def add_pool(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), *, pool: P
     # The surface seen from below: an opaque plane facing down, in geom group 3 (hidden unless
     # a renderer shows that group: MuJoCo draws a plane seen from behind translucent, so the top
     # view and the viewer leave it out). Under water the chase render draws it instead of the
-    # slab over the sky: no translucent pass and no skybox behind it (issue 10).
+    # slab over the sky: no translucent pass and no skybox behind it (faster on a software renderer).
     world.add_geom(
         name="water_surface_underside",
         type=mujoco.mjtGeom.mjGEOM_PLANE,

@@ -14,7 +14,7 @@ Noise comes from ``numpy.random.default_rng(seed)``; the default (all zero) is i
 measurements at the control rate and draws no random numbers. Draws happen in a fixed order per
 tick, so the seed alone decides the noise.
 
-Compiled (issue 10): :func:`sensors_kernel` is the whole measurement. It reads standard normals
+Compiled: :func:`sensors_kernel` is the whole measurement. It reads standard normals
 from a per-sim buffer ``z_buf`` (SENS_ZBUF values) pre-drawn with ``rng.standard_normal`` from the
 seeded generator and consumed in the order above (fix x, y, z when a fix is taken and
 position_noise > 0; depth 1; attitude 3; rates 6; fin angles 4; each only when its noise > 0), so

@@ -385,7 +385,7 @@ class Twin:
         from the realised motion.
 
         Written with scalar arithmetic on purpose: it runs every 10 ms of simulated time, and the
-        whole loop must stay close to the bare mj_step throughput (issue 6)."""
+        whole loop must stay close to the bare mj_step throughput."""
         d = self.data
         p, st = self.params, self.state
         tick = int(st[PS_TICK])

@@ -14,7 +14,7 @@ the offscreen buffer size, the hidden water slab, never touch the twin's model),
 colour is changed in the scene's geoms, never in the model; ``mj_forward`` is never called.
 ``mjv_updateScene`` reads the kinematics that the twin's last physics step left in ``data``.
 
-Speed (issue 10; measured on Mesa llvmpipe, where ``mjr_render`` is most of a frame): the
+Speed (measured on Mesa llvmpipe, where ``mjr_render`` is most of a frame): the
 offscreen buffer has the frame's size (not the model's 1920 x 1080, so no larger buffer is
 cleared per frame); inside the pool the chase camera sees neither the skybox (hidden by the walls
 and the opaque underside of the water surface) nor needs the translucent slab, so neither is

@@ -1,4 +1,4 @@
-"""Which OpenGL backend MuJoCo uses, chosen once at a program's entry point (issue 11).
+"""Which OpenGL backend MuJoCo uses, chosen once at a program's entry point.
 
 MuJoCo reads ``MUJOCO_GL`` when it is first imported and keeps that backend for the process, so
 the choice must be made before anything imports MuJoCo, and by the program, not by whichever

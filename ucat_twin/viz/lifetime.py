@@ -1,4 +1,4 @@
-"""Processes that die with their parent (issue 12: no orphaned render worker or ffmpeg).
+"""Processes that die with their parent (no orphaned render worker or ffmpeg).
 
 On Linux a process can ask the kernel for a signal when its parent dies:
 ``prctl(PR_SET_PDEATHSIG, sig)`` (man 2 prctl), called here through :mod:`ctypes` on the C

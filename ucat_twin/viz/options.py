@@ -33,7 +33,7 @@ PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "sl
 OFFSCREEN_CHOICES = ("frame", "model")
 """Offscreen framebuffer size: "frame" = exactly the frame's size (the default: nothing larger is
 cleared per frame); "model" = the model's ``<visual><global offwidth offheight>`` (1920 x 1080 for
-the pool scene, the renderer's look before issue 10; kept for the benchmark's comparison)."""
+the pool scene, the earlier renderer's look; kept for the benchmark's comparison)."""
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_FPS = 960, 540, 30
 

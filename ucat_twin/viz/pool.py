@@ -1,7 +1,7 @@
 """Many renders in parallel: :func:`render_many` runs each scenario in its own process ('spawn'),
 at most ``processes`` at once, with one progress bar over all their control ticks.
 
-Process life (issue 12):
+Process life:
 
 * The parent chooses the OpenGL backend for its workers (``MUJOCO_GL`` as the user set it, else
   ``egl``) and ``LP_NUM_THREADS`` (the user's, else 1: one worker per core, so Mesa's llvmpipe

@@ -1,4 +1,4 @@
-"""Offscreen MP4 renders of a running :class:`~ucat_twin.sim.loop.Simulation` (issue 5, Renders):
+"""Offscreen MP4 renders of a running :class:`~ucat_twin.sim.loop.Simulation`:
 :func:`render_still` (one frame to a PNG), and, from the modules below, :func:`render_scenario`
 (one run to one MP4, :mod:`ucat_twin.viz.video`) and :func:`render_many` (many in parallel
 processes, :mod:`ucat_twin.viz.pool`).

@@ -1,4 +1,4 @@
-"""The interactive passive viewer (issue 5, Viewer): ``ucat-twin view SCENARIO``.
+"""The interactive passive viewer: ``ucat-twin view SCENARIO``.
 
 MuJoCo's passive viewer (:func:`mujoco.viewer.launch_passive`) shows the twin running in real time
 under the controller plugin: this thread owns the loop, calls :meth:`Simulation.tick` once per

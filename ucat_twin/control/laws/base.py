@@ -10,7 +10,7 @@ select the same six slots of tau (surge, sway, heave, roll, pitch, yaw). The def
 ("x", "z", "psi") = surge, heave and yaw (Sec. 4.1); the demands of the others are 0. Every law is
 written for all six.
 
-Compiled kernels (issue 10): each built-in law is a pair of ``@njit`` kernels over one packed
+Compiled kernels: each built-in law is a pair of ``@njit`` kernels over one packed
 parameter row ``p`` (float64, ``LAW_P_SIZE``) and one state row ``s`` (``LAW_S_SIZE``); the class
 packs ``params`` at construction and its :meth:`~ControlLaw.compute` packs the measurement
 (``ucat_twin.core.types.MEAS``) and the reference (``REF`` below) into rows and calls its kernel.
@@ -61,7 +61,7 @@ DEFAULT_DOFS: tuple[str, ...] = ("x", "z", "psi")
 """The paper's controlled degrees of freedom: surge, heave, yaw (Sec. 4.1)."""
 
 # --- packed rows (see the module docstring) ----------------------------------------------------
-# The reference row: must equal control.guidance's REF layout (the lead unifies them at merge).
+# The reference row: must equal control.guidance's REF layout (tests/test_reference_layout.py checks it).
 R_ETA_P, R_ETA_D, R_ETA_D_DOT, R_ETA_D_DDOT, R_SIZE = 0, 6, 12, 18, 24
 
 LAW_OPEN_LOOP, LAW_PID, LAW_SMC = 0, 1, 2

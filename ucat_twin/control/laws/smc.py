@@ -5,7 +5,7 @@
     v_tilde = J(eta)^-1 eta_d' - nu                 (Eq. 41)
     s       = v_tilde + alpha J(eta)^-1 eta_tilde   (sliding surface, body frame)
 
-Readings (../shared/paper_notes.md):
+Readings of the paper (docs/paper-map.md, choices where the paper is ambiguous):
 - The surface is printed s = v' + alpha eta_tilde; dimensionally it is the velocity error plus the
   weighted position error, in one frame: here both in the body frame.
 - Eq. 44's alpha(eta_d' - eta') is an earth-frame velocity error; it is taken into the body frame,
