@@ -159,7 +159,7 @@ def test_fin_names_in_the_log_follow_the_paper_order():
 @pytest.mark.parametrize("period", [0.002, 0.02, 0.1])
 @pytest.mark.parametrize("mode", ["known", "detector"])
 def test_every_allowed_control_period_runs(period, mode):
-    """Issue 11: [sim] control_period = 0.02 failed (the filters kept the paper's 0.01 s). Every
+    """[sim] control_period = 0.02 once failed (the filters kept the paper's 0.01 s). Every
     period of the allowed range runs, and every Euler step (law, guidance, command filters,
     detector) takes the scenario's period."""
     from ucat_twin.sim.scenario import scenario_from_dict

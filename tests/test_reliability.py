@@ -1,4 +1,4 @@
-"""Issue 6: output that is never half-written under SIGINT/SIGTERM, renders that repeat frame for
+"""Output that is never half-written under SIGINT/SIGTERM, renders that repeat frame for
 frame, and scenario files that are data only."""
 
 from __future__ import annotations

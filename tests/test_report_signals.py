@@ -1,4 +1,4 @@
-"""Issue 12: a signal during ``ucat-twin report`` leaves the files completed before it, intact, and
+"""A signal during ``ucat-twin report`` leaves the files completed before it, intact, and
 no temporary file (SIGTERM and SIGHUP unwind like Ctrl-C; the report writes each file from memory
 with those signals deferred, see ucat_twin/report/output.py)."""
 

@@ -1,4 +1,4 @@
-"""Issue 12: ``report`` on odd run folders. Every folder is checked (metrics.json against the
+"""``report`` on odd run folders. Every folder is checked (metrics.json against the
 schema, log.csv's columns and plotted values) before anything is written: a bad one gives one
 line naming the folder, the file, the field and what is allowed, exit 2 from the CLI, and an
 empty output folder.

@@ -603,7 +603,7 @@ def _steady_speed(log) -> float:
 
 
 def test_open_water_surge_travels_freely():
-    """Issue 11: the constant 5 N surge demand from the pool's start pose (heading east). In the
+    """The constant 5 N surge demand from the pool's start pose (heading east). In the
     pool the robot meets the east wall within 1.5 m; in open water it travels 60 s without a single
     contact, straight on, at a steady speed (measured: 12.6 m, 0.22 m/s)."""
     from ucat_twin.core.params import PoolParams

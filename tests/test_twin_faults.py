@@ -92,7 +92,7 @@ def test_partial_fin_flaps_but_thrusts_less(flapping):
 
 
 def test_stuck_fin_on_the_rig_pushes_nothing():
-    """Issue 2: a stuck fin gives no thrust (measured on the rig: only the net buoyancy remains)."""
+    """A stuck fin gives no thrust (measured on the rig: only the net buoyancy remains)."""
     tw = Twin(scene=False, clamped=True)
     tw.inject_fault("FL", "stuck")
     ws = []

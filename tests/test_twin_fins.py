@@ -122,7 +122,7 @@ def test_mass_properties(model):
 
 # ------------------------------------------------------------------------------- tracking
 def test_fin_tracks_1p2_rad_at_2hz():
-    """Issue 2: a fin tracks 1.2 rad at 2 Hz with small lag (measured: ratio 1.001, lag 0.34 ms)."""
+    """A fin tracks 1.2 rad at 2 Hz with small lag (measured: ratio 1.001, lag 0.34 ms)."""
     r = measure_fin_tracking(1.2, cycles=2)
     assert np.all(np.abs(r["amplitude_ratio"] - 1.0) < 0.02), r
     assert np.all(np.abs(r["lag_ms"]) < 3.0), r
@@ -214,7 +214,7 @@ def wrench_map(rig_static):
 @pytest.mark.parametrize("name", FIN_NAMES)
 @pytest.mark.parametrize("phi", [0.0, math.pi / 2])
 def test_rig_force_is_drag_model_times_eq5_column(wrench_map, name, phi):
-    """Issue 2: A = 0.8 rad gives a cycle-mean force f(0.8) x Eq. 5's (X, Y, Z) column within 5%,
+    """A = 0.8 rad gives a cycle-mean force f(0.8) x Eq. 5's (X, Y, Z) column within 5%,
     and a moment equal to that force about the fin's own hinge point."""
     w = wrench_map[name, phi][0]
     f = K * (1.0 - math.cos(0.8))

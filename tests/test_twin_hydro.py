@@ -41,7 +41,7 @@ def terminal_coefficient(axis: int, load: float, duration: float, **hull_changes
 
 @pytest.mark.parametrize("axis, load, duration", [(0, 40.0, 8.0), (2, 60.0, 6.0), (5, 1.0, 10.0)])
 def test_drag_matches_reference_within_15_percent(axis, load, duration):
-    """Issue 2: hull + idle fins reproduce 56|u|u surge, 361|w|w heave, 0.7226|r|r yaw within 15%
+    """Hull + idle fins reproduce 56|u|u surge, 361|w|w heave, 0.7226|r|r yaw within 15%
     (measured: -0.05%, +0.02%, +0.7%)."""
     k = terminal_coefficient(axis, load, duration)
     ref = HULL.quadratic_damping[axis]
@@ -73,7 +73,7 @@ def step_response(axis: int, load: float, heading_deg: float, ticks: int = 20) -
 @pytest.mark.parametrize("heading", [0.0, 45.0, 90.0])
 @pytest.mark.parametrize("axis, load", [(0, 10.0), (1, 10.0), (2, 10.0), (5, 1.0)])
 def test_step_force_accelerates_with_added_mass(heading, axis, load):
-    """Issue 2: a = F / (m + m_added) within 10% in surge, sway, heave and for a yaw torque, at
+    """The acceleration a = F / (m + m_added) within 10% in surge, sway, heave and for a yaw torque, at
     headings 0, 45 and 90 degrees; a surge force stays a surge force when the robot has turned."""
     acc = step_response(axis, load, heading)
     if axis < 3:
@@ -294,7 +294,7 @@ def peaks(x: np.ndarray) -> list[tuple[int, float]]:
 
 @pytest.mark.parametrize("k, inertia", [(3, HULL.inertia[0] + HULL.added_mass[3]), (4, HULL.inertia[1] + HULL.added_mass[4])])
 def test_released_at_20_degrees_returns_to_level(k, inertia):
-    """Issue 2: released at 20 deg of roll (pitch), the robot swings back towards level with the
+    """Released at 20 deg of roll (pitch), the robot swings back towards level with the
     period of the restoring moment W BG sin(angle) and the oscillation decays."""
     eta = np.array([0, 0, 0.5, 0, 0, 0.3])
     eta[k] = math.radians(20)
@@ -315,7 +315,7 @@ def test_released_at_20_degrees_returns_to_level(k, inertia):
 
 
 def test_idle_robot_rises_at_the_rate_buoyancy_and_heave_damping_imply():
-    """Issue 2: with fins idle it rises as w(t) = -w_T tanh(t / tau), w_T = sqrt(B / Z_|w|w),
+    """With fins idle it rises as w(t) = -w_T tanh(t / tau), w_T = sqrt(B / Z_|w|w),
     tau = (m + Z_wdot) / (Z_|w|w w_T): the net buoyancy against the heave damping and mass."""
     tw = Twin(scene=False, eta0=[0, 0, 0.8, 0, 0, 0])
     for _ in range(800):
@@ -330,7 +330,7 @@ def test_idle_robot_rises_at_the_rate_buoyancy_and_heave_damping_imply():
 
 
 def test_drifts_with_the_current():
-    """Issue 2: with fins idle the robot drifts toward the current's (earth-frame) velocity."""
+    """With fins idle the robot drifts toward the current's (earth-frame) velocity."""
     current = np.array([0.3, -0.15, 0.0])
     tw = Twin(scene=False, hull=replace(HULL, net_buoyancy=0.0), current=current)
     lag = []

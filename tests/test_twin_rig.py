@@ -65,7 +65,7 @@ def derived():
 
 @pytest.mark.parametrize("axis", ["surge", "sway", "heave", "yaw"])
 def test_flapping_fins_damp_positively_like_normal_force_paddles(derived, axis):
-    """Issue 9: the linear damping of the four flapping fins (zero net thrust) is positive on every
+    """The linear damping of the four flapping fins (zero net thrust) is positive on every
     axis at every amplitude, and within a factor 2 of the blade-element normal-force model."""
     speed = 0.02 if axis == "yaw" else 0.005
     for a in AMPLITUDES:
@@ -108,7 +108,7 @@ def test_thrust_at_zero_inflow_is_the_thrust_law_and_falls_with_inflow(derived):
 
 
 def test_derived_hinges_give_the_papers_roll_and_pitch_arms(derived):
-    """Issue 9: the derived hinge points make the twin's effective roll and pitch arms Eq. 5's M_Phi =
+    """The derived hinge points make the twin's effective roll and pitch arms Eq. 5's M_Phi =
     0.15 and M_theta = 0.26 m (within 1 %); the 30 degree fins then give a yaw arm of 0.26 m (0.29 in
     Eq. 5). The Lab sim placement stays in lab_sim."""
     from ucat_twin.plant import mjcf

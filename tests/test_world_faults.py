@@ -1,4 +1,4 @@
-"""Issue 12: reliability against the world outside the scenario file, one test (or a few) per class:
+"""Reliability against the world outside the scenario file, one test (or a few) per class:
 allowed values that cannot run, output failures (full disk, no permission, over-long argument),
 model-file errors, signals during `run`, silent surprises and the re-wrapped message.
 

@@ -136,7 +136,7 @@ def blade_rest_share(
     """(6,) the blades' share in the hull's diagonal added mass (kg, kg m^2, body frame about the centre
     of gravity) with the fins at rest: each blade is a plate with added mass m_n along its normal n
     only, at its centroid p, so a body motion (v, w) moves it normally at n . (v + w x p):
-    M_A += m_n [n; p x n] [n; p x n]^T. Plus each plate's own rotational added inertia about its
+    M_A += m_n g g^T with g = (n, p x n). Plus each plate's own rotational added inertia about its
     centroid: rotation about its span axis, strips of the chord, C_A rho pi c^4/128 s; about its
     chord axis, strips of the span, C_A rho pi c^2/4 s^3/12. Only the diagonal is returned (the
     four blades' symmetric placement cancels the off-diagonal terms of the rest pose)."""
