@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import copy
 import gc
+import io
 import os
 import platform
 import resource
@@ -61,7 +62,7 @@ MEMORY_SIMS = {False: 1000, True: 250}
 MEMORY_TICKS = 50
 """Ticks the memory figure's engine is stepped after it is built."""
 TARGETS = {"run": 0.8, "lockstep_1": 0.85, "lockstep_1_from_n": 64, "lockstep_2": 1.7, "main_job_min": 8.0}
-"""Issue 10's targets, printed beside the figures (never asserted)."""
+"""The benchmark's targets, printed beside the figures (never asserted)."""
 
 
 def _pin_one_core() -> str:
@@ -827,6 +828,33 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         f"{own['children_mib']:.0f} MiB (largest measurement process)")
     say(f"bench took {time.perf_counter() - t_start:.0f} s")
     return 0
+
+
+class Tee(io.StringIO):
+    """A text stream that also forwards everything written to ``stream`` (``bench --markdown``)."""
+
+    def __init__(self, stream):
+        super().__init__()
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(text)
+        return super().write(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+
+def markdown(output: str, command: str) -> str:
+    """The bench output as the Markdown file that the documentation's benchmark page includes:
+    the command, when it ran (UTC) and the machine line, then the output itself, verbatim."""
+    lines = output.rstrip("\n").splitlines()
+    machine = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("machine:")), "not printed")
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    fence = "````" if any(ln.startswith("```") for ln in lines) else "```"
+    return (f"<!-- written by `{command}`; regenerate it rather than edit it -->\n"
+            f"**Command:** `{command}`, run {when}.\n\n**Machine:** {machine}.\n\n"
+            f"{fence}text\n" + "\n".join(lines) + f"\n{fence}\n")
 
 
 def campaign_main(laps: int = 1000, workers: int | None = None, out=None) -> int:

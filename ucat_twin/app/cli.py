@@ -276,6 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="campaign throughput on all cores against the mj_step floor x cores (instead)")
     p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
                    help="one-lap runs in the --campaign measurement (default 1000)")
+    p.add_argument("--markdown", metavar="FILE.md", default=None,
+                   help="also write the output to FILE.md as Markdown, with the command and the machine "
+                        "(the documentation's benchmark page includes renders/bench.md)")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
@@ -452,12 +455,27 @@ def cmd_campaign(args) -> int:
 
 def cmd_bench(args) -> int:
     from ucat_twin.app import bench
+    from ucat_twin.core.io import write_text
 
-    if getattr(args, "campaign", False):
-        if args.campaign_laps < 1:
-            raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
-        return bench.campaign_main(laps=args.campaign_laps)
-    return bench.main(quick=args.quick, main_job=args.main_job)
+    campaign = getattr(args, "campaign", False)
+    if campaign and args.campaign_laps < 1:
+        raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
+    md = getattr(args, "markdown", None)
+    if md is not None:
+        md = Path(md)
+        if md.suffix != ".md" or not md.stem:
+            raise BadInput(f"--markdown {str(md)!r}: must name a file ending in .md")
+        check_writable_dir(md.parent, "--markdown")
+    out = bench.Tee(sys.stdout) if md is not None else sys.stdout
+    if campaign:
+        rc = bench.campaign_main(laps=args.campaign_laps, out=out)
+        command = f"ucat-twin bench --campaign --campaign-laps {args.campaign_laps}"
+    else:
+        rc = bench.main(quick=args.quick, main_job=args.main_job, out=out)
+        command = "ucat-twin bench" + " --quick" * args.quick + " --main-job" * args.main_job
+    if md is not None:
+        write_text(md, bench.markdown(out.getvalue(), f"{command} --markdown {md.as_posix()}"))
+    return rc
 
 
 def cmd_sensitivity(args) -> int:
