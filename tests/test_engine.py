@@ -68,7 +68,7 @@ def test_engine_reproduces_the_loop_it_replaced(name):
 
 def test_chaotic_growth_documented():
     """cross_current_smc amplifies round-off: measured here, the engine's trajectory departs from
-    the reference by < 1e-9 m over 30 s and by more afterwards (documented in the README)."""
+    the reference by < 1e-9 m over 30 s and by more afterwards (documented in docs/engine.md)."""
     sc = _sc("cross_current_smc", duration=30.0)
     res = Simulation(sc).run()
     eta_ref = REF_NPZ[sc.name + "/eta"]
@@ -83,7 +83,7 @@ zero-direction by exactly pi; the command filter's tie rule (control.filters: a 
 goes the way that ends nearer 2 pi round(target / 2 pi)) meets round(-0.5) in the engine and
 round(-0.5 - 1 ulp) in the old loop, the ulp coming from libm's atan2 against NumPy's. The fin then
 turns the other way round and the runs separate (measured: 3e-14 m apart until 33.06 s, RMS
-0.2860648 against 0.2736570 m). No operation order reproduces a coin toss; the README says so."""
+0.2860648 against 0.2736570 m). No operation order reproduces a coin toss; docs/engine.md says so."""
 
 
 def test_tie_break_is_where_the_runs_part():

@@ -1,4 +1,4 @@
-"""The package's import layers (README, "Architecture"): imports run one way, and there are no circles.
+"""The package's import layers (docs/architecture/index.md): imports run one way, and there are no circles.
 
 Every ``import``/``from ... import`` of a ``ucat_twin`` module, at module level or inside a function,
 is read with the standard library's :mod:`ast` (nothing is imported). A module may import its own

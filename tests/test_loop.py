@@ -30,7 +30,7 @@ NOMINAL_SMC_RMS_POSITION_MAX = 0.30
 """m. Bound on the 3-D position RMS of the nominal SMC lap. The ellipse's half-axes are 1.2 and
 0.75 m, the hull is 0.56 m long: 0.30 m is about one hull half-length, half the short half-axis.
 A sign error in any controlled axis, a wrong frame in J^-1 or a broken allocation gives errors of
-the size of the ellipse itself (> 0.7 m); the twin's measured value is in the README."""
+the size of the ellipse itself (> 0.7 m); the twin's measured value is in renders/rms_table.md."""
 
 
 @lru_cache(maxsize=None)
@@ -67,7 +67,7 @@ def test_every_scenario_stays_finite_in_the_pool_and_under_water(name):
     # never capsizes: roll and pitch are uncontrolled, held by the BG restoring moment (Sec. 4.1).
     # The lab_sim plant stays within 60 deg. On the default derived plant (a third of the pitch
     # inertia, the paper's longer arms) the saturated SMC tilts the robot up to 72 deg with FR dead
-    # (README, Results): the invariant checked there is that it is never turned over.
+    # (fr_fails_mid_smc): the invariant checked there is that it is never turned over.
     limit = 60 if res.metrics.get("parameters") == "lab_sim" else 90
     assert np.max(np.abs(eta[:, 3:5])) < math.radians(limit)
 

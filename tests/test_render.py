@@ -351,16 +351,21 @@ def test_sigterm_during_render_leaves_no_mp4_and_no_temporary_file(tmp_path):
 
 # ---------------------------------------------------------------------------- ranges, one definition
 def test_render_size_range_is_one_definition_for_readme_options_and_cli(tmp_path):
-    """README, RenderOptions and the CLI allow exactly [RENDER_SIZE_MIN, RENDER_SIZE_MAX], even."""
+    """The docs, RenderOptions and the CLI allow exactly [RENDER_SIZE_MIN, RENDER_SIZE_MAX], even."""
     import re
 
     from ucat_twin.app.cli import main
     from ucat_twin.core.constants import RENDER_FPS_MAX, RENDER_FPS_MIN, RENDER_SIZE_MAX, RENDER_SIZE_MIN
 
-    readme = (REPO / "README.md").read_text()
-    row = next(line for line in readme.splitlines() if line.startswith("| `[render] width`"))
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("ucat_docs_hooks", REPO / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    table = hooks.gen_scenario_fields()  # the scenario-format table of the docs, generated from the loader
+    row = next(line for line in table.splitlines() if line.startswith("| `[render] width`"))
     assert re.search(rf"\[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}\]", row), row
-    row = next(line for line in readme.splitlines() if line.startswith("| `[render] fps`"))
+    row = next(line for line in table.splitlines() if line.startswith("| `[render] fps`"))
     assert re.search(rf"\[{RENDER_FPS_MIN}, {RENDER_FPS_MAX}\]", row), row
     lo, hi = RENDER_SIZE_MIN, RENDER_SIZE_MAX
     assert render.RenderOptions(width=lo, height=lo).resolve(None).width == lo

@@ -546,21 +546,31 @@ def test_every_sensor_field_is_read_from_the_file(tmp_path):
 
 
 def _readme_row(key: str) -> str:
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    rows = [line for line in text.splitlines() if line.startswith(f"| `{key}`")]
+    """The row of ``key`` in the scenario-format table that the documentation generates
+    (docs/scenarios.md, written by docs/hooks.py from the loader's own definitions)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "hooks.py"
+    spec = importlib.util.spec_from_file_location("ucat_docs_hooks", path)
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    rows = [line for line in hooks.gen_scenario_fields().splitlines() if line.startswith(f"| `{key}`")]
     assert len(rows) == 1, (key, rows)
     return rows[0]
 
 
-def test_the_readme_documents_the_enforced_ranges_and_words():
+def test_the_docs_document_the_enforced_ranges_and_words():
+    import re
+
     from ucat_twin.core.constants import RENDER_SIZE_MAX, RENDER_SIZE_MIN
 
-    assert f"[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]" in _readme_row("[render] width`, `height")
+    assert f"[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]" in _readme_row("[render] width")
+    assert f"[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]" in _readme_row("[render] height")
     assert f"[{sc.FPS_RANGE[0]}, {sc.FPS_RANGE[1]}]" in _readme_row("[render] fps")
-    assert f"at most {sc.MAX_CONTROL_PERIOD:g}" in _readme_row("[sim] control_period")
+    assert re.search(rf"(at most|<=) {sc.MAX_CONTROL_PERIOD:g}\b", _readme_row("[sim] control_period"))
     assert f"[{sc.MIN_TIMESTEP:.0e}, {sc.MAX_TIMESTEP:g}]".replace("e-05", "e-5") in _readme_row("[sim] timestep")
     for key, words in (("[controller] type", sc.CONTROLLER_TYPES), ("[controller] heading", sc.HEADINGS),
                        ("[controller] allocation", sc.ALLOCATIONS), ("[render] camera", sc.CAMERAS),
                        ("[[faults]] kind", sc.FAULT_KINDS), ("[fault_handling] mode", sc.FAULT_MODES)):
         row = _readme_row(key)
-        assert all(f"`{w}`" in row for w in words), (key, words, row)
+        assert all(re.search(rf"(?<![\w-]){re.escape(w)}(?![\w-])", row) for w in words), (key, words, row)

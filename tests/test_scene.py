@@ -632,7 +632,7 @@ def test_open_water_surge_at_neutral_buoyancy_reaches_the_drag_limited_speed():
     tests/test_twin_hydro.py) gives u = sqrt(X / 56) = 0.299 m/s. The flapping fins add a little
     drag, so the twin runs slightly slower (measured 0.286 m/s, 0.96 of it). A wall, a floor or
     friction would stop it, a lost drag would let it accelerate, a doubled thrust would exceed it.
-    The reference drag is the lab_sim plant's (the derived plant's open-loop check is in the README)."""
+    The reference drag is the lab_sim plant's (the derived plant's open-loop check: app.identify.open_loop_surge_check)."""
     from ucat_twin.core.params import HullParams
 
     log, contacts = _surge("open_water", 60.0, net_buoyancy=0.0, parameters="lab_sim")

@@ -51,7 +51,7 @@ def test_drag_matches_reference_within_15_percent(axis, load, duration):
 
 @pytest.mark.parametrize("axis, load, duration, key", [(1, 30.0, 6.0, "Y"), (3, 0.2, 8.0, "K"), (4, 0.5, 10.0, "M")])
 def test_other_axes_have_the_documented_damping(axis, load, duration, key):
-    """Sway, roll and pitch cannot all be matched by one ellipsoid (see README): they stay where the
+    """Sway, roll and pitch cannot all be matched by one ellipsoid (docs/model.md): they stay where the
     calibration puts them (roll and pitch measured without the restoring moment, bg = 0)."""
     k = terminal_coefficient(axis, load, duration, bg=0.0)
     assert k == pytest.approx(TWIN_DAMPING[key], rel=0.05)

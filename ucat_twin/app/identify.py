@@ -43,7 +43,7 @@ fast ones).
 
 What the twin gives with the ``lab_sim`` plant (the defaults of these functions, HullParams() and
 FinParams(); ``python -m ucat_twin.app.identify``; towed d near v = 0, N s/m and N m s/rad; for the
-default ``derived`` plant use ``--rig``, the towing rig of ucat_twin.plant.rig, see the README):
+default ``derived`` plant use ``--rig``, the towing rig of ucat_twin.plant.rig, see docs/model.md):
 
     A (rad)   0.0    0.4    0.6    0.8    1.0    1.2     Routh needs d >
     surge    0.006  -5.17  -5.73  -3.76   0.72   7.35    8.03  (m = 59 kg)

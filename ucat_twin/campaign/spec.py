@@ -6,7 +6,7 @@ the scenario loader's one-line form::
 
     <file>: <field>: <problem> (got <value>; allowed <allowed>)
 
-Format (README, "Campaigns")::
+Format (docs/campaigns.md)::
 
     name = "fault_time"                 # default: the file's stem
     description = "one line"

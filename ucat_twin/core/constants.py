@@ -2,7 +2,7 @@
 
 Physical parameters live in :mod:`ucat_twin.core.params`; this module holds the vocabulary
 (fault kinds, cameras) and the documented ranges that both validation and the code that uses
-a value enforce, so that what the README allows and what runs can never differ.
+a value enforce, so that what the docs allow and what runs can never differ.
 """
 from __future__ import annotations
 

@@ -103,7 +103,7 @@ class HullParams:
     fluid_semi_axes: tuple[float, float, float] = (0.28, 0.14, 0.0453)
     """m, semi-axes (body x, y, z) of the hull's MuJoCo fluid ellipsoid (Twin calibration: not the
     visual hull; chosen with fluid_coef so that hull + idle fins reproduce the reference surge,
-    heave and yaw damping, see tests/test_twin_hydro.py and the README)."""
+    heave and yaw damping, see tests/test_twin_hydro.py and docs/model.md)."""
     fluid_coef: tuple[float, float, float, float, float] = (2.665, 0.0, 1.494, 0.0, 0.0)
     """-, MuJoCo fluidcoef of the hull ellipsoid: blunt drag, slender drag, angular drag, Kutta
     lift, Magnus lift (Twin calibration; lift terms 0: the reference model has none)."""
@@ -151,7 +151,7 @@ class FinParams:
     rho C A v^2 form without 1/2), slender drag (skin friction ~ 0.02), angular drag (default),
     Kutta lift (default), Magnus lift 0 (a flat plate is no rotor) (Twin)."""
     servo_kp: float = 400.0
-    """N m/rad, fin servo stiffness (Twin: tuned so a fin tracks 1.2 rad at 2 Hz, see README)."""
+    """N m/rad, fin servo stiffness (Twin: tuned so a fin tracks 1.2 rad at 2 Hz, see tests/test_twin_fins.py)."""
     servo_kv: float = 5.0
     """N m s/rad, fin servo damping on the velocity error, with the set-point's rate fed forward
     (Twin: about critical damping with the blade's inertia plus added inertia)."""

@@ -8,8 +8,8 @@ named by ``base`` and the existence check of ``[model] path``. Every relative pa
 
 Units and frames follow the package convention (:mod:`ucat_twin.core.params`): SI, earth frame NED,
 body frame x forward, y starboard, z down, fin order FR, RR, RL, FL. Numeric defaults come from
-:mod:`ucat_twin.core.params`; the format is documented field by field in the README ("Scenario
-format") and in the docstrings of the section dataclasses below.
+:mod:`ucat_twin.core.params`; the format is documented field by field in docs/scenarios.md (generated
+from these definitions) and in the docstrings of the section dataclasses below.
 
 Every problem raises :class:`~ucat_twin.core.errors.ScenarioError` with a one-line message::
 
