@@ -8,9 +8,10 @@ their links kept working); the figures, CSV and JSON files of ``renders/`` are p
 site under the same paths.
 
 Number provenance (``unsourced_numbers``): every number written in a page's own Markdown must be
-held by a generated file (``renders/**/*.md|json|csv``, written by ``report``, ``bench --markdown``,
-``sensitivity`` or a campaign's ``--report``) or by a parameter of the code. Not counted as quoted
-numbers (the exemption rule, kept small on purpose):
+held by a generated file that the page includes, links or names (``renders/**/*.md|json|csv``,
+written by ``report``, ``bench --markdown``, ``sensitivity`` or a campaign's ``--report``), so a
+reader can find where it comes from, or by a parameter of the code. Not counted as quoted numbers
+(the exemption rule, kept small on purpose):
 
 1. code: fenced code blocks and inline code spans (commands, CLI examples, file and key names);
 2. what is not prose: HTML comments (the markers), snippet include lines, link and image targets;
@@ -55,7 +56,8 @@ LAYER_ROLE = {
 # ------------------------------------------------------------------------------ number provenance
 
 NUMBER = re.compile(r"(?<![\w.])(?:\d{1,3}(?:,\d{3})+|\d+)(?:\.\d+)?(?:[eE][-+]?\d+)?(?=x\b|[^\w]|$)")
-"""A number as prose writes it: 0.151, 1,000, 1e-9, -0.23 (not a part of a word, a path or a name)."""
+"""A number as prose writes it: 0.151, 1,000, 1e-9, 1.65x (not a part of a word, a path or a name);
+its sign is not part of it (a range 2.8-6.0 is two numbers)."""
 
 _FENCE = re.compile(r"^(```+|~~~+).*?^\1[ \t]*$", re.M | re.S)
 _INLINE_CODE = re.compile(r"(`+)(?:(?!\1).)+?\1", re.S)
@@ -108,13 +110,32 @@ _PLAIN = re.compile(r"\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 _THOUSANDS = re.compile(r"\d{1,3}(?:,\d{3})+(?:\.\d+)?")
 
 
-@lru_cache(maxsize=1)
-def generated_numbers(root: Path = ROOT) -> frozenset[float]:
-    """The numbers held by the generated files under ``root / "renders"``."""
+_RENDERS_PATH = re.compile(r"\brenders/[\w./-]*")
+
+
+def sources_of(text: str, root: Path = ROOT) -> list[Path]:
+    """The generated files a page draws on: every ``renders/...`` path it includes, links or names
+    (a folder stands for the files under it)."""
+    out: list[Path] = []
+    for m in _RENDERS_PATH.finditer(text):
+        p = (root / m.group(0).rstrip(".")).resolve()
+        if (root / "renders").resolve() not in [p, *p.parents]:
+            continue
+        files = sorted(p.rglob("*")) if p.is_dir() else [p]
+        out += [f for f in files if f.suffix in (".md", ".json", ".csv") and f.is_file() and f not in out]
+    return out
+
+
+@lru_cache(maxsize=64)
+def _numbers_of_file(path: Path) -> frozenset[float]:
+    return frozenset(numbers_in(path.read_text(errors="replace")))
+
+
+def generated_numbers(text: str, root: Path = ROOT) -> frozenset[float]:
+    """The numbers held by the generated files that ``text`` draws on (:func:`sources_of`)."""
     out: set[float] = set()
-    for p in sorted((root / "renders").rglob("*")):
-        if p.suffix in (".md", ".json", ".csv") and p.is_file():
-            out |= numbers_in(p.read_text(errors="replace"))
+    for p in sources_of(text, root):
+        out |= _numbers_of_file(p)
     return frozenset(out)
 
 
@@ -154,8 +175,9 @@ def is_sourced(token: str, generated: frozenset[float] | set[float], parameters:
 
 
 def unsourced_numbers(text: str, generated=None, parameters=None) -> list[str]:
-    """The numbers a page quotes that no generated file and no code parameter holds (should be none)."""
-    generated = generated_numbers() if generated is None else generated
+    """The numbers a page quotes that neither a generated file it draws on (``generated``, by default
+    :func:`generated_numbers` of the page) nor a code parameter holds (should be none)."""
+    generated = generated_numbers(text) if generated is None else generated
     parameters = code_parameters() if parameters is None else parameters
     return [t for t in quoted_numbers(text) if not is_sourced(t, generated, parameters)]
 
@@ -474,7 +496,7 @@ def expand(markdown: str, page_uri: str = "index.md") -> str:
 # ------------------------------------------------------------------------------ the MkDocs events
 
 def on_config(config, **_):
-    generated_numbers.cache_clear()
+    _numbers_of_file.cache_clear()
     return config
 
 
@@ -500,3 +522,18 @@ def on_page_markdown(markdown, page, **_):
         log.warning("%s: unknown generated block(s) %s", page.file.src_uri, ", ".join(unknown))
         return markdown
     return expand(markdown, page.file.src_uri)
+
+
+_ROLE = re.compile(r":(?:py:)?(?:func|class|mod|attr|meth|data|exc|obj|const):<code>~?([^<]*?)</code>")
+
+
+def _role_text(m) -> str:
+    text = m.group(1)
+    if "&lt;" in text and text.endswith("&gt;"):  # :func:`title <target>`
+        text = text.split("&lt;", 1)[0].rstrip()
+    return f"<code>{text}</code>"
+
+
+def on_page_content(html, page, **_):
+    """The docstrings use Sphinx roles (:func:`name`); show them as code, as Sphinx would."""
+    return _ROLE.sub(_role_text, html)

@@ -96,9 +96,15 @@ def test_pages_quote_only_numbers_that_a_generated_file_holds(page):
                      "core.params value holds: include the generated file instead of typing its numbers")
 
 
-def test_the_generated_files_hold_numbers():
-    nums = HOOKS.generated_numbers()
-    assert len(nums) > 100, "renders/ has lost its generated tables"
+def test_a_number_counts_only_from_the_generated_files_the_page_draws_on():
+    table = (ROOT / "renders" / "rms_table.md").read_text()
+    line = next(row for row in table.splitlines() if row.startswith("| nominal_pid"))
+    value = next(v for v in HOOKS.quoted_numbers(line) if "." in v)  # the run's first RMS
+    assert HOOKS.unsourced_numbers(f"A value of {value} (renders/rms_table.md).") == []
+    assert HOOKS.unsourced_numbers(f"A value of {value}.") == [value]
+    # a folder stands for its files; a path outside renders/ is no source
+    assert HOOKS.sources_of("see renders/campaigns/") and not HOOKS.sources_of("see tests/data/")
+    assert len(HOOKS.generated_numbers("renders/")) > 100, "renders/ has lost its generated tables"
 
 
 # ------------------------------------------------------------------------------ the README
@@ -175,3 +181,21 @@ def test_bench_markdown_refuses_a_bad_file_in_one_line(tmp_path, bad):
     assert p.returncode == 2, p.stdout + p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and "--markdown" in p.stderr and "Traceback" not in p.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------------------ identify --markdown
+
+def test_identify_writes_its_tables_as_markdown(tmp_path):
+    from ucat_twin.app import identify
+
+    md = identify.rig_markdown(["derived"], amplitudes=(0.8,))
+    assert "**`derived`**" in md and "| 0.8 |" in md and "surge" in md and "stable" in md
+    curves = {"derived": {"inflow": [0.0, 0.2], "amplitudes": [0.8], "force": {0.8: [4.35, 3.76]},
+                          "eq32": {0.8: 4.39}}}
+    checks = [{"set": "derived", "fin_force_N": 2.887, "amplitude_rad": 0.642, "reference_drag_speed": 0.299,
+               "hull_drag_speed": 0.622, "hull_x_uu": 12.9, "rig_balance_speed": 0.399}]
+    md = identify.thrust_inflow_markdown(curves, checks)
+    assert "| 0.8 | 4.390 | 4.350 | 3.760 |" in md and "| `derived` | 2.887 | 0.642 | 0.299 | 0.622 | 0.399 |" in md
+    p = subprocess.run([sys.executable, "-m", "ucat_twin.app.identify", "--markdown", "x.md"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--markdown" in p.stderr and list(tmp_path.iterdir()) == []

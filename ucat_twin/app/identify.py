@@ -469,6 +469,59 @@ def open_loop_surge_check(set_name: str = "derived", demand: float = 5.0) -> dic
             "rig_balance_speed": brentq(x_force, 0.02, 1.0, xtol=1e-4)}
 
 
+def rig_markdown(set_names=None, amplitudes=RIG_AMPLITUDES) -> str:
+    """``--rig --markdown``: the towing rig's linear damping per axis and amplitude and the Routh
+    verdict of Eq. 42 per axis, for every parameter set, as Markdown tables."""
+    from ucat_twin.core.paramsets import PARAMETER_SETS
+    from ucat_twin.plant import rig
+
+    units = {"surge": "N s/m", "sway": "N s/m", "heave": "N s/m", "yaw": "N m s/rad"}
+    out = []
+    for name in set_names or PARAMETER_SETS:
+        table = rig_damping_table(name, amplitudes)
+        out += [f"**`{name}`**: the four flapping fins' linear damping on the towing rig", "",
+                "| A (rad) | " + " | ".join(f"{ax} ({units.get(ax, '-')})" for ax in rig.RIG_AXES) + " |",
+                "|---:|" + "---:|" * len(rig.RIG_AXES)]
+        out += [f"| {a:g} | " + " | ".join(f"{table[ax][k]:.4g}" for ax in rig.RIG_AXES) + " |"
+                for k, a in enumerate(amplitudes)]
+        rows = routh_table(name, amplitudes)
+        out += ["", f"Routh test of Eq. 42 on `{name}` (Table 4's gains; m: rigid + added inertia)", "",
+                "| axis | m | needs d > | " + " | ".join(f"A = {a:g}" for a in amplitudes) + " |",
+                "|---|---:|---:|" + "---|" * len(amplitudes)]
+        for axis in AXES:
+            r = [x for x in rows if x["axis"] == axis]
+            out.append(f"| {axis} | {r[0]['m']:.4g} | {r[0]['d_required']:.4g} | " + " | ".join(
+                f"d {x['d']:.4g}: {'stable' if x['stable'] else 'UNSTABLE'}" for x in r) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def thrust_inflow_markdown(curves: dict[str, dict], checks: list[dict]) -> str:
+    """``--thrust-inflow --markdown``: one fin's cycle-mean force against inflow per set and
+    amplitude beside Eq. 32's still-water value, and the open-loop surge check of each set."""
+    out = []
+    for name, c in curves.items():
+        out += [f"**`{name}`**: cycle-mean force of fin FR along its zero-direction (N) against the inflow (m/s)", "",
+                "| A (rad) | Eq. 32 | " + " | ".join(f"U = {u:.2f}" for u in c["inflow"]) + " |",
+                "|---:|---:|" + "---:|" * len(c["inflow"])]
+        out += [f"| {a:g} | {c['eq32'][a]:.3f} | " + " | ".join(f"{f:.3f}" for f in c["force"][a]) + " |"
+                for a in c["amplitudes"]]
+        out.append("")
+    out += ["Open-loop surge check (scenario `open_loop_surge`'s demand through Eq. 28 and Eq. 32): predicted "
+            "steady speeds (m/s)", "",
+            "| set | front fin force (N) | amplitude (rad) | Lab sim reference drag | the set's hull drag | "
+            "rig force balance |", "|---|---:|---:|---:|---:|---:|"]
+    out += [f"| `{c['set']}` | {c['fin_force_N']:.4g} | {c['amplitude_rad']:.4g} | {c['reference_drag_speed']:.4g} | "
+            f"{c['hull_drag_speed']:.4g} | {c['rig_balance_speed']:.4g} |" for c in checks]
+    return "\n".join(out) + "\n"
+
+
+def _write_markdown(path: str, command: str, body: str) -> None:
+    from ucat_twin.core.io import write_text
+
+    write_text(path, f"<!-- written by `{command}`; regenerate it rather than edit it -->\n{body}")
+
+
 # ------------------------------------------------------------------------------ CLI
 def main(argv=None) -> int:
     """``python -m ucat_twin.app.identify [--amplitudes 0 0.4 0.8 1.2] [--no-tow]``: the damping table
@@ -483,7 +536,11 @@ def main(argv=None) -> int:
     p.add_argument("--parameters", default="derived", choices=("derived", "lab_sim"), help="parameter set")
     p.add_argument("--thrust-inflow", type=str, default=None, metavar="PNG",
                    help="write the thrust-against-inflow figure and print the open-loop surge check")
+    p.add_argument("--markdown", type=str, default=None, metavar="FILE.md",
+                   help="with --rig (every parameter set) or --thrust-inflow: also write the tables as Markdown")
     args = p.parse_args(argv)
+    if args.markdown is not None and (not args.markdown.endswith(".md") or not (args.rig or args.thrust_inflow)):
+        p.error(f"--markdown {args.markdown!r}: a FILE.md, with --rig or --thrust-inflow")
     if args.thrust_inflow:
         curves = {name: fin_thrust_against_inflow(name) for name in ("derived", "lab_sim")}
         thrust_inflow_figure(args.thrust_inflow, curves)
@@ -491,8 +548,12 @@ def main(argv=None) -> int:
             for a in c["amplitudes"]:
                 print(f"{name:8s} A={a:.1f} Eq.32 {c['eq32'][a]:.3f} N; " +
                       ", ".join(f"U={u:.2f}: {f:.3f}" for u, f in zip(c["inflow"], c["force"][a])))
-        for name in ("derived", "lab_sim"):
-            print(open_loop_surge_check(name))
+        checks = [open_loop_surge_check(name) for name in ("derived", "lab_sim")]
+        for c in checks:
+            print(c)
+        if args.markdown:
+            _write_markdown(args.markdown, f"python -m ucat_twin.app.identify --thrust-inflow {args.thrust_inflow} "
+                            f"--markdown {args.markdown}", thrust_inflow_markdown(curves, checks))
         return 0
     if args.rig:
         table = rig_damping_table(args.parameters)
@@ -502,6 +563,9 @@ def main(argv=None) -> int:
         for r in routh_table(args.parameters):
             print(f"  {r['axis']:6s} A={r['amplitude']:.1f} m={r['m']:.3f} d={r['d']:.4f} needs d > "
                   f"{r['d_required']:.3f}: {'stable' if r['stable'] else 'UNSTABLE'}")
+        if args.markdown:
+            _write_markdown(args.markdown, f"python -m ucat_twin.app.identify --rig --markdown {args.markdown}",
+                            rig_markdown())
         return 0
     units = {"surge": ("N s/m", "N s2/m2"), "heave": ("N s/m", "N s2/m2"), "yaw": ("N m s/rad", "N m s2/rad2")}
     print(f"{'A rad':>6} {'axis':>5} {'method':>12} {'d':>9} {'d2':>9} {'resid':>6} {'settle':>8} "
@@ -535,6 +599,8 @@ __all__ = [
     "fin_thrust_against_inflow",
     "thrust_inflow_figure",
     "open_loop_surge_check",
+    "rig_markdown",
+    "thrust_inflow_markdown",
     "main",
 ]
 
