@@ -145,7 +145,7 @@ def test_the_words_check_catches_what_it_is_for():
     fake = ("Compiled kernels (iss" "ue 10): see ../sha" "red/paper_notes.md and sha" "red/fidelity_notes.md; "
             "the le" "ad unifies them at merge.")
     assert len(_words_problems(fake)) == 4
-    assert _words_problems("a shared machine; the leading blocks; tissue 3") == []
+    assert _words_problems("a shared machine; the leading blocks; tissue" " 3") == []
 
 
 def test_code_tests_and_docs_speak_of_the_project_only():
