@@ -370,7 +370,9 @@ def gen_params(_arg=None) -> str:
         if not (isinstance(cls, type) and dataclasses.is_dataclass(cls) and cls.__module__ == params.__name__):
             continue
         docs = _attribute_docs(cls)
-        out.append(f"**`{name}`**: {_md_cell((cls.__doc__ or '').strip().splitlines()[0] if cls.__doc__ else '')}\n")
+        doc = (cls.__doc__ or "").strip()
+        doc = "" if doc.startswith(f"{name}(") else doc.split("\n\n")[0]  # not the dataclass's own signature
+        out.append(f"**`{name}`**" + (f": {_md_cell(doc)}" if doc else "") + "\n")
         out.append("| field | value | unit, meaning (source) |\n|---|---|---|")
         for f in dataclasses.fields(cls):
             default = f.default if f.default is not dataclasses.MISSING else (

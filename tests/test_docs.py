@@ -133,7 +133,8 @@ def test_readmes_python_example_runs(tmp_path):
 # ------------------------------------------------------------------------------ words
 
 ISSUE_WORDS = re.compile(r"\bissue" + r" [0-9]", re.I)
-OUTSIDE_NOTES = re.compile(r"\.\./" + r"shared|\bshared/[\w.-]+\.md|/" + r"work/|the " + r"lead\b", re.I)
+OUTSIDE_NOTES = re.compile(r"\.\./" + r"shared|\bshared/[\w.-]+\.md|/" + r"work/|the " + r"lead\b|"
+                           r"\b(?:paper|fidelity)[ _]" + r"notes\b|ucat_" + r"parameters\.md", re.I)
 
 
 def _words_problems(text: str) -> list[str]:
@@ -142,9 +143,11 @@ def _words_problems(text: str) -> list[str]:
 
 def test_the_words_check_catches_what_it_is_for():
     # (the fake's words are split across literals so that this file passes its own check)
-    fake = ("Compiled kernels (iss" "ue 10): see ../sha" "red/paper_notes.md and sha" "red/fidelity_notes.md; "
+    fake = ("Compiled kernels (iss" "ue 10): see ../sha" "red/paper_no" "tes.md and sha" "red/fidelity_no" "tes.md; "
             "the le" "ad unifies them at merge.")
-    assert len(_words_problems(fake)) == 4
+    assert _words_problems(fake) == ["iss" "ue 1", "../sha" "red", "paper_no" "tes", "sha" "red/fidelity_no" "tes.md",
+                                     "the le" "ad"]
+    assert len(_words_problems("as the fidel" "ity notes say; see paper_" "notes.md")) == 2
     assert _words_problems("a shared machine; the leading blocks; tissue" " 3") == []
 
 

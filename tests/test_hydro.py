@@ -116,7 +116,7 @@ def test_derived_added_mass_is_hull_plus_blades():
     # four horizontal blades: heave += 4 m_n, no surge/sway/yaw share at rest
     assert am["blades"][2] == pytest.approx(4 * float(am["blade_normal"]))
     np.testing.assert_allclose(am["blades"][[0, 1, 5]], 0.0, atol=1e-12)
-    assert 3.0 < p.hull.added_mass[0] < 4.0 and 25 < p.hull.added_mass[2] < 28  # fidelity notes (4, 9, 26)
+    assert 3.0 < p.hull.added_mass[0] < 4.0 and 25 < p.hull.added_mass[2] < 28  # first-principles estimate (4, 9, 26)
 
 
 def test_fluid_ellipsoid_realises_the_drag_targets():

@@ -262,7 +262,7 @@ def _derived_uncertain(nominal: Mapping[str, float]) -> dict[str, Uncertain]:
           "as surge: a boxier hull up to 12 kg; the low end allows for the ellipsoid overstating a tapered hull"),
         u("added_mass_heave", 0.8 * n["added_mass_heave"], 1.45 * n["added_mass_heave"], "kg",
           "the flat planform: a thicker or boxier section and the blades' share changing with the fins' pose "
-          "(+2.5 to +4 kg) give up to about 38 kg (fidelity notes); a flat plate of the planform at most 35 kg"),
+          "(+2.5 to +4 kg) give up to about 38 kg (Lamb's coefficients of a thicker section); a flat plate of the planform at most 35 kg"),
         u("added_inertia_roll", 0.8 * n["added_inertia_roll"], 1.5 * n["added_inertia_roll"], "kg m^2",
           "dominated by the blades' share at their arm (0.2 m), which changes with the fins' pose and C_A"),
         u("added_inertia_pitch", 0.8 * n["added_inertia_pitch"], 1.5 * n["added_inertia_pitch"], "kg m^2",

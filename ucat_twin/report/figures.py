@@ -377,8 +377,8 @@ def figure_xy_errors(slots: dict[tuple[str, str], Run]) -> Figure:
 
 
 def figure_saturation(runs: Sequence[Run]) -> Figure:
-    """Fraction of control ticks whose allocation saturated, per run (paper_notes.md: it shapes the
-    results); the paper's ten grouped by scenario, other runs after them."""
+    """Fraction of control ticks whose allocation saturated, per run (it shapes the results:
+    docs/paper-map.md, saturation); the paper's ten grouped by scenario, other runs after them."""
     fig = _new_figure("saturation")
     ax = fig.subplots()
     slots = paper_slots(runs)
