@@ -283,6 +283,31 @@ def gen_scenario_fields(_arg=None) -> str:
     return "\n".join(rows)
 
 
+SCENARIO_MISTAKES = (
+    {"controller": {"alocation": "heaviside"}},
+    {"duration": True},
+    {"render": {"width": 540.0}},
+    {"faults": [{"fin": "FR", "kind": "dead", "time": 200.0}], "duration": 104.72},
+)
+"""Mistakes whose real one-line errors the scenario page shows (each must be refused)."""
+
+
+def gen_scenario_errors(_arg=None) -> str:
+    """The loader's own messages for a few mistakes (so the page cannot show a message it no longer gives)."""
+    from ucat_twin.core.errors import ConfigError
+    from ucat_twin.sim.scenario import scenario_from_dict
+
+    lines = []
+    for data in SCENARIO_MISTAKES:
+        try:
+            scenario_from_dict({"name": "x", **data}, source="scenarios/x.toml")
+        except ConfigError as err:
+            lines.append(str(err))
+        else:
+            raise ValueError(f"the scenario loader accepted {data!r}; the docs show it as a mistake")
+    return "```text\n" + "\n".join(lines) + "\n```"
+
+
 def gen_scenario_list(_arg=None) -> str:
     """The shipped scenarios (scenarios/*.toml): name, plant, controller, faults, description."""
     from ucat_twin.sim import scenario as sm
@@ -472,6 +497,7 @@ def gen_include(path: str, page_uri: str = "index.md") -> str:
 GENERATORS = {
     "scenario-fields": gen_scenario_fields,
     "scenario-list": gen_scenario_list,
+    "scenario-errors": gen_scenario_errors,
     "parameter-sets": gen_parameter_sets,
     "campaign-axes": gen_campaign_axes,
     "params": gen_params,
