@@ -28,6 +28,9 @@ theme:
     - navigation.indexes
     - content.code.copy
 
+extra_css:
+  - stylesheets/extra.css
+
 hooks:
   - docs/hooks.py
 

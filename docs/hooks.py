@@ -266,21 +266,38 @@ def _loader_fields():
         yield f"[[faults]] {key}", unit, default, doc
 
 
-def gen_scenario_fields(_arg=None) -> str:
-    """The scenario format: one row per key the loader accepts, from the scenario module itself
-    (its ``scenario_fields()`` records where it has them, else its schema and dataclasses)."""
+def scenario_field_records() -> list[tuple[str, str, str, str]]:
+    """(key, unit, default, allowed values and meaning) of every scenario key, as the page shows
+    them: from the scenario module's ``scenario_fields()`` where it has it, else from its schema
+    and dataclasses (:func:`_loader_fields`)."""
     from ucat_twin.sim import scenario as sm
 
-    rows = ["| field | unit | default | allowed values and meaning |", "|---|---|---|---|"]
     if hasattr(sm, "scenario_fields"):
-        for r in sm.scenario_fields():
-            rows.append(f"| `{r.key}` | {_md_cell(r.unit or '-')} | {_md_cell(_fmt(r.default))} | "
-                        f"{_md_cell(r.allowed)}{': ' + _md_cell(r.doc) if r.doc else ''} |")
-        return "\n".join(rows)
-    for key, unit, default, doc in _loader_fields():
-        shown = default if isinstance(default, str) and default in ("-", "required") else _fmt(default)
-        rows.append(f"| `{key}` | {_md_cell(unit)} | {_md_cell(shown)} | {_md_cell(doc)} |")
-    return "\n".join(rows)
+        return [(r.key, r.unit or "-", _fmt(r.default), f"{r.allowed}{': ' + r.doc if r.doc else ''}")
+                for r in sm.scenario_fields()]
+    return [(key, unit, default if isinstance(default, str) and default in ("-", "required") else _fmt(default), doc)
+            for key, unit, default, doc in _loader_fields()]
+
+
+def scenario_field_row(key: str) -> str:
+    """The documented row of one scenario key (for the tests that hold it to the loader's limits)."""
+    rows = [r for r in scenario_field_records() if r[0] == key]
+    if len(rows) != 1:
+        raise KeyError(f"scenario key {key!r}: {len(rows)} documented rows")
+    return " | ".join(_md_cell(x) for x in rows[0])
+
+
+def gen_scenario_fields(_arg=None) -> str:
+    """The scenario format: one table per section, one row per key the loader accepts."""
+    head_row = ["| field | unit | default | allowed values and meaning |", "|---|---|---|---|"]
+    out, section = [], None
+    for key, unit, default, doc in scenario_field_records():
+        head, _, name = key.rpartition(" ") if " " in key else ("", "", key)
+        if head != section:
+            section = head
+            out += ["", f"**{f'`{head}`' if head else 'top level'}**", "", *head_row]
+        out.append(f"| `{name}` | {_md_cell(unit)} | {_md_cell(default)} | {_md_cell(doc)} |")
+    return "\n".join(out).strip("\n")
 
 
 SCENARIO_MISTAKES = (

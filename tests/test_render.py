@@ -362,10 +362,9 @@ def test_render_size_range_is_one_definition_for_readme_options_and_cli(tmp_path
     spec = importlib.util.spec_from_file_location("ucat_docs_hooks", REPO / "docs" / "hooks.py")
     hooks = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(hooks)
-    table = hooks.gen_scenario_fields()  # the scenario-format table of the docs, generated from the loader
-    row = next(line for line in table.splitlines() if line.startswith("| `[render] width`"))
+    row = hooks.scenario_field_row("[render] width")  # the docs' scenario-format row, generated from the loader
     assert re.search(rf"\[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}\]", row), row
-    row = next(line for line in table.splitlines() if line.startswith("| `[render] fps`"))
+    row = hooks.scenario_field_row("[render] fps")
     assert re.search(rf"\[{RENDER_FPS_MIN}, {RENDER_FPS_MAX}\]", row), row
     lo, hi = RENDER_SIZE_MIN, RENDER_SIZE_MAX
     assert render.RenderOptions(width=lo, height=lo).resolve(None).width == lo

@@ -554,9 +554,7 @@ def _readme_row(key: str) -> str:
     spec = importlib.util.spec_from_file_location("ucat_docs_hooks", path)
     hooks = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(hooks)
-    rows = [line for line in hooks.gen_scenario_fields().splitlines() if line.startswith(f"| `{key}`")]
-    assert len(rows) == 1, (key, rows)
-    return rows[0]
+    return hooks.scenario_field_row(key)
 
 
 def test_the_docs_document_the_enforced_ranges_and_words():
