@@ -347,6 +347,29 @@ def gen_campaign_axes(_arg=None) -> str:
     return "\n".join(rows)
 
 
+def gen_cli(_arg=None) -> str:
+    """Every command's ``--help``, from the CLI's own parser (ucat_twin.app.cli.build_parser)."""
+    import argparse
+    import os
+
+    from ucat_twin.app.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    out = []
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"
+    try:
+        for name, cmd in sub.choices.items():
+            out += [f"### `ucat-twin {name}`", "", "```text", cmd.format_help().rstrip(), "```", ""]
+    finally:
+        if old is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = old
+    return "\n".join(out)
+
+
 def gen_parameter_sets(_arg=None) -> str:
     """The plant parameter sets side by side: nominal value, unit, the derived set's range and reason."""
     from ucat_twin.core import paramsets as ps
@@ -517,6 +540,7 @@ GENERATORS = {
     "scenario-errors": gen_scenario_errors,
     "parameter-sets": gen_parameter_sets,
     "campaign-axes": gen_campaign_axes,
+    "cli": gen_cli,
     "params": gen_params,
     "routh": gen_routh,
     "layers": gen_layers,

@@ -48,6 +48,8 @@ def test_the_site_builds_offline_with_warnings_as_errors(tmp_path):
     scen = (site / "scenarios" / "index.html").read_text()
     # the scenario format is generated from the loader's own field definitions
     assert "control_period" in scen and "net_buoyancy" in scen and "lookahead_distance" in scen
+    # every command's options come from the CLI's own parser
+    assert "usage: ucat-twin campaign" in (site / "getting-started" / "index.html").read_text()
     # the API reference is rendered from the docstrings, the figures of renders/ are published
     assert "load_scenario" in (site / "api" / "sim" / "index.html").read_text()
     assert (site / "renders" / "fig10_rms.png").is_file()
