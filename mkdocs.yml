@@ -59,6 +59,8 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.superfences
+  - pymdownx.snippets:     # --8<-- "renders/x.md" also includes a file (base path: the repository)
+      check_paths: true
 
 # Pages that other parts of the project add go where the comments say.
 nav:

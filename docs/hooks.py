@@ -4,7 +4,8 @@ the check that no page quotes a number that no generated file holds.
 A page asks for generated content with a marker line ``<!-- generated: NAME [ARG] -->``; the hook
 replaces it by Markdown built from the code (see ``GENERATORS``). Generated result files
 (``renders/*.md``) are included the same way (``<!-- generated: include renders/rms_table.md -->``,
-their links kept working); the figures, CSV and JSON files of ``renders/`` are published with the
+their links kept working; a plain ``--8<-- "renders/rms_table.md"`` snippet works too, for a file
+without relative links); the figures, CSV and JSON files of ``renders/`` are published with the
 site under the same paths.
 
 Number provenance (``unsourced_numbers``): every number written in a page's own Markdown must be
@@ -566,6 +567,9 @@ def expand(markdown: str, page_uri: str = "index.md") -> str:
 
 def on_config(config, **_):
     _numbers_of_file.cache_clear()
+    snippets = config["mdx_configs"].get("pymdownx.snippets")
+    if snippets is not None:  # includes resolve from the repository, wherever mkdocs runs
+        snippets["base_path"] = [str(ROOT)]
     return config
 
 
