@@ -219,69 +219,48 @@ def _attribute_docs(cls) -> dict[str, str]:
     return out
 
 
-_UNIT = re.compile(r"^(-|s|m|m/s|N|N m|N and N m|rad|rad/s|m/s and rad/s|m and rad|Hz|px|kg|"
-                   r"frames per second)(?:,\s*|\s+(?=\())")
+def _toml_value(v) -> str:
+    """A default as it is written in a scenario file (TOML)."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, float):
+        s = f"{v:.6g}"
+        return s if any(c in s for c in ".eni") else s + ".0"  # a float stays a float in TOML
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    return str(v)
 
 
-def _split_unit(doc: str) -> tuple[str, str]:
-    """A field docstring's leading unit ("s, when the fault occurs ...") and the rest."""
-    m = _UNIT.match(doc)
-    return (m.group(1), doc[m.end():]) if m else ("-", doc)
+def _section_and_name(key: str) -> tuple[str, str]:
+    """("[controller.pid]", "kp") from "controller.pid.kp"; ("[[faults]]", "fin") from "faults[].fin"."""
+    if key.startswith("faults[]."):
+        return "[[faults]]", key[len("faults[]."):]
+    if "." in key:
+        table, name = key.rsplit(".", 1)
+        return f"[{table}]", name
+    return "", key
 
 
-def _loader_fields():
-    """(key, unit, default, doc) of every key the scenario loader accepts, read from the loader's
-    schema (``_TOP_KEYS``, ``_TABLES``, ``_FAULT_KEYS``) and the dataclass field each key fills,
-    with the docstring written under that field."""
-    from ucat_twin.core.types import FaultSpec
-    from ucat_twin.sim import scenario as sm
+def scenario_field_records() -> list[tuple[str, str, str, str, str]]:
+    """(key, unit, default, allowed, meaning) of every key a scenario file may hold, as the page
+    shows them, from the loader's own ``scenario_fields()``; the key is written ``[table] name``."""
+    from ucat_twin.sim.scenario import scenario_fields
 
-    top = {f.name: f for f in dataclasses.fields(sm.Scenario)}
-    top_docs = _attribute_docs(sm.Scenario)
-    extra = {"name": "the run's name (names its output folder); default: the file's stem; not inherited",
-             "description": "one line of printable text; not inherited",
-             "base": "path of another scenario file, relative to this file: inherit every field, then override"}
-    for key in sm._TOP_KEYS:
-        f = top.get(key)
-        default = "-" if f is None or f.default is dataclasses.MISSING else f.default
-        unit, doc = _split_unit(top_docs.get(key, ""))
-        yield key, unit, default, extra.get(key, doc)
-    for table, keys in sm._TABLES.items():
-        cls = {f.name: f for f in dataclasses.fields(sm.Scenario)}[table].default_factory
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        docs = _attribute_docs(cls)
-        for key in keys:
-            f = fields[key]
-            unit, doc = _split_unit(docs.get(key, ""))
-            yield f"[{table}] {key}", unit, f.default, doc
-    fault_fields = {f.name: f for f in dataclasses.fields(FaultSpec)}
-    fault_fields.update({f.name: f for f in dataclasses.fields(sm.ScheduledFault) if f.name == "time"})
-    fault_docs = {"fin": "-, FR | RR | RL | FL, the failing fin (at most one fault per fin)",
-                  "kind": "-, dead (no thrust) | stuck (hinge frozen) | partial (thrust scaled)",
-                  "effectiveness": "-, partial only, and required there: the thrust left, in (0, 1)"}
-    fault_docs.update({k: v for k, v in _attribute_docs(sm.ScheduledFault).items() if k == "time"})
-    for key in sm._FAULT_KEYS:
-        f = fault_fields[key]
-        unit, doc = _split_unit(fault_docs.get(key, ""))
-        default = "required" if key in ("fin", "kind") or f.default is dataclasses.MISSING else f.default
-        yield f"[[faults]] {key}", unit, default, doc
-
-
-def scenario_field_records() -> list[tuple[str, str, str, str]]:
-    """(key, unit, default, allowed values and meaning) of every scenario key, as the page shows
-    them: from the scenario module's ``scenario_fields()`` where it has it, else from its schema
-    and dataclasses (:func:`_loader_fields`)."""
-    from ucat_twin.sim import scenario as sm
-
-    if hasattr(sm, "scenario_fields"):
-        return [(r.key, r.unit or "-", _fmt(r.default), f"{r.allowed}{': ' + r.doc if r.doc else ''}")
-                for r in sm.scenario_fields()]
-    return [(key, unit, default if isinstance(default, str) and default in ("-", "required") else _fmt(default), doc)
-            for key, unit, default, doc in _loader_fields()]
+    out = []
+    for f in scenario_fields():
+        section, name = _section_and_name(f.key)
+        out.append((f"{section} {name}".strip(), f.unit or "-",
+                    "-" if f.default is None else f"`{_toml_value(f.default)}`", f.allowed, f.doc))
+    return out
 
 
 def scenario_field_row(key: str) -> str:
-    """The documented row of one scenario key (for the tests that hold it to the loader's limits)."""
+    """The documented row of one scenario key, ``[table] name`` (for the tests that hold it to
+    the loader's limits)."""
     rows = [r for r in scenario_field_records() if r[0] == key]
     if len(rows) != 1:
         raise KeyError(f"scenario key {key!r}: {len(rows)} documented rows")
@@ -290,14 +269,14 @@ def scenario_field_row(key: str) -> str:
 
 def gen_scenario_fields(_arg=None) -> str:
     """The scenario format: one table per section, one row per key the loader accepts."""
-    head_row = ["| field | unit | default | allowed values and meaning |", "|---|---|---|---|"]
+    head_row = ["| field | unit | default | allowed | meaning |", "|---|---|---|---|---|"]
     out, section = [], None
-    for key, unit, default, doc in scenario_field_records():
-        head, _, name = key.rpartition(" ") if " " in key else ("", "", key)
+    for key, unit, default, allowed, doc in scenario_field_records():
+        head, _, name = key.rpartition(" ")
         if head != section:
             section = head
             out += ["", f"**{f'`{head}`' if head else 'top level'}**", "", *head_row]
-        out.append(f"| `{name}` | {_md_cell(unit)} | {_md_cell(default)} | {_md_cell(doc)} |")
+        out.append(f"| `{name}` | {_md_cell(unit)} | {_md_cell(default)} | {_md_cell(allowed)} | {_md_cell(doc)} |")
     return "\n".join(out).strip("\n")
 
 

@@ -565,8 +565,9 @@ def test_the_docs_document_the_enforced_ranges_and_words():
     assert f"[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]" in _readme_row("[render] width")
     assert f"[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}]" in _readme_row("[render] height")
     assert f"[{sc.FPS_RANGE[0]}, {sc.FPS_RANGE[1]}]" in _readme_row("[render] fps")
-    assert re.search(rf"(at most|<=) {sc.MAX_CONTROL_PERIOD:g}\b", _readme_row("[sim] control_period"))
-    assert f"[{sc.MIN_TIMESTEP:.0e}, {sc.MAX_TIMESTEP:g}]".replace("e-05", "e-5") in _readme_row("[sim] timestep")
+    assert re.search(rf"(at most|<=|, ){sc.MAX_CONTROL_PERIOD:g}\b", _readme_row("[sim] control_period"))
+    timestep = f"[{sc.MIN_TIMESTEP:.0e}, {sc.MAX_TIMESTEP:g}]"
+    assert timestep in _readme_row("[sim] timestep") or timestep.replace("e-05", "e-5") in _readme_row("[sim] timestep")
     for key, words in (("[controller] type", sc.CONTROLLER_TYPES), ("[controller] heading", sc.HEADINGS),
                        ("[controller] allocation", sc.ALLOCATIONS), ("[render] camera", sc.CAMERAS),
                        ("[[faults]] kind", sc.FAULT_KINDS), ("[fault_handling] mode", sc.FAULT_MODES)):
