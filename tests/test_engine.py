@@ -5,7 +5,7 @@ The reference (tests/data/loop_reference.{json,npz}) was recorded from the per-o
 commit ca82092 (NumPy/float arithmetic in Python, one mj_step(nstep) call per tick), before any
 kernel existed: full-run metrics of every shipped scenario and eta at every tick of the first
 30 s. The engine must reproduce them: position RMS within 1e-6 m and the trajectory within 1e-9 m
-over the first 30 s (issue 10). The kernels are the same equations in a different operation
+over the first 30 s. The kernels are the same equations in a different operation
 order in places (libm's sin/atan2 instead of NumPy's, compensated sums in the metrics), so the
 numbers differ by round-off, which a closed loop amplifies at its own rate: the test prints
 nothing, it asserts the bounds, and tests/test_engine.py::test_chaotic_growth_documented
@@ -74,7 +74,7 @@ def test_engine_reproduces_the_loop_it_replaced(name):
 
 def test_chaotic_growth_documented():
     """cross_current_smc amplifies round-off: measured here, the engine's trajectory departs from
-    the reference by < 1e-9 m over 30 s and by more afterwards (documented in the README)."""
+    the reference by < 1e-9 m over 30 s and by more afterwards (documented in docs/engine.md)."""
     sc = _sc("cross_current_smc", duration=30.0)
     res = Simulation(sc).run()
     eta_ref = REF_NPZ[sc.name + "/eta"]
@@ -89,7 +89,7 @@ zero-direction by exactly pi; the command filter's tie rule (control.filters: a 
 goes the way that ends nearer 2 pi round(target / 2 pi)) meets round(-0.5) in the engine and
 round(-0.5 - 1 ulp) in the old loop, the ulp coming from libm's atan2 against NumPy's. The fin then
 turns the other way round and the runs separate (measured: 3e-14 m apart until 33.06 s, RMS
-0.2860648 against 0.2736570 m). No operation order reproduces a coin toss; the README says so."""
+0.2860648 against 0.2736570 m). No operation order reproduces a coin toss; docs/engine.md says so."""
 
 
 def test_tie_break_is_where_the_runs_part():

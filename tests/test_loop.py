@@ -1,5 +1,5 @@
-"""Closed loop: the twin driven by the fault-tolerant controller through the allocation (issue 4), and the
-run-level reliability of issue 6 (determinism, divergence stops the run and keeps the log)."""
+"""Closed loop: the twin driven by the fault-tolerant controller through the allocation, and the
+run-level reliability (determinism, divergence stops the run and keeps the log)."""
 
 import json
 import math
@@ -30,7 +30,7 @@ NOMINAL_SMC_RMS_POSITION_MAX = 0.30
 """m. Bound on the 3-D position RMS of the nominal SMC lap. The ellipse's half-axes are 1.2 and
 0.75 m, the hull is 0.56 m long: 0.30 m is about one hull half-length, half the short half-axis.
 A sign error in any controlled axis, a wrong frame in J^-1 or a broken allocation gives errors of
-the size of the ellipse itself (> 0.7 m); the twin's measured value is in the README."""
+the size of the ellipse itself (> 0.7 m); the twin's measured value is in renders/rms_table.md."""
 
 
 @lru_cache(maxsize=None)
@@ -79,7 +79,7 @@ def test_every_scenario_stays_finite_in_the_pool_and_under_water(name):
     # never capsizes: roll and pitch are uncontrolled, held by the BG restoring moment (Sec. 4.1).
     # The lab_sim plant stays within 60 deg. On the default derived plant (a third of the pitch
     # inertia, the paper's longer arms) the saturated SMC tilts the robot up to 72 deg with FR dead
-    # (README, Results): the invariant checked there is that it is never turned over.
+    # (fr_fails_mid_smc): the invariant checked there is that it is never turned over.
     limit = 60 if res.metrics.get("parameters") == "lab_sim" else 90
     assert np.max(np.abs(eta[:, 3:5])) < math.radians(limit)
 
@@ -171,7 +171,7 @@ def test_fin_names_in_the_log_follow_the_paper_order():
 @pytest.mark.parametrize("period", [0.002, 0.02, 0.1])
 @pytest.mark.parametrize("mode", ["known", "detector"])
 def test_every_allowed_control_period_runs(period, mode):
-    """Issue 11: [sim] control_period = 0.02 failed (the filters kept the paper's 0.01 s). Every
+    """[sim] control_period = 0.02 once failed (the filters kept the paper's 0.01 s). Every
     period of the allowed range runs, and every Euler step (law, guidance, command filters,
     detector) takes the scenario's period."""
     from ucat_twin.sim.scenario import scenario_from_dict

@@ -353,16 +353,20 @@ def test_sigterm_during_render_leaves_no_mp4_and_no_temporary_file(tmp_path):
 
 # ---------------------------------------------------------------------------- ranges, one definition
 def test_render_size_range_is_one_definition_for_readme_options_and_cli(tmp_path):
-    """README, RenderOptions and the CLI allow exactly [RENDER_SIZE_MIN, RENDER_SIZE_MAX], even."""
+    """The docs, RenderOptions and the CLI allow exactly [RENDER_SIZE_MIN, RENDER_SIZE_MAX], even."""
     import re
 
     from ucat_twin.app.cli import main
     from ucat_twin.core.constants import RENDER_FPS_MAX, RENDER_FPS_MIN, RENDER_SIZE_MAX, RENDER_SIZE_MIN
 
-    readme = (REPO / "README.md").read_text()
-    row = next(line for line in readme.splitlines() if line.startswith("| `[render] width`"))
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("ucat_docs_hooks", REPO / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    row = hooks.scenario_field_row("[render] width")  # the docs' scenario-format row, generated from the loader
     assert re.search(rf"\[{RENDER_SIZE_MIN}, {RENDER_SIZE_MAX}\]", row), row
-    row = next(line for line in readme.splitlines() if line.startswith("| `[render] fps`"))
+    row = hooks.scenario_field_row("[render] fps")
     assert re.search(rf"\[{RENDER_FPS_MIN}, {RENDER_FPS_MAX}\]", row), row
     lo, hi = RENDER_SIZE_MIN, RENDER_SIZE_MAX
     assert render.RenderOptions(width=lo, height=lo).resolve(None).width == lo
@@ -438,7 +442,7 @@ def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
         m = re.search(rf"4\. render +{size}: (\d+) frames/s rendering, (\d+) frames/s with H\.264 encoding", out)
         assert m and int(m.group(1)) > 0 and int(m.group(2)) > 0, out
     assert "one-core figures pinned to CPU" in out
-    # every figure of issue 10's benchmark, measured (a number) with its target beside it
+    # every figure of the benchmark, measured (a number) with its target beside it
     assert re.search(r"1\. physics floor +: [\d,]+ mj_step/s", out), out
     m = re.search(r"2\. one run +: (\d+\.\d) simulated s per wall s .* = (\d+\.\d\d) of the floor by wall time, "
                   r"\d+\.\d\d by CPU time \[target >= 0\.8: (met|NOT met) by wall time", out)
@@ -457,7 +461,7 @@ def test_bench_quick_with_mujoco_gl_unset_measures_the_renderer():
     assert re.search(r"main job \(est\.\) : \d+\.\d min wall", out), out
 
 
-# ---------------------------------------------------------------------------- the look (issue 10)
+# ---------------------------------------------------------------------------------------- the look
 @needs_egl
 def test_chase_view_in_the_pool_draws_no_skybox_and_no_slab_and_the_top_view_keeps_both():
     import mujoco

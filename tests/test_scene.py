@@ -603,7 +603,7 @@ def _steady_speed(log) -> float:
 
 
 def test_open_water_surge_travels_freely():
-    """Issue 11: the constant 5 N surge demand from the pool's start pose (heading east). In the
+    """The constant 5 N surge demand from the pool's start pose (heading east). In the
     pool the robot meets the east wall within 1.5 m; in open water it travels 60 s without a single
     contact, straight on, at a steady speed (measured: 12.6 m, 0.22 m/s)."""
     from ucat_twin.core.params import PoolParams
@@ -632,7 +632,7 @@ def test_open_water_surge_at_neutral_buoyancy_reaches_the_drag_limited_speed():
     tests/test_twin_hydro.py) gives u = sqrt(X / 56) = 0.299 m/s. The flapping fins add a little
     drag, so the twin runs slightly slower (measured 0.286 m/s, 0.96 of it). A wall, a floor or
     friction would stop it, a lost drag would let it accelerate, a doubled thrust would exceed it.
-    The reference drag is the lab_sim plant's (the derived plant's open-loop check is in the README)."""
+    The reference drag is the lab_sim plant's (the derived plant's open-loop check: app.identify.open_loop_surge_check)."""
     from ucat_twin.core.params import HullParams
 
     log, contacts = _surge("open_water", 60.0, net_buoyancy=0.0, parameters="lab_sim")

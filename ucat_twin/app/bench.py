@@ -3,7 +3,7 @@
 Prints, with the machine it ran on, figures each measured in its own fresh process (so no
 figure inherits another's CPU pin, patched functions, memory, GL context or Mesa threads); the
 one-core figures pinned to one CPU where the OS allows, the both-core and render figures
-unpinned. Every ratio is measured within this one run and printed beside its target (issue 10):
+unpinned. Every ratio is measured within this one run and printed beside its target:
 
 1. the physics floor: bare ``mj_step`` throughput of the twin's own model at its timestep, one
    core: one Python call per step, ``nstep`` steps per call as a tick steps it, and a compiled
@@ -28,7 +28,7 @@ unpinned. Every ratio is measured within this one run and printed beside its tar
    simulated seconds per wall second as a fraction of the floor measured around it;
 4. render throughput through EGL at 640 x 360 and 960 x 540 (frames per second, render only and
    render + H.264 encode; the simulation advanced by ``Simulation.tick`` between frames, as
-   ``render`` does), today's renderer against the one before issue 10 (RENDER_VARIANTS), the CPU
+   ``render`` does), today's renderer against the earlier one (RENDER_VARIANTS), the CPU
    per frame of physics, rendering and encoding, the main job's wall time estimated from it
    (target <= 8 min), and optionally the whole ten-scenario main job measured;
 5. memory: the peak resident set size of an Engine of 1,000 sims built and stepped a few ticks,
@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import copy
 import gc
+import io
 import os
 import platform
 import resource
@@ -67,7 +68,7 @@ MEMORY_TICKS = 50
 TUNE_FIGURE = {False: (36, None), True: (12, 10.0)}
 """(population, lap duration in s: None for the whole lap) of the tuner figure, full and quick."""
 TARGETS = {"run": 0.8, "lockstep_1": 0.85, "lockstep_1_from_n": 64, "lockstep_2": 1.7, "main_job_min": 8.0}
-"""Issue 10's targets, printed beside the figures (never asserted)."""
+"""The benchmark's targets, printed beside the figures (never asserted)."""
 
 
 def _pin_one_core() -> str:
@@ -527,7 +528,7 @@ def measure_memory(n: int = 1000, ticks: int = MEMORY_TICKS, pool: list[str] | N
 
 
 RENDER_VARIANTS = {
-    # the renderer as it was before issue 10: skybox and translucent slab drawn, the model's
+    # the earlier renderer: skybox and translucent slab drawn, the model's
     # 1920 x 1080 offscreen buffer, x264 "veryfast", llvmpipe with its default threads
     "before": {"options": {"skybox": True, "water_slab": True, "offscreen": "model", "preset": "veryfast"},
                "env": {"LP_NUM_THREADS": None}},
@@ -838,7 +839,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
                     f"frames/s with H.264 encoding (GL: {rr['gl_renderer']})")
             if "before" in got:
                 b = got["before"]
-                line += (f"; before issue 10: {b['render_fps']:.0f} and {b['render_encode_fps']:.0f} "
+                line += (f"; the earlier renderer: {b['render_fps']:.0f} and {b['render_encode_fps']:.0f} "
                          f"= {rr['render_fps'] / b['render_fps']:.2f}x and "
                          f"{rr['render_encode_fps'] / b['render_encode_fps']:.2f}x")
             say(line + (" [target >= 60 at 640x360]" if w == 640 else ""))
@@ -854,7 +855,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         parts = ", ".join(f"{k} {v / 60:.1f}" for k, v in est["cpu_s"].items())
         before = ""
         if (960, 540, "before") in measured:
-            before = f"; before issue 10: {estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s'] / 60:.1f} min"
+            before = f"; the earlier renderer: {estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s'] / 60:.1f} min"
         m = est["wall_s"] / 60
         say(f"   main job (est.) : {m:.1f} min wall for `render --all` ({est['scenarios']} scenarios, "
             f"{est['frames']:,} frames at 960x540 on {cores} cores; CPU min: {parts}; report not included{before}) "
@@ -936,6 +937,33 @@ def startup_main(quick: bool = False, out=None) -> int:
         pass
     startup_figure(say, quick=quick)
     return 0
+
+
+class Tee(io.StringIO):
+    """A text stream that also forwards everything written to ``stream`` (``bench --markdown``)."""
+
+    def __init__(self, stream):
+        super().__init__()
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(text)
+        return super().write(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+
+def markdown(output: str, command: str) -> str:
+    """The bench output as the Markdown file that the documentation's benchmark page includes:
+    the command, when it ran (UTC) and the machine line, then the output itself, verbatim."""
+    lines = output.rstrip("\n").splitlines()
+    machine = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("machine:")), "not printed")
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    fence = "````" if any(ln.startswith("```") for ln in lines) else "```"
+    return (f"<!-- written by `{command}`; regenerate it rather than edit it -->\n"
+            f"**Command:** `{command}`, run {when}.\n\n**Machine:** {machine}.\n\n"
+            f"{fence}text\n" + "\n".join(lines) + f"\n{fence}\n")
 
 
 def campaign_main(laps: int = 1000, workers: int | None = None, out=None) -> int:

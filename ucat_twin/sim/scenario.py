@@ -10,8 +10,8 @@ Units and frames follow the package convention (:mod:`ucat_twin.core.params`): S
 body frame x forward, y starboard, z down, fin order FR, RR, RL, FL. Numeric defaults come from
 :mod:`ucat_twin.core.params`. Each field is defined once, in its section dataclass below (default,
 unit, allowed values and doc in the field's metadata, :func:`_spec`); the loader's key lists, the
-bounds of its checks, :meth:`Scenario.to_dict` and :func:`scenario_fields` (the field list the
-documentation is generated from) are derived from those definitions.
+bounds of its checks, :meth:`Scenario.to_dict` and :func:`scenario_fields` (the field list that
+docs/scenarios.md is generated from) are derived from those definitions.
 
 Every problem raises :class:`~ucat_twin.core.errors.ScenarioError` with a one-line message::
 
