@@ -285,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "OUT/sensitivity.md (which parameters flip which finding) and OUT/sensitivity.json.",
                        epilog="example: ucat-twin sensitivity --jobs 2")
     p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
-    p.add_argument("--jobs", type=_nonneg_int("--jobs"), default=2, help="processes (default 2)")
+    p.add_argument("--jobs", type=_nonneg_int("--jobs"), default=2, help="campaign worker processes (default 2)")
     p.add_argument("--parameters", choices=("derived", "lab_sim"), default="derived", help="plant set")
     p.add_argument("--duration", type=_positive_float("--duration"), default=None,
                    help="simulated s per run (default: one lap)")
