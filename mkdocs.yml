@@ -68,14 +68,16 @@ nav:
   - Getting started: getting-started.md
   - Scenarios: scenarios.md
   - The model: model.md
-  # - Controller: controller.md        (controller model and gains)
-  # - Tuning: tuning.md
+  - The robot: robot.md
+  - Fault kinds: faults.md
+  - Controller: controller.md
+  - Tuning: tuning.md
   # - Results against the paper: results.md
   # - Diagnostics: diagnostics.md
   - Campaigns: campaigns.md
   # - Reliability: reliability.md      (campaign and CLI hardening)
   - Engine: engine.md
-  # - Start-up: startup.md
+  - Start-up: startup.md
   - Benchmark: benchmark.md
   - Architecture:
       - architecture/index.md

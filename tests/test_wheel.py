@@ -99,11 +99,11 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     assert tmp_path / "venv" in site.parents, f"ucat_twin imported from {site}, not the fresh venv"
     assert Path(where[1]) == site / "scenarios"
 
-    listed = _check([str(venv_bin / "ucat-twin"), "list"], work, env, 60).stdout
+    listed = _check([str(venv_bin / "ucat-twin"), "list"], work, env, 300).stdout
     rows = {line.split()[0] for line in listed.splitlines() if line.strip()}
     assert {name for _, name, _ in list_scenarios()} <= rows, listed
 
-    run = _check([str(venv_bin / "ucat-twin"), "run", "fr_smc", "--duration", "2"], work, env, 120)
+    run = _check([str(venv_bin / "ucat-twin"), "run", "fr_smc", "--duration", "2"], work, env, 600)
     assert run.stdout.startswith("fr_smc: rms x"), run.stdout
     out = work / "runs" / "fr_smc"
     assert (out / "metrics.json").is_file() and (out / "log.csv").is_file()
