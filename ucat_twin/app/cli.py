@@ -290,6 +290,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated s per run (default: one lap)")
     p.add_argument("--only", nargs="+", default=None, metavar="VALUE", help="only these uncertain values")
     p.set_defaults(func=cmd_sensitivity)
+
+    p = sub.add_parser("diagnose", help="measure why the PID tracks better with a fin dead and why the SMC tilts",
+                       description="Run the five PID and five SMC paper runs (the SMC also under four "
+                       "counterfactuals: equal filter rates two ways, a_max = pi, the plant's own nominal model), "
+                       "measure fin amplitudes, towing-rig damping at each operating point, the surge loop's Routh "
+                       "margin, sideslip, and the unasked roll/pitch moments along the allocation-filter-fin chain; "
+                       "write OUT/diagnostics.md, OUT/diagnostics.json and three figures.",
+                       epilog="example: ucat-twin diagnose --duration 20 --out /tmp/diag")
+    p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="simulated s per run (default: one lap)")
+    p.set_defaults(func=cmd_diagnose)
     return ap
 
 
@@ -466,6 +478,14 @@ def cmd_sensitivity(args) -> int:
     check_writable_dir(args.out)
     return sensitivity.run_cli(args.out, jobs=max(1, args.jobs), set_name=args.parameters, duration=args.duration,
                                only=args.only)
+
+
+def cmd_diagnose(args) -> int:
+    from ucat_twin.app import diagnostics
+
+    diagnostics.check_duration(args.duration)  # before any folder is made: a bad value is exit 2
+    check_writable_dir(args.out)
+    return diagnostics.run_cli(args.out, duration=args.duration)
 
 
 class Terminated(KeyboardInterrupt):
