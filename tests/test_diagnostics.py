@@ -44,6 +44,10 @@ def test_counterfactual_options_change_what_they_name():
     sc = dg.load("fr_smc", 1.5, a_max=math.pi)
     assert sc.controller.a_max == math.pi and not np.array_equal(base["amplitude_cmd"][i][:50], dg.run_case(
         "fr_smc", 0.5, a_max=math.pi)[1].log["amplitude_cmd"][i][:50])
+    # a sway push to starboard on the hull: the uncontrolled sway follows it
+    calm = dg.run_case("nominal_pid", 2.0)[1].log
+    pushed = dg.run_case("nominal_pid", 2.0, sway_force=0.5)[1].log
+    assert pushed["nu"][-50:, 1].mean() > calm["nu"][-50:, 1].mean() + 0.01
     with pytest.raises(ConfigError, match="nominal='plant' needs an SMC"):
         dg.build_controller_variant(dg.load("fr_pid", 1.0), nominal="plant")
     with pytest.raises(ConfigError, match="nominal="):
@@ -143,6 +147,9 @@ def test_study_writes_its_files(tmp_path):
     data = json.loads((tmp_path / "diagnostics.json").read_text())
     assert set(data["smc"]) == {"as shipped", "gamma_A = gamma_phi = 3"}
     assert data["pid"]["fr_pid"]["dead"] == ["FR"]
+    row = data["pid_side_force"]["fr_pid"]
+    assert row["delta_y"] == pytest.approx(data["pid"]["fr_pid"]["rig"]["wrench"][1]
+                                           - data["pid"]["nominal_pid"]["rig"]["wrench"][1])
     assert (tmp_path / "diagnostics_smc_moments.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(ConfigError, match="pid_runs"):
         dg.study(1.0, pid_runs=("fr_pid",))

@@ -17,7 +17,9 @@
    * the mean body wrench the fins and water exert at u0 (thrust model and blade fluid forces);
 
    and the surge loop's Routh margin (Kd + d) Kp - m Ki of Eq. 42 (m = rigid + added mass,
-   Table 4's gains; stable iff > 0), nominal against fault.
+   Table 4's gains; stable iff > 0), nominal against fault. A counterfactual then puts the side
+   force alone on the hull (an analysis-only constant body sway force, ``run_case(sway_force=)``):
+   the nominal run with each fault's extra rig side force, each fault run with it taken away.
 
 2. **Why does the SMC tilt so much more than the PID in fault runs?** The allocation is asked
    K = M = 0 (roll and pitch are not controlled). From each log it rebuilds three fin wrenches
@@ -138,14 +140,22 @@ def build_controller_variant(scenario, *, gamma_a: float | None = None, gamma_ph
 
 
 def run_case(name: str, duration: float | None = None, *, gamma_a: float | None = None,
-             gamma_phi: float | None = None, a_max: float | None = None, nominal: str | None = None):
+             gamma_phi: float | None = None, a_max: float | None = None, nominal: str | None = None,
+             sway_force: float | None = None):
     """One lap (or ``duration`` s) of the shipped scenario ``name`` with the given changes
-    (:func:`load`, :func:`build_controller_variant`); returns (scenario, RunResult)."""
+    (:func:`load`, :func:`build_controller_variant`; ``sway_force``: an analysis-only constant body
+    sway force in N, +starboard, on the twin through ``Twin.set_external_wrench``, a disturbance the
+    controller is not told of); returns (scenario, RunResult)."""
+    from ucat_twin.sim.build import build_twin
     from ucat_twin.sim.loop import Simulation
 
     sc = load(name, duration, a_max)
     ctrl = build_controller_variant(sc, gamma_a=gamma_a, gamma_phi=gamma_phi, nominal=nominal)
-    return sc, Simulation(sc, controller=ctrl).run()
+    twin = None
+    if sway_force is not None:
+        twin = build_twin(sc)
+        twin.set_external_wrench([0.0, float(sway_force), 0.0, 0.0, 0.0, 0.0])
+    return sc, Simulation(sc, twin=twin, controller=ctrl).run()
 
 
 # ------------------------------------------------------------------------------ log readings
@@ -419,6 +429,19 @@ def study(duration: float | None = None, *, pid_runs=PID_RUNS, smc_runs=SMC_RUNS
         logs[("pid", name)] = log
         if progress:
             progress(name)
+    # the side force alone: the nominal run with each fault's extra side force (rig, operating points),
+    # and each fault run with it taken away
+    y_nom = out["pid"]["nominal_pid"]["rig"]["wrench"][1]
+    out["pid_side_force"] = {}
+    for name in pid_runs[1:]:
+        dy = out["pid"][name]["rig"]["wrench"][1] - y_nom
+        row = {"delta_y": dy}
+        for label, run, force in (("nominal_plus", "nominal_pid", dy), ("fault_minus", name, -dy)):
+            _, res = run_case(run, duration, sway_force=force)
+            row[label] = {"rms_position": res.metrics["rms_position"], "track": track_errors(res.log)}
+        out["pid_side_force"][name] = row
+        if progress:
+            progress(f"{name} (side force)")
     for cf in counterfactuals:
         opts = COUNTERFACTUALS[cf]
         for name in smc_runs:
@@ -674,6 +697,48 @@ def summary_markdown(res: dict) -> str:
     add("")
     add("![PID: cross-track offset against sideslip; the fins' side force on the rig](diagnostics_pid_sideslip.png)")
     add("")
+    sf = res.get("pid_side_force", {})
+    if sf:
+        add("**The side force alone, by counterfactual.** A constant body sway force dY on the hull (a disturbance "
+            "the controller is not told of): the nominal run with each fault's extra side force on the rig, "
+            "dY = Y(fault) - Y(nominal), and each fault run with it taken away (-dY).")
+        add("")
+        add("| fault | dY [N] | nominal + dY: position RMS, cross-track RMS / mean [m], sideslip [deg] | "
+            "the fault run as shipped | fault run - dY |")
+        add("|---|---:|---|---|---|")
+        cell = lambda r, tr: (f"{r:.3f}, {tr['cross_rms']:.3f} / {tr['cross_mean']:+.3f}, "  # noqa: E731
+                              f"{math.degrees(tr['sideslip_mean']):+.1f}")
+        for n, row in sf.items():
+            add(f"| {n} | {row['delta_y']:+.3f} | {cell(row['nominal_plus']['rms_position'], row['nominal_plus']['track'])} | "
+                f"{cell(pid[n]['rms_position'], pid[n]['track'])} | "
+                f"{cell(row['fault_minus']['rms_position'], row['fault_minus']['track'])} |")
+        add("")
+        b0 = nom["track"]["sideslip_mean"]
+        same = {n: (np.sign(row["nominal_plus"]["track"]["sideslip_mean"] - b0)
+                    == np.sign(pid[n]["track"]["sideslip_mean"] - b0)
+                    and np.sign(row["fault_minus"]["track"]["sideslip_mean"] - pid[n]["track"]["sideslip_mean"])
+                    == -np.sign(pid[n]["track"]["sideslip_mean"] - b0)) for n, row in sf.items()}
+        gain = {n: (row["nominal_plus"]["track"]["sideslip_mean"] - b0) / row["delta_y"] for n, row in sf.items()}
+        eff = {n: (pid[n]["track"]["sideslip_mean"] - b0) / gain[n] for n in sf}
+        past = all(np.sign(row["fault_minus"]["track"]["sideslip_mean"] - b0)
+                   == -np.sign(pid[n]["track"]["sideslip_mean"] - b0) for n, row in sf.items())
+        moved = [abs(pid[n]["track"]["cross_mean"] - nom["track"]["cross_mean"]) for n in sf]
+        add(("In every fault the side force moves the sideslip the way the fault does: added to the nominal run "
+             "it pushes the skid towards the fault run's, taken from the fault run it pushes it back "
+             + ("past the nominal one. " if past else "towards the nominal one. ")
+             if all(same.values()) else
+             "The side force moves the sideslip the way the fault does in " + ", ".join(n for n in sf if same[n])
+             + " but not in " + ", ".join(n for n in sf if not same[n]) + ". ")
+            + "The rig's dY is too large, though: the nominal run's sideslip moves by "
+            + ", ".join(f"{math.degrees(gain[n]):+.0f}" for n in sf) + " deg per newton of side force, so the fault "
+            "runs' own change of sideslip corresponds to an effective side force of "
+            + ", ".join(f"{eff[n]:+.3f} N ({n})" for n in sf)
+            + ", against the rig's " + ", ".join(f"{sf[n]['delta_y']:+.3f}" for n in sf)
+            + " N (the level, steady rig is not the rocking, turning robot: it gives the direction, not the size). "
+            f"So {min(abs(v) for v in eff.values()):.2f}-{max(abs(v) for v in eff.values()):.2f} N of side force, "
+            "which nothing controls, moves the PID's mean cross-track offset by "
+            f"{min(moved):.2f}-{max(moved):.2f} m.")
+        add("")
     add("So the ranking of the PID's fault runs is decided by which way a dead fin tips the blades' side force on "
         "an uncontrolled sway axis, not by the surge loop: the twin's blade model (a separated-flow normal-force "
         "plate in MuJoCo's fluid model) at the fault-tolerant allocation's zero-directions. The paper controls "
