@@ -660,9 +660,14 @@ def summary_markdown(res: dict) -> str:
     grouped = (all(pred[n] < pred["nominal_pid"] and meas[n] < meas["nominal_pid"] for n in good)
                and all(pred[n] > pred["nominal_pid"] and meas[n] > meas["nominal_pid"] for n in bad))
     ratios = [pred[n] / meas[n] for n in pid if meas[n] != 0.0]
-    add("**What explains it: the cross-track offset, set by the sideslip.** The position error that changes is "
-        f"the one across the path: {nom['track']['cross_rms']:.3f} m RMS nominal, "
-        + ", ".join(f"{pid[n]['track']['cross_rms']:.3f} m ({n})" for n in faults) + ". "
+    add("**What explains it: the cross-track offset, set by the sideslip.** The error that falls with FR or RL "
+        f"dead is the one across the path: RMS {nom['track']['cross_rms']:.3f} m nominal, "
+        + ", ".join(f"{pid[n]['track']['cross_rms']:.3f} m ({n})" for n in good)
+        + f" (along the path {nom['track']['along_rms']:.3f} m nominal, "
+        + ", ".join(f"{pid[n]['track']['along_rms']:.3f} m ({n})" for n in good) + ")"
+        + ("; with RR or FL dead both grow (across " + ", ".join(f"{pid[n]['track']['cross_rms']:.3f}" for n in bad)
+           + " m, along " + ", ".join(f"{pid[n]['track']['along_rms']:.3f}" for n in bad) + " m)" if bad else "")
+        + ". "
         "Sway is not controlled (`dofs = x, z, psi`). On the ellipse the robot turns (mean r "
         f"{nom['track']['yaw_rate_mean']:+.3f} rad/s at u = {nom['track']['surge_mean']:.3f} m/s), which takes a "
         f"side force (m + m_u) u r = {cent:.3f} N that nothing asks for: the robot skids outward, and a "
@@ -729,7 +734,9 @@ def summary_markdown(res: dict) -> str:
              if all(same.values()) else
              "The side force moves the sideslip the way the fault does in " + ", ".join(n for n in sf if same[n])
              + " but not in " + ", ".join(n for n in sf if not same[n]) + ". ")
-            + "The rig's dY is too large, though: the nominal run's sideslip moves by "
+            + ("The rig's dY is larger than the effective one, though" if all(abs(sf[n]["delta_y"]) > abs(eff[n]) for n in sf)
+               else "The rig's dY is not the effective one, though")
+            + ": the nominal run's sideslip moves by "
             + ", ".join(f"{math.degrees(gain[n]):+.0f}" for n in sf) + " deg per newton of side force, so the fault "
             "runs' own change of sideslip corresponds to an effective side force of "
             + ", ".join(f"{eff[n]:+.3f} N ({n})" for n in sf)
@@ -737,7 +744,7 @@ def summary_markdown(res: dict) -> str:
             + " N (the level, steady rig is not the rocking, turning robot: it gives the direction, not the size). "
             f"So {min(abs(v) for v in eff.values()):.2f}-{max(abs(v) for v in eff.values()):.2f} N of side force, "
             "which nothing controls, moves the PID's mean cross-track offset by "
-            f"{min(moved):.2f}-{max(moved):.2f} m.")
+            f"{min(moved):.3f}-{max(moved):.3f} m.")
         add("")
     add("So the ranking of the PID's fault runs is decided by which way a dead fin tips the blades' side force on "
         "an uncontrolled sway axis, not by the surge loop: the twin's blade model (a separated-flow normal-force "
