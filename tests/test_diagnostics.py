@@ -148,8 +148,10 @@ def test_study_writes_its_files(tmp_path):
     assert set(data["smc"]) == {"as shipped", "gamma_A = gamma_phi = 3"}
     assert data["pid"]["fr_pid"]["dead"] == ["FR"]
     row = data["pid_side_force"]["fr_pid"]
-    assert row["delta_y"] == pytest.approx(data["pid"]["fr_pid"]["rig"]["wrench"][1]
-                                           - data["pid"]["nominal_pid"]["rig"]["wrench"][1])
+    assert row["delta_y"] == pytest.approx(data["pid"]["fr_pid"]["rig"]["side_force"]
+                                           - data["pid"]["nominal_pid"]["rig"]["side_force"])
+    rig = data["pid"]["fr_pid"]["rig"]
+    assert rig["side_force"] == pytest.approx(rig["wrench"][1] - rig["thrust_wrench"][1])
     assert (tmp_path / "diagnostics_smc_moments.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(ConfigError, match="pid_runs"):
         dg.study(1.0, pid_runs=("fr_pid",))

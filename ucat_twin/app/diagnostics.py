@@ -244,7 +244,9 @@ def operating_point_damping(amplitudes, zero_directions, dead=(), surge_speed: f
     """Surge and sway linear damping (N s/m) at an operating point (fins at ``amplitudes``,
     ``zero_directions``, ``dead`` fins dead, the robot at ``surge_speed``): total, and with the fins
     idle at the same zero-directions (``*_idle``: hull drag linearised at the speed plus the held
-    blades); ``wrench`` is the mean wrench at the operating point itself (6,)."""
+    blades); ``wrench`` is the mean wrench at the operating point itself (6,), ``thrust_wrench`` the
+    thrust model's part of it and ``side_force`` (N) the rest of its sway component: the water's
+    sideways force on the hull and blades at that point."""
     a = np.asarray(amplitudes, dtype=float).copy()
     z = np.asarray(zero_directions, dtype=float)
     for f in dead:
@@ -262,6 +264,7 @@ def operating_point_damping(amplitudes, zero_directions, dead=(), surge_speed: f
     w = tow_at(a, z, dead, (surge_speed, 0.0, 0.0), set_name=set_name)
     out["wrench"] = w["wrench"].tolist()
     out["thrust_wrench"] = w["thrust"].tolist()
+    out["side_force"] = float(w["wrench"][1] - w["thrust"][1])
     return out
 
 
@@ -425,16 +428,17 @@ def study(duration: float | None = None, *, pid_runs=PID_RUNS, smc_runs=SMC_RUNS
                             "rms": res.metrics["rms"], "fins": fs, "track": te, "rig": rig,
                             "routh": surge_routh(rig["surge"], set_name=sc.model.parameters),
                             "routh_idle": surge_routh(rig["surge_idle"], set_name=sc.model.parameters),
-                            "tilt": tilt_summary(log, sc)}
+                            "tilt": tilt_summary(log, sc),
+                            "thrust_side_mean": float(wrench_chain(log, sc)["realised"][:, 1].mean())}
         logs[("pid", name)] = log
         if progress:
             progress(name)
     # the side force alone: the nominal run with each fault's extra side force (rig, operating points),
     # and each fault run with it taken away
-    y_nom = out["pid"]["nominal_pid"]["rig"]["wrench"][1]
+    y_nom = out["pid"]["nominal_pid"]["rig"]["side_force"]
     out["pid_side_force"] = {}
     for name in pid_runs[1:]:
-        dy = out["pid"][name]["rig"]["wrench"][1] - y_nom
+        dy = out["pid"][name]["rig"]["side_force"] - y_nom
         row = {"delta_y": dy}
         for label, run, force in (("nominal_plus", "nominal_pid", dy), ("fault_minus", name, -dy)):
             _, res = run_case(run, duration, sway_force=force)
@@ -523,10 +527,10 @@ def figure_pid_sideslip(res: dict) -> bytes:
     ax.set_title("PID: cross-track offset follows the sideslip")
     ax.legend(fontsize=8)
     x = np.arange(len(names))
-    yw = [res["pid"][n]["rig"]["wrench"][1] for n in names]
-    yt = [res["pid"][n]["rig"]["thrust_wrench"][1] for n in names]
-    bx.bar(x - 0.2, yw, 0.4, label="fins + water (rig)")
-    bx.bar(x + 0.2, yt, 0.4, label="of which thrust model")
+    yw = [res["pid"][n]["rig"]["side_force"] for n in names]
+    yt = [res["pid"][n]["thrust_side_mean"] for n in names]
+    bx.bar(x - 0.2, yw, 0.4, label="water on hull and blades (rig, operating point)")
+    bx.bar(x + 0.2, yt, 0.4, label="thrust model, mean over the run")
     m = parameter_set("derived").hull
     cent = [-(m.mass + m.added_mass[0]) * res["pid"][n]["track"]["surge_mean"] * res["pid"][n]["track"]["yaw_rate_mean"]
             for n in names]
@@ -587,7 +591,7 @@ def _sway_prediction(r: dict, hull) -> float:
     steady state, diagonal added mass: C_RB + C_A give (m + m_u) u r) with the rig's side force Y and
     sway damping d_v at the operating point."""
     tr, rg = r["track"], r["rig"]
-    return (rg["wrench"][1] - (hull.mass + hull.added_mass[0]) * tr["surge_mean"] * tr["yaw_rate_mean"]) / rg["sway"]
+    return (rg["side_force"] - (hull.mass + hull.added_mass[0]) * tr["surge_mean"] * tr["yaw_rate_mean"]) / rg["sway"]
 
 
 def summary_markdown(res: dict) -> str:
@@ -607,7 +611,7 @@ def summary_markdown(res: dict) -> str:
     add("")
     add("| run | position RMS [m] | along-track RMS / mean [m] | cross-track RMS / mean [m] | sideslip [deg] | "
         "fin amplitude median FR, RR, RL, FL [rad] | surge d at u0: idle / flapping [N s/m] | Routh ratio "
-        "(Kd + d) Kp / (m Ki) | rig side force Y [N] (thrust part) | sway v: rig estimate / run [m/s] |")
+        "(Kd + d) Kp / (m Ki) | side force: water (rig) / thrust (run mean) [N] | sway v: rig estimate / run [m/s] |")
     add("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|")
     for n, r in pid.items():
         tr, rg, fs = r["track"], r["rig"], r["fins"]
@@ -615,7 +619,7 @@ def summary_markdown(res: dict) -> str:
         add(f"| {n} | {_f(r['rms_position'])} | {_f(tr['along_rms'])} / {tr['along_mean']:+.3f} | "
             f"{_f(tr['cross_rms'])} / {tr['cross_mean']:+.3f} | {math.degrees(tr['sideslip_mean']):+.1f} | "
             f"{amps} | {_f(rg['surge_idle'], 2)} / {_f(rg['surge'], 2)} | {_f(r['routh']['ratio'], 2)} | "
-            f"{rg['wrench'][1]:+.3f} ({rg['thrust_wrench'][1]:+.3f}) | {_sway_prediction(r, hull):+.4f} / "
+            f"{rg['side_force']:+.3f} / {r['thrust_side_mean']:+.3f} | {_sway_prediction(r, hull):+.4f} / "
             f"{tr['sway_mean']:+.4f} |")
     add("")
     nom = pid["nominal_pid"]
@@ -677,21 +681,23 @@ def summary_markdown(res: dict) -> str:
         + "; ".join(f"{n} {math.degrees(pid[n]['track']['sideslip_mean']):+.1f} deg, {pid[n]['track']['cross_mean']:+.3f} m"
                     for n in faults) + ".")
     add("")
-    add("The side force that sets the skid comes from the fins' blades. At the operating point the rig measures a "
-        "mean sway force of " + ", ".join(f"{pid[n]['rig']['wrench'][1]:+.3f} N ({n})" for n in pid)
-        + ", of which the thrust model gives " + ", ".join(f"{pid[n]['rig']['thrust_wrench'][1]:+.3f}" for n in pid)
-        + " N: the rest is the water's force on the blades (held at their zero-directions and flapping, the dead "
-        "one hanging free). With four fins the zero-directions are nearly mirror-symmetric (mean FR, RR, RL, FL: "
+    add("The side force that sets the skid comes from the water on the fins' blades, not from the thrust: the "
+        "allocation asks Y = 0 and the runs' mean thrust side force is "
+        + ", ".join(f"{pid[n]['thrust_side_mean']:+.3f}" for n in pid)
+        + " N, while at each operating point the rig measures a sideways force of the water (the rig's wrench "
+        "less the thrust model's) of " + ", ".join(f"{pid[n]['rig']['side_force']:+.3f} N ({n})" for n in pid)
+        + " (blades held at their zero-directions and flapping, the dead one hanging free). With four fins the "
+        "zero-directions are nearly mirror-symmetric (mean FR, RR, RL, FL: "
         + ", ".join(f"{z:+.2f}" for z in nom["fins"]["zero_direction_mean"])
-        + f" rad) and the side forces nearly cancel ({nom['rig']['wrench'][1]:+.3f} N); with a dead fin the "
+        + f" rad) and the side forces nearly cancel ({nom['rig']['side_force']:+.3f} N); with a dead fin the "
         "fault-tolerant allocation (Table 2) holds the other three at zero-directions that are not, and the "
         "blades push sideways. "
         + ("With FR or RL dead the push is to port, against the outward skid of a turn to port, so the robot skids "
            "less (or slightly the other way); with RR or FL dead it is to starboard and the skid grows. "
-           if good and bad and all(pid[n]["rig"]["wrench"][1] < 0 for n in good)
-           and all(pid[n]["rig"]["wrench"][1] > 0 for n in bad)
+           if good and bad and all(pid[n]["rig"]["side_force"] < 0 for n in good)
+           and all(pid[n]["rig"]["side_force"] > 0 for n in bad)
            else "")
-        + "Fossen's steady sway equation with the rig's side force and sway damping, v = (Y - (m + m_u) u r) / d_v, "
+        + "Fossen's steady sway equation with the water's side force and the rig's sway damping, v = (Y - (m + m_u) u r) / d_v, "
         "gives the sway speeds in the last column: "
         + (("the sign of the runs' own mean sway in all five runs" if same_sign else
             "not the sign of the runs' own mean sway in every run")
@@ -705,8 +711,8 @@ def summary_markdown(res: dict) -> str:
     sf = res.get("pid_side_force", {})
     if sf:
         add("**The side force alone, by counterfactual.** A constant body sway force dY on the hull (a disturbance "
-            "the controller is not told of): the nominal run with each fault's extra side force on the rig, "
-            "dY = Y(fault) - Y(nominal), and each fault run with it taken away (-dY).")
+            "the controller is not told of): the nominal run with each fault's extra side force of the water on "
+            "the rig, dY = Y(fault) - Y(nominal), and each fault run with it taken away (-dY).")
         add("")
         add("| fault | dY [N] | nominal + dY: position RMS, cross-track RMS / mean [m], sideslip [deg] | "
             "the fault run as shipped | fault run - dY |")
