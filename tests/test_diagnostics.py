@@ -17,15 +17,30 @@ from ucat_twin.sim.loop import Simulation
 from ucat_twin.sim.runlog import RunLog
 
 
-def test_variant_with_default_values_is_the_shipped_controller_bit_for_bit():
+def test_variant_is_the_shipped_controller_and_its_rates_are_those_of_a_built_filter():
+    from dataclasses import replace
+
+    from ucat_twin.control.controller import FaultTolerantController
+    from ucat_twin.control.guidance import Guidance
+    from ucat_twin.core.params import FilterParams, FinParams, GuidanceParams
+
     sc = dg.load("fr_smc", 1.5)
     shipped = Simulation(sc).run().log.data
-    # explicit default rates go through the variant's own construction path, not build_controller
-    ctrl = dg.build_controller_variant(sc, gamma_a=10.0, gamma_phi=3.0)
-    variant = Simulation(sc, controller=ctrl).run().log.data
-    assert np.array_equal(shipped, variant)
     _, res = dg.run_case("fr_smc", 1.5)
     assert np.array_equal(shipped, res.log.data)
+    # rates written into the built controller's row = a controller built with those rates
+    c = sc.controller
+    built = FaultTolerantController(
+        c.type, controller_options={"dofs": tuple(c.dofs)},
+        guidance=Guidance(replace(GuidanceParams(), lookahead_distance=c.lookahead_distance), dt=0.01,
+                          heading=c.heading),
+        allocation_method=c.allocation, fin=replace(FinParams(), a_max=c.a_max),
+        filter_params=FilterParams(gamma_a=10.0, gamma_phi=7.0, dt=0.01), control_period=0.01)
+    direct = Simulation(sc, controller=built).run().log.data
+    variant = Simulation(sc, controller=dg.build_controller_variant(sc, gamma_phi=7.0)).run().log.data
+    assert np.array_equal(direct, variant) and not np.array_equal(direct, shipped)
+    with pytest.raises(ConfigError):
+        dg.build_controller_variant(sc, gamma_a=200.0)  # gamma dt > 1: refused like FilterParams
 
 
 def test_counterfactual_options_change_what_they_name():

@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.params import FIN_NAMES, GRAVITY, FilterParams, FinParams, GuidanceParams, PIDGains
+from ucat_twin.core.params import FIN_NAMES, GRAVITY, FinParams, GuidanceParams, PIDGains
 from ucat_twin.core.paramsets import parameter_set
 from ucat_twin.core.types import FinCommand
 
@@ -107,36 +107,35 @@ def load(name: str, duration: float | None = None, a_max: float | None = None):
 
 def build_controller_variant(scenario, *, gamma_a: float | None = None, gamma_phi: float | None = None,
                              nominal: str | None = None):
-    """The scenario's controller (as :func:`ucat_twin.sim.build.build_controller` builds it) with
-    analysis-only changes: the filter rates of Eqs. 33-34 (1/s) and, for the SMC, ``nominal =
-    "plant"``: Eq. 44's nominal model from the scenario's own parameter set (its net buoyancy
-    included) instead of the ``lab_sim`` defaults. With no option it is ``build_controller``'s."""
-    from ucat_twin.control.controller import FaultTolerantController
-    from ucat_twin.control.guidance import Guidance
-    from ucat_twin.control.nominal_model import NominalModel
+    """The scenario's controller, built by :func:`ucat_twin.sim.build.build_controller`, with
+    analysis-only changes written into its parameter rows before any run: the filter rates of
+    Eqs. 33-34 (1/s, checked as ``FilterParams``) and, for the SMC, ``nominal = "plant"``: Eq. 44's
+    nominal model from the scenario's own parameter set (its net buoyancy included) instead of the
+    ``lab_sim`` defaults. With no option it is ``build_controller``'s controller itself."""
+    from ucat_twin.control.filters import F_GAMMA_A, F_GAMMA_PHI, CommandFilter
+    from ucat_twin.control.laws.base import SMC_NOMINAL
+    from ucat_twin.control.nominal_model import NOMINAL_P_SIZE, NominalModel
     from ucat_twin.sim.build import build_controller
 
-    if gamma_a is None and gamma_phi is None and nominal is None:
-        return build_controller(scenario)
-    s, c = scenario, scenario.controller
     if nominal not in (None, "plant"):
         raise ConfigError(f"nominal={nominal!r} is invalid; allowed: None, 'plant'")
-    if nominal is not None and c.type != "smc":
-        raise ConfigError(f"nominal='plant' needs an SMC scenario, got controller type {c.type!r}")
-    options: dict = {"dofs": tuple(c.dofs)}
+    if nominal is not None and scenario.controller.type != "smc":
+        raise ConfigError(f"nominal='plant' needs an SMC scenario, got controller type {scenario.controller.type!r}")
+    ctrl = build_controller(scenario)
+    if gamma_a is not None or gamma_phi is not None:
+        fp = ctrl.filter_params
+        fp = replace(fp, gamma_a=fp.gamma_a if gamma_a is None else float(gamma_a),
+                     gamma_phi=fp.gamma_phi if gamma_phi is None else float(gamma_phi))
+        CommandFilter(fp)  # validates (gamma dt <= 1)
+        ctrl.filters.params[F_GAMMA_A] = fp.gamma_a  # a view of the controller's row
+        ctrl.filters.params[F_GAMMA_PHI] = fp.gamma_phi
+        ctrl.filters.config = ctrl.filter_params = fp
     if nominal == "plant":
-        hull = replace(parameter_set(s.model.parameters).hull, net_buoyancy=s.water.net_buoyancy)
-        options["model"] = NominalModel(hull)
-    fp = FilterParams()
-    fp = replace(fp, dt=s.sim.control_period, gamma_a=fp.gamma_a if gamma_a is None else float(gamma_a),
-                 gamma_phi=fp.gamma_phi if gamma_phi is None else float(gamma_phi))
-    return FaultTolerantController(
-        c.type, controller_options=options,
-        guidance=Guidance(replace(GuidanceParams(), lookahead_distance=c.lookahead_distance),
-                          dt=s.sim.control_period, heading=c.heading),
-        allocation_method=c.allocation, fin=replace(FinParams(), a_max=c.a_max), filter_params=fp,
-        control_period=s.sim.control_period, fault_mode=s.fault_handling.mode,
-        detection_delay=s.fault_handling.detection_delay)
+        s = scenario
+        model = NominalModel(replace(parameter_set(s.model.parameters).hull, net_buoyancy=s.water.net_buoyancy))
+        ctrl.controller.params[SMC_NOMINAL:SMC_NOMINAL + NOMINAL_P_SIZE] = model.params
+        ctrl.controller.model = model
+    return ctrl
 
 
 def run_case(name: str, duration: float | None = None, *, gamma_a: float | None = None,
