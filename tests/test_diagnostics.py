@@ -29,9 +29,11 @@ def test_variant_is_the_shipped_controller_and_its_rates_are_those_of_a_built_fi
     _, res = dg.run_case("fr_smc", 1.5)
     assert np.array_equal(shipped, res.log.data)
     # rates written into the built controller's row = a controller built with those rates
+    from ucat_twin.sim.build import controller_model_of
+
     c = sc.controller
     built = FaultTolerantController(
-        c.type, controller_options={"dofs": tuple(c.dofs)},
+        c.type, controller_options={"dofs": tuple(c.dofs), "model": controller_model_of(sc)},
         guidance=Guidance(replace(GuidanceParams(), lookahead_distance=c.lookahead_distance), dt=0.01,
                           heading=c.heading),
         allocation_method=c.allocation, fin=replace(FinParams(), a_max=c.a_max),
@@ -51,11 +53,13 @@ def test_counterfactual_options_change_what_they_name():
     assert np.array_equal(base["tau"][0], fast["tau"][0])
     assert np.abs(np.diff(fast["zero_direction_cmd"][:20], axis=0)).sum() > \
         1.5 * np.abs(np.diff(base["zero_direction_cmd"][:20], axis=0)).sum()
-    plant = dg.run_case("fr_smc", 1.5, nominal="plant")[1].log
+    lab = dg.run_case("fr_smc", 1.5, nominal_model="lab_sim")[1].log
+    plant = dg.run_case("fr_smc", 1.5, nominal_model="plant")[1].log
     # Eq. 44 scales by M: the plant's surge and heave inertia (22.5, 45.5 kg) against lab_sim's (59, 168 kg)
     rms = lambda x: float(np.sqrt(np.mean(x ** 2)))  # noqa: E731
-    assert rms(plant["tau"][:, 0]) < 0.6 * rms(base["tau"][:, 0])
-    assert rms(plant["tau"][:, 2]) < 0.6 * rms(base["tau"][:, 2])
+    assert rms(plant["tau"][:, 0]) < 0.6 * rms(lab["tau"][:, 0])
+    assert rms(plant["tau"][:, 2]) < 0.6 * rms(lab["tau"][:, 2])
+    assert dg.load("fr_smc", 1.5, nominal_model="lab_sim").controller.nominal_model == "lab_sim"
     sc = dg.load("fr_smc", 1.5, a_max=math.pi)
     assert sc.controller.a_max == math.pi and not np.array_equal(base["amplitude_cmd"][i][:50], dg.run_case(
         "fr_smc", 0.5, a_max=math.pi)[1].log["amplitude_cmd"][i][:50])
@@ -63,10 +67,8 @@ def test_counterfactual_options_change_what_they_name():
     calm = dg.run_case("nominal_pid", 2.0)[1].log
     pushed = dg.run_case("nominal_pid", 2.0, sway_force=0.5)[1].log
     assert pushed["nu"][-50:, 1].mean() > calm["nu"][-50:, 1].mean() + 0.01
-    with pytest.raises(ConfigError, match="nominal='plant' needs an SMC"):
-        dg.build_controller_variant(dg.load("fr_pid", 1.0), nominal="plant")
-    with pytest.raises(ConfigError, match="nominal="):
-        dg.build_controller_variant(dg.load("fr_smc", 1.0), nominal="lab")
+    with pytest.raises(ConfigError, match="nominal_model"):
+        dg.load("fr_smc", 1.0, nominal_model="lab")  # the scenario loader's own error
 
 
 def test_wrench_chain_is_the_twins_and_the_allocation_asks_no_roll_or_pitch():
@@ -152,7 +154,7 @@ def test_circular_mean_and_fin_statistics():
 
 def test_study_writes_its_files(tmp_path):
     res = dg.study(1.0, pid_runs=("nominal_pid", "fr_pid"), smc_runs=("nominal_smc", "fr_smc"),
-                   counterfactuals=("as shipped", "gamma_A = gamma_phi = 3"))
+                   counterfactuals=(dg.BASE, f"{dg.BASE}, gamma_A = gamma_phi = 3", dg.PLANT))
     paths = dg.write_outputs(res, tmp_path)
     names = sorted(p.name for p in paths)
     assert names == ["diagnostics.json", "diagnostics.md", "diagnostics_pid_fins.png",
@@ -160,7 +162,7 @@ def test_study_writes_its_files(tmp_path):
     md = (tmp_path / "diagnostics.md").read_text()
     assert "## 1. Why the PID" in md and "## 2. Why the SMC" in md and "1 s each" in md
     data = json.loads((tmp_path / "diagnostics.json").read_text())
-    assert set(data["smc"]) == {"as shipped", "gamma_A = gamma_phi = 3"}
+    assert set(data["smc"]) == {"lab_sim model", "lab_sim model, gamma_A = gamma_phi = 3", "plant model"}
     assert data["pid"]["fr_pid"]["dead"] == ["FR"]
     row = data["pid_side_force"]["fr_pid"]
     assert row["delta_y"] == pytest.approx(data["pid"]["fr_pid"]["rig"]["side_force"]
@@ -171,7 +173,7 @@ def test_study_writes_its_files(tmp_path):
     with pytest.raises(ConfigError, match="pid_runs"):
         dg.study(1.0, pid_runs=("fr_pid",))
     with pytest.raises(ConfigError, match="counterfactuals"):
-        dg.study(1.0, counterfactuals=("gamma_A = gamma_phi = 3",))
+        dg.study(1.0, counterfactuals=("plant model",))
 
 
 def test_cli_bad_duration_is_one_line_and_writes_nothing(tmp_path, capsys):

@@ -292,8 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_sensitivity)
 
     p = sub.add_parser("diagnose", help="measure why the PID tracks better with a fin dead and why the SMC tilts",
-                       description="Run the five PID and five SMC paper runs (the SMC also under four "
-                       "counterfactuals: equal filter rates two ways, a_max = pi, the plant's own nominal model), "
+                       description="Run the five PID and five SMC paper runs (the SMC with both nominal models, "
+                       "lab_sim and plant, and under counterfactuals: equal filter rates two ways, a_max = pi), "
                        "measure fin amplitudes, towing-rig damping at each operating point, the surge loop's Routh "
                        "margin, sideslip, and the unasked roll/pitch moments along the allocation-filter-fin chain; "
                        "write OUT/diagnostics.md, OUT/diagnostics.json and three figures.",

@@ -35,17 +35,18 @@
 
    whose roll and pitch moments were never asked for, and the quasi-static balance of the mean
    realised moment against the restoring moment B BG sin(angle). Counterfactual laps then test
-   the suspects (:data:`COUNTERFACTUALS`): equal filter rates (gamma_phi = gamma_A = 10, or both
-   3), a larger amplitude limit (the scenario's ``[controller] a_max`` = pi: less saturation), and
-   the SMC with the plant's own nominal model (Eq. 44's M, C, D, g from the scenario's parameter
-   set instead of the ``lab_sim`` defaults). The hinge arms are checked against Eq. 5 on the
-   geometry itself.
+   the suspects (:data:`COUNTERFACTUALS`) on both nominal models of Eq. 44 (the scenario's
+   ``[controller] nominal_model``: ``lab_sim``, the model of the results tables' SMC runs, and
+   ``plant``, the scenario's own parameter set): equal filter rates (gamma_phi = gamma_A = 10, or
+   both 3) and a larger amplitude limit (the scenario's ``[controller] a_max`` = pi: less
+   saturation). The hinge arms are checked against Eq. 5 on the geometry itself.
 
-The counterfactual filter rates and nominal model are **analysis-only options of this module**
-(:func:`build_controller_variant`): no shipped default, plant value or gain is changed, and the
-shipped runs are those with no option (a test holds them bit-identical to ``ucat-twin run``).
-Nothing here was tuned on the results: the runs are the paper's scenarios as shipped, the
-counterfactuals were chosen from the suspects named before any of them was run.
+The counterfactual filter rates (:func:`build_controller_variant`) and the sway force on the hull
+(:func:`run_case`) are **analysis-only options of this module**; ``a_max`` and ``nominal_model``
+are scenario values. No shipped default, plant value or gain is changed, and a run with no option
+is the shipped run (a test holds them bit-identical). Nothing here was tuned on the results: the
+runs are the paper's scenarios, the counterfactuals were chosen from the suspects named before
+any of them was run.
 
 Writes ``OUT/diagnostics.md``, ``OUT/diagnostics.json`` and three figures
 (``diagnostics_pid_fins.png``, ``diagnostics_pid_sideslip.png``, ``diagnostics_smc_moments.png``).
@@ -68,16 +69,26 @@ from ucat_twin.core.types import FinCommand
 PID_RUNS: tuple[str, ...] = ("nominal_pid", "fr_pid", "rl_pid", "rr_pid", "fl_pid")
 SMC_RUNS: tuple[str, ...] = ("nominal_smc", "fr_smc", "rl_smc", "rr_smc", "fl_smc")
 
-COUNTERFACTUALS: dict[str, dict] = {
-    "as shipped": {},
+BASE, PLANT = "lab_sim model", "plant model"
+"""The two nominal models of Eq. 44 (``[controller] nominal_model``): ``lab_sim``, the model of the
+results tables' SMC runs (the SMC believed the Lab sim's robot), and ``plant``, the scenario's own
+parameter set (the default now)."""
+
+VARIANTS: dict[str, dict] = {
+    "": {},
     "gamma_phi = gamma_A = 10": {"gamma_phi": 10.0},
     "gamma_A = gamma_phi = 3": {"gamma_a": 3.0},
     "a_max = pi": {"a_max": math.pi},
-    "SMC with the plant's model": {"nominal": "plant"},
 }
-"""The SMC counterfactuals (name -> options of :func:`run_case`), fixed before any was run: each
-removes one suspect of the tilt (the filters' different rates, two ways; saturation; the
-controller's model of another robot)."""
+"""The suspects' counterfactuals, fixed before any was run: each removes one suspect of the tilt
+(the filters' different rates, two ways; saturation, by a larger amplitude limit)."""
+
+COUNTERFACTUALS: dict[str, dict] = {
+    (model if not v else f"{model}, {v}"): {"nominal_model": key, **opts}
+    for model, key in ((BASE, "lab_sim"), (PLANT, "plant")) for v, opts in VARIANTS.items()
+}
+"""Every SMC case (name -> options of :func:`run_case`): each variant on each nominal model."""
+
 
 TOW_STEP = 0.005
 """m/s, the rig's speed step +-dv about the operating speed (the rig's own default)."""
@@ -90,37 +101,33 @@ SKIP_S = 10.0
 
 
 # ------------------------------------------------------------------------------ runs
-def load(name: str, duration: float | None = None, a_max: float | None = None):
+def load(name: str, duration: float | None = None, a_max: float | None = None, nominal_model: str | None = None):
     """The shipped scenario ``name`` (``scenarios/NAME.toml``), optionally shortened and with another
-    ``[controller] a_max`` (both validated as scenario values)."""
+    ``[controller] a_max`` or ``nominal_model`` (all validated as scenario values)."""
     from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
 
     sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
-    if a_max is not None:
+    if a_max is not None or nominal_model is not None:
         data = sc.to_dict()
-        data["controller"]["a_max"] = float(a_max)
-        sc = replace(scenario_from_dict(data, source=f"{name} (a_max {a_max})"), source=sc.source)
+        if a_max is not None:
+            data["controller"]["a_max"] = float(a_max)
+        if nominal_model is not None:
+            data["controller"]["nominal_model"] = nominal_model
+        label = f"{name} (a_max {a_max}, nominal_model {nominal_model})"
+        sc = replace(scenario_from_dict(data, source=label), source=sc.source)
     if duration is not None:
         sc = sc.with_overrides(duration=duration)
     return sc
 
 
-def build_controller_variant(scenario, *, gamma_a: float | None = None, gamma_phi: float | None = None,
-                             nominal: str | None = None):
-    """The scenario's controller, built by :func:`ucat_twin.sim.build.build_controller`, with
-    analysis-only changes written into its parameter rows before any run: the filter rates of
-    Eqs. 33-34 (1/s, checked as ``FilterParams``) and, for the SMC, ``nominal = "plant"``: Eq. 44's
-    nominal model from the scenario's own parameter set (its net buoyancy included) instead of the
-    ``lab_sim`` defaults. With no option it is ``build_controller``'s controller itself."""
+def build_controller_variant(scenario, *, gamma_a: float | None = None, gamma_phi: float | None = None):
+    """The scenario's controller, built by :func:`ucat_twin.sim.build.build_controller`, with the
+    filter rates of Eqs. 33-34 (1/s, checked as ``FilterParams``) written into its parameter row
+    before any run: an analysis-only change (the scenario has no such field). With no option it is
+    ``build_controller``'s controller itself."""
     from ucat_twin.control.filters import F_GAMMA_A, F_GAMMA_PHI, CommandFilter
-    from ucat_twin.control.laws.base import SMC_NOMINAL
-    from ucat_twin.control.nominal_model import NOMINAL_P_SIZE, NominalModel
     from ucat_twin.sim.build import build_controller
 
-    if nominal not in (None, "plant"):
-        raise ConfigError(f"nominal={nominal!r} is invalid; allowed: None, 'plant'")
-    if nominal is not None and scenario.controller.type != "smc":
-        raise ConfigError(f"nominal='plant' needs an SMC scenario, got controller type {scenario.controller.type!r}")
     ctrl = build_controller(scenario)
     if gamma_a is not None or gamma_phi is not None:
         fp = ctrl.filter_params
@@ -130,26 +137,22 @@ def build_controller_variant(scenario, *, gamma_a: float | None = None, gamma_ph
         ctrl.filters.params[F_GAMMA_A] = fp.gamma_a  # a view of the controller's row
         ctrl.filters.params[F_GAMMA_PHI] = fp.gamma_phi
         ctrl.filters.config = ctrl.filter_params = fp
-    if nominal == "plant":
-        s = scenario
-        model = NominalModel(replace(parameter_set(s.model.parameters).hull, net_buoyancy=s.water.net_buoyancy))
-        ctrl.controller.params[SMC_NOMINAL:SMC_NOMINAL + NOMINAL_P_SIZE] = model.params
-        ctrl.controller.model = model
     return ctrl
 
 
 def run_case(name: str, duration: float | None = None, *, gamma_a: float | None = None,
-             gamma_phi: float | None = None, a_max: float | None = None, nominal: str | None = None,
+             gamma_phi: float | None = None, a_max: float | None = None, nominal_model: str | None = None,
              sway_force: float | None = None):
     """One lap (or ``duration`` s) of the shipped scenario ``name`` with the given changes
-    (:func:`load`, :func:`build_controller_variant`; ``sway_force``: an analysis-only constant body
+    (:func:`load`: ``a_max`` and ``nominal_model`` are scenario values; :func:`build_controller_variant`:
+    the filter rates; ``sway_force``: an analysis-only constant body
     sway force in N, +starboard, on the twin through ``Twin.set_external_wrench``, a disturbance the
     controller is not told of); returns (scenario, RunResult)."""
     from ucat_twin.sim.build import build_twin
     from ucat_twin.sim.loop import Simulation
 
-    sc = load(name, duration, a_max)
-    ctrl = build_controller_variant(sc, gamma_a=gamma_a, gamma_phi=gamma_phi, nominal=nominal)
+    sc = load(name, duration, a_max, nominal_model)
+    ctrl = build_controller_variant(sc, gamma_a=gamma_a, gamma_phi=gamma_phi)
     twin = None
     if sway_force is not None:
         twin = build_twin(sc)
@@ -403,15 +406,15 @@ def study(duration: float | None = None, *, pid_runs=PID_RUNS, smc_runs=SMC_RUNS
           counterfactuals=tuple(COUNTERFACTUALS), progress=None) -> dict:
     """Every measurement of the module docstring: the PID runs and the SMC runs under each
     counterfactual of :data:`COUNTERFACTUALS` (``duration``: s per run, default one lap). A subset of
-    runs (each list with its nominal run and at least one fault run; the counterfactuals with "as
-    shipped") makes a shorter study of the same kind (tests)."""
+    runs (each list with its nominal run and at least one fault run; the counterfactuals with
+    :data:`BASE`) makes a shorter study of the same kind (tests)."""
     for kind, runs, nominal in (("pid_runs", pid_runs, "nominal_pid"), ("smc_runs", smc_runs, "nominal_smc")):
         allowed = PID_RUNS if kind == "pid_runs" else SMC_RUNS
         if nominal not in runs or len(runs) < 2 or any(r not in allowed for r in runs):
             raise ConfigError(f"{kind}={tuple(runs)!r} is invalid; allowed: {nominal!r} and at least one fault run "
                               f"of {', '.join(allowed)}")
-    if "as shipped" not in counterfactuals or any(c not in COUNTERFACTUALS for c in counterfactuals):
-        raise ConfigError(f"counterfactuals={tuple(counterfactuals)!r} is invalid; allowed: 'as shipped' and any of "
+    if BASE not in counterfactuals or any(c not in COUNTERFACTUALS for c in counterfactuals):
+        raise ConfigError(f"counterfactuals={tuple(counterfactuals)!r} is invalid; allowed: {BASE!r} and any of "
                           f"{', '.join(repr(c) for c in COUNTERFACTUALS)}")
     out: dict = {"pid": {}, "smc": {}, "hinge_arms": hinge_arm_check(), "duration": duration}
     logs: dict = {}
@@ -451,7 +454,7 @@ def study(duration: float | None = None, *, pid_runs=PID_RUNS, smc_runs=SMC_RUNS
             sc, res = run_case(name, duration, **opts)
             out["smc"].setdefault(cf, {})[name] = {"rms_position": res.metrics["rms_position"],
                                                    "complete": res.complete, "tilt": tilt_summary(res.log, sc)}
-            if cf == "as shipped":
+            if cf == BASE:
                 logs[("smc", name)] = (res.log, sc)
             if progress:
                 progress(f"{name} ({cf})")
@@ -551,15 +554,15 @@ def figure_smc_moments(res: dict) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.4))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8))
     stages = ("allocated", "amplitude_filter_only", "zero_filter_only", "commanded", "realised_amplitude_only",
               "realised")
-    runs = [("smc", n) for n in res["smc"]["as shipped"]] + [("pid", n) for n in res["pid"]]
+    runs = [("smc", n) for n in res["smc"][BASE]] + [("pid", n) for n in res["pid"]]
     x = np.arange(len(runs))
     for j, st in enumerate(stages):
         v = []
         for kind, n in runs:
-            t = res["smc"]["as shipped"][n]["tilt"] if kind == "smc" else res["pid"][n]["tilt"]
+            t = res["smc"][BASE][n]["tilt"] if kind == "smc" else res["pid"][n]["tilt"]
             v.append(math.hypot(t[f"{st}_K_rms"], t[f"{st}_M_rms"]))
         ax.bar(x + (j - 2.5) * 0.14, v, 0.14, label=st.replace("_", " "))
     ax.set_xticks(x, [n for _, n in runs], rotation=45, fontsize=8)
@@ -567,15 +570,16 @@ def figure_smc_moments(res: dict) -> bytes:
     ax.set_title("roll/pitch moments of the fins (asked: 0)")
     ax.legend(fontsize=7)
     cfs = list(res["smc"])
-    runs2 = list(res["smc"]["as shipped"])
+    runs2 = list(res["smc"][BASE])
     x = np.arange(len(runs2))
     for j, cf in enumerate(cfs):
         v = [max(res["smc"][cf][n]["tilt"]["max_roll_deg"], res["smc"][cf][n]["tilt"]["max_pitch_deg"]) for n in runs2]
-        bx.bar(x + (j - (len(cfs) - 1) / 2) * 0.16, v, 0.16, label=cf)
+        w = 0.84 / len(cfs)
+        bx.bar(x + (j - (len(cfs) - 1) / 2) * w, v, w, label=cf)
     bx.set_xticks(x, runs2, fontsize=8)
     bx.set_ylabel("largest |roll| or |pitch| [deg]")
     bx.set_title("SMC: counterfactual laps")
-    bx.legend(fontsize=7)
+    bx.legend(fontsize=6, ncol=2)
     fig.tight_layout()
     return _png(fig)
 
@@ -769,7 +773,7 @@ def summary_markdown(res: dict) -> str:
     add("| run | max roll / pitch [deg] | saturated | allocated | A filter only | phi filter only | commanded | "
         "realised A | realised | mean realised K, M | mean B BG sin(angle) | sweep [rad/s] | A excess [rad] |")
     add("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    rows = [(n, smc["as shipped"][n]["tilt"]) for n in smc["as shipped"]] + [(n, pid[n]["tilt"]) for n in pid]
+    rows = [(n, smc[BASE][n]["tilt"]) for n in smc[BASE]] + [(n, pid[n]["tilt"]) for n in pid]
     for n, t in rows:
         km = lambda s: f"{t[s + '_K_rms']:.3f}, {t[s + '_M_rms']:.3f}"  # noqa: E731
         add(f"| {n} | {t['max_roll_deg']:.1f} / {t['max_pitch_deg']:.1f} | {t['saturated']:.2f} | "
@@ -782,7 +786,7 @@ def summary_markdown(res: dict) -> str:
         "|roll| / |pitch| [deg]; RMS commanded -> realised unasked moment, hypot(K, M) [N m]; position RMS [m]; "
         "saturated fraction.")
     add("")
-    runs2 = list(smc["as shipped"])
+    runs2 = list(smc[BASE])
     add("| counterfactual | " + " | ".join(runs2) + " |")
     add("|---|" + "---|" * len(runs2))
     hyp = lambda t, s: math.hypot(t[f"{s}_K_rms"], t[f"{s}_M_rms"])  # noqa: E731
@@ -798,21 +802,22 @@ def summary_markdown(res: dict) -> str:
         "(diagnostics_smc_moments.png)")
     add("")
     fr = [n for n in runs2 if n != "nominal_smc"]
-    ship = smc["as shipped"]
+    ship = smc[BASE]
 
     def mean_of(cf, f):
         return float(np.mean([f(smc[cf][n]["tilt"]) for n in fr]))
 
     def worst(cf):
         return max(max(smc[cf][n]["tilt"]["max_roll_deg"], smc[cf][n]["tilt"]["max_pitch_deg"]) for n in fr)
-    m_alloc = mean_of("as shipped", lambda t: hyp(t, "allocated"))
-    m_cmd = mean_of("as shipped", lambda t: hyp(t, "commanded"))
-    m_a = mean_of("as shipped", lambda t: hyp(t, "amplitude_filter_only"))
-    m_z = mean_of("as shipped", lambda t: hyp(t, "zero_filter_only"))
-    m_ra = mean_of("as shipped", lambda t: hyp(t, "realised_amplitude_only"))
-    m_real = mean_of("as shipped", lambda t: hyp(t, "realised"))
+    m_alloc = mean_of(BASE, lambda t: hyp(t, "allocated"))
+    m_cmd = mean_of(BASE, lambda t: hyp(t, "commanded"))
+    m_a = mean_of(BASE, lambda t: hyp(t, "amplitude_filter_only"))
+    m_z = mean_of(BASE, lambda t: hyp(t, "zero_filter_only"))
+    m_ra = mean_of(BASE, lambda t: hyp(t, "realised_amplitude_only"))
+    m_real = mean_of(BASE, lambda t: hyp(t, "realised"))
     pid_f = [n for n in faults]
-    add(f"**Where the unasked moments come from** (means over the {len(fr)} SMC fault runs). The allocation's own "
+    add(f"**Where the unasked moments come from** (means over the {len(fr)} SMC fault runs with the {BASE}, the "
+        "table above; the plant model's are in the list below). The allocation's own "
         f"roll and pitch moments are zero to round-off ({m_alloc:.1e} N m). The command filters make "
         f"{m_cmd:.2f} N m of them: the zero-direction filter alone {m_z:.2f}, the amplitude filter alone {m_a:.2f}. "
         f"The fins' response then takes it to {m_real:.2f} N m, and most of that step is the amplitude the "
@@ -840,18 +845,28 @@ def summary_markdown(res: dict) -> str:
                   "in mirror-symmetric pairs, whose errors cancel in roll and pitch; with one fin eliminated "
                   "(Eqs. 35-39, Table 2) the three left have unequal commands and their errors do not cancel.")
     add("")
-    add(f"**The suspects, by counterfactual** (as shipped: worst tilt of the fault runs {worst('as shipped'):.0f} deg, "
-        f"mean unasked moment commanded {m_cmd:.2f} -> realised {m_real:.2f} N m):")
+    add("**The suspects, by counterfactual** (means over the fault runs; each variant against its own model's "
+        "runs):")
     add("")
-    for cf in smc:
-        if cf == "as shipped":
+    for model in (BASE, PLANT):
+        if model not in smc:
             continue
-        c_cmd = mean_of(cf, lambda t: hyp(t, "commanded"))
-        c_real = mean_of(cf, lambda t: hyp(t, "realised"))
-        add(f"- {cf}: worst tilt {worst(cf):.0f} deg; unasked moment commanded {c_cmd:.2f} "
-            f"({(c_cmd / m_cmd - 1) * 100:+.0f} %) -> realised {c_real:.2f} N m ({(c_real / m_real - 1) * 100:+.0f} %); "
-            f"saturated {mean_of(cf, lambda t: t['saturated']):.2f} of the time; zero-direction sweep "
-            f"{mean_of(cf, lambda t: t['zero_sweep_rate']):.2f} rad/s.")
+        b_cmd = mean_of(model, lambda t: hyp(t, "commanded"))
+        b_real = mean_of(model, lambda t: hyp(t, "realised"))
+        add(f"- {model}" + (" (the results tables' SMC runs)" if model == BASE else " (Eq. 44 with the plant's own "
+            "M, C, D, g: the default `[controller] nominal_model`)") + f": worst tilt {worst(model):.0f} deg; "
+            f"unasked moment commanded {b_cmd:.2f} -> realised {b_real:.2f} N m; saturated "
+            f"{mean_of(model, lambda t: t['saturated']):.2f} of the time; zero-direction sweep "
+            f"{mean_of(model, lambda t: t['zero_sweep_rate']):.2f} rad/s.")
+        for cf in smc:
+            if not cf.startswith(model + ", "):
+                continue
+            c_cmd = mean_of(cf, lambda t: hyp(t, "commanded"))
+            c_real = mean_of(cf, lambda t: hyp(t, "realised"))
+            add(f"    - {cf[len(model) + 2:]}: worst tilt {worst(cf):.0f} deg; commanded {c_cmd:.2f} "
+                f"({(c_cmd / b_cmd - 1) * 100:+.0f} %) -> realised {c_real:.2f} N m "
+                f"({(c_real / b_real - 1) * 100:+.0f} %); saturated {mean_of(cf, lambda t: t['saturated']):.2f}; "
+                f"sweep {mean_of(cf, lambda t: t['zero_sweep_rate']):.2f} rad/s.")
     ha = res["hinge_arms"]
     add(f"- hinge arms (on the geometry, no run needed): each fin's roll and pitch moment per newton of vertical "
         f"force is Eq. 5's arm times {min(ha['derived']['roll_arm_ratio']):.3f} and "
@@ -861,21 +876,24 @@ def summary_markdown(res: dict) -> str:
         f"allocations on either geometry is {max(ha['derived']['max_unasked_moment'], ha['lab_sim']['max_unasked_moment']):.1e} "
         f"N m. The arms scale the yaw moment only ({min(ha['derived']['yaw_arm_ratio']):.3f} of Eq. 5's on `derived`).")
     add("")
-    plant_cf, amax_cf = "SMC with the plant's model", "a_max = pi"
-    fast_cf, slow_cf = "gamma_phi = gamma_A = 10", "gamma_A = gamma_phi = 3"
-    ok = {cf: worst(cf) for cf in smc if cf != "as shipped"} or {"as shipped": worst("as shipped")}
+    plant_cf, amax_cf, plant_amax = PLANT, f"{BASE}, a_max = pi", f"{PLANT}, a_max = pi"
+    fast_cf, slow_cf = f"{BASE}, gamma_phi = gamma_A = 10", f"{BASE}, gamma_A = gamma_phi = 3"
+    ok = {cf: worst(cf) for cf in smc if cf != BASE} or {BASE: worst(BASE)}
     best_cf = min(ok, key=ok.get)
     add("**What decides it.** "
         + (f"No single suspect removes the tilt: the smallest worst tilt of the counterfactuals is {ok[best_cf]:.0f} deg "
-           f"({best_cf}), against {worst('as shipped'):.0f} deg as shipped. "
-           if ok[best_cf] > 0.5 * worst("as shipped") else
-           f"{best_cf} brings the worst tilt down to {ok[best_cf]:.0f} deg from {worst('as shipped'):.0f} deg. ")
+           f"({best_cf}), against {worst(BASE):.0f} deg with the {BASE}. "
+           if ok[best_cf] > 0.5 * worst(BASE) else
+           f"{best_cf} brings the worst tilt down to {ok[best_cf]:.0f} deg from {worst(BASE):.0f} deg. ")
         + (f"Saturation is not the cause: with the plant's own model the SMC saturates "
            f"{mean_of(plant_cf, lambda t: t['saturated']):.2f} of the time instead of "
-           f"{mean_of('as shipped', lambda t: t['saturated']):.2f} and the worst tilt is {worst(plant_cf):.0f} deg; "
-           if plant_cf in smc and worst(plant_cf) > 0.5 * worst("as shipped") else "")
+           f"{mean_of(BASE, lambda t: t['saturated']):.2f} and the worst tilt is {worst(plant_cf):.0f} deg; "
+           if plant_cf in smc and worst(plant_cf) > 0.5 * worst(BASE) else "")
+        + (f"with the plant's model and a_max = pi it saturates only {mean_of(plant_amax, lambda t: t['saturated']):.2f} "
+           f"of the time and the worst tilt is {worst(plant_amax):.0f} deg; "
+           if plant_amax in smc and worst(plant_amax) > 0.5 * worst(BASE) else "")
         + (f"a larger a_max ({amax_cf}) lets the fins give more unasked moment and the worst tilt grows to "
-           f"{worst(amax_cf):.0f} deg. " if amax_cf in smc and worst(amax_cf) > worst("as shipped") else "")
+           f"{worst(amax_cf):.0f} deg. " if amax_cf in smc and worst(amax_cf) > worst(BASE) else "")
         + "The hinge arms cannot make a roll or pitch moment (above). What the runs point at is the chain between "
         "the allocation and the thrust, and how fast the SMC's fault-tolerant commands move through it: (1) the "
         "paper's filters, Eqs. 33-34, smooth amplitude and zero-direction separately (in polar form); no such "
@@ -891,7 +909,7 @@ def summary_markdown(res: dict) -> str:
         f"sweeping zero-direction into extra thrust ({m_cmd:.2f} -> {m_real:.2f} N m"
         + (f"; with {fast_cf} the commanded moment changes by "
            f"{(mean_of(fast_cf, lambda t: hyp(t, 'commanded')) / m_cmd - 1) * 100:+.0f} % while the sweep goes from "
-           f"{mean_of('as shipped', lambda t: t['zero_sweep_rate']):.2f} to "
+           f"{mean_of(BASE, lambda t: t['zero_sweep_rate']):.2f} to "
            f"{mean_of(fast_cf, lambda t: t['zero_sweep_rate']):.2f} rad/s and the realised moment from "
            f"{m_real:.2f} to {mean_of(fast_cf, lambda t: hyp(t, 'realised')):.2f} N m" if fast_cf in smc else "")
         + "). Roll and pitch are held "
