@@ -36,7 +36,7 @@
    whose roll and pitch moments were never asked for, and the quasi-static balance of the mean
    realised moment against the restoring moment B BG sin(angle). Counterfactual laps then test
    the suspects (:data:`COUNTERFACTUALS`) on both nominal models of Eq. 44 (the scenario's
-   ``[controller] nominal_model``: ``lab_sim``, the model of the results tables' SMC runs, and
+   ``[controller] nominal_model``: ``lab_sim``, the SMC's model before the option existed, and
    ``plant``, the scenario's own parameter set): equal filter rates (gamma_phi = gamma_A = 10, or
    both 3) and a larger amplitude limit (the scenario's ``[controller] a_max`` = pi: less
    saturation). The hinge arms are checked against Eq. 5 on the geometry itself.
@@ -70,9 +70,9 @@ PID_RUNS: tuple[str, ...] = ("nominal_pid", "fr_pid", "rl_pid", "rr_pid", "fl_pi
 SMC_RUNS: tuple[str, ...] = ("nominal_smc", "fr_smc", "rl_smc", "rr_smc", "fl_smc")
 
 BASE, PLANT = "lab_sim model", "plant model"
-"""The two nominal models of Eq. 44 (``[controller] nominal_model``): ``lab_sim``, the model of the
-results tables' SMC runs (the SMC believed the Lab sim's robot), and ``plant``, the scenario's own
-parameter set (the default now)."""
+"""The two nominal models of Eq. 44 (``[controller] nominal_model``): ``lab_sim``, the SMC's model
+before the option existed (it believed the Lab sim's robot: the tilting runs of the question), and
+``plant``, the scenario's own parameter set (the default)."""
 
 VARIANTS: dict[str, dict] = {
     "": {},
@@ -853,8 +853,9 @@ def summary_markdown(res: dict) -> str:
             continue
         b_cmd = mean_of(model, lambda t: hyp(t, "commanded"))
         b_real = mean_of(model, lambda t: hyp(t, "realised"))
-        add(f"- {model}" + (" (the results tables' SMC runs)" if model == BASE else " (Eq. 44 with the plant's own "
-            "M, C, D, g: the default `[controller] nominal_model`)") + f": worst tilt {worst(model):.0f} deg; "
+        add(f"- {model}" + (" (the SMC's model before `[controller] nominal_model` existed)" if model == BASE
+                            else " (Eq. 44 with the plant's own M, C, D, g: the default `[controller] nominal_model`)")
+            + f": worst tilt {worst(model):.0f} deg; "
             f"unasked moment commanded {b_cmd:.2f} -> realised {b_real:.2f} N m; saturated "
             f"{mean_of(model, lambda t: t['saturated']):.2f} of the time; zero-direction sweep "
             f"{mean_of(model, lambda t: t['zero_sweep_rate']):.2f} rad/s.")
