@@ -773,7 +773,9 @@ def summary_markdown(res: dict) -> str:
     add("| run | max roll / pitch [deg] | saturated | allocated | A filter only | phi filter only | commanded | "
         "realised A | realised | mean realised K, M | mean B BG sin(angle) | sweep [rad/s] | A excess [rad] |")
     add("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    rows = [(n, smc[BASE][n]["tilt"]) for n in smc[BASE]] + [(n, pid[n]["tilt"]) for n in pid]
+    rows = ([(f"{n} ({BASE})", smc[BASE][n]["tilt"]) for n in smc[BASE]]
+            + [(f"{n} ({PLANT})", smc[PLANT][n]["tilt"]) for n in smc.get(PLANT, {})]
+            + [(n, pid[n]["tilt"]) for n in pid])
     for n, t in rows:
         km = lambda s: f"{t[s + '_K_rms']:.3f}, {t[s + '_M_rms']:.3f}"  # noqa: E731
         add(f"| {n} | {t['max_roll_deg']:.1f} / {t['max_pitch_deg']:.1f} | {t['saturated']:.2f} | "
