@@ -818,6 +818,15 @@ def summary_markdown(res: dict) -> str:
     m_ra = mean_of(BASE, lambda t: hyp(t, "realised_amplitude_only"))
     m_real = mean_of(BASE, lambda t: hyp(t, "realised"))
     pid_f = [n for n in faults]
+    ratios, all_same_sign = [], True
+    for model in (BASE, PLANT):
+        for n in (x for x in smc.get(model, {}) if x != "nominal_smc"):
+            t = smc[model][n]["tilt"]
+            for axis in ("roll", "pitch"):
+                real, rest = t[f"realised_{'K' if axis == 'roll' else 'M'}_mean"], t[f"restoring_{axis}_mean"]
+                if abs(rest) > 0.05:  # N m: a tilt of about a degree or more on average
+                    all_same_sign &= (real * rest) > 0
+                    ratios.append(real / rest)
     add(f"**Where the unasked moments come from** (means over the {len(fr)} SMC fault runs with the {BASE}, the "
         "table above; the plant model's are in the list below). The allocation's own "
         f"roll and pitch moments are zero to round-off ({m_alloc:.1e} N m). The command filters make "
@@ -834,9 +843,15 @@ def summary_markdown(res: dict) -> str:
         "allocated. The SMC's commanded zero-directions sweep at "
         + ", ".join(f"{ship[n]['tilt']['zero_sweep_rate']:.2f}" for n in fr)
         + " rad/s in the fault runs, the PID's at " + ", ".join(f"{pid[n]['tilt']['zero_sweep_rate']:.2f}" for n in pid_f)
-        + " rad/s. The mean realised moment balances the restoring moment of the tilt, B BG sin(angle) with "
-        f"B BG = {restoring_moment():.2f} N m (two columns of the table): this unasked moment is what tilts the "
-        "robot.")
+        + " rad/s. "
+        + (f"In every SMC fault run (both models) the mean realised moment has the sign of the mean restoring "
+           f"moment of the tilt, B BG sin(angle) with B BG = {restoring_moment():.2f} N m, and "
+           f"{min(ratios) * 100:.0f}-{max(ratios) * 100:.0f} % of its size (two columns of the table; the rest, not "
+           "measured here, is the water's force on the blades and on the dead fin, outside the thrust model): the "
+           "unasked thrust moment carries the tilt, in the direction it goes and for much of its size."
+           if ratios and all_same_sign else
+           "The mean realised moment and the restoring moment of the tilt (two columns of the table) do not agree "
+           "in sign in every SMC fault run: the thrust model's moment is not the whole story.") )
     if "nominal_smc" in ship:
         t = ship["nominal_smc"]["tilt"]
         L[-1] += (f" The nominal SMC saturates {t['saturated']:.2f} of the time and its commanded zero-directions "
