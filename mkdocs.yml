@@ -73,7 +73,7 @@ nav:
   - Controller: controller.md
   - Tuning: tuning.md
   # - Results against the paper: results.md
-  # - Diagnostics: diagnostics.md
+  - Diagnostics: diagnostics.md
   - Campaigns: campaigns.md
   # - Reliability: reliability.md      (campaign and CLI hardening)
   - Engine: engine.md
