@@ -241,10 +241,11 @@ def test_bench_startup_quick_prints_the_figures_beside_their_targets(tmp_path):
     m = re.search(r"6\. CLI lap +: `ucat-twin run fr_smc` \(104\.7 s simulated, .*\) (\d+\.\d\d) s wall, .* = "
                   r"(\d+\.\d\d) of the floor by wall time, \d+\.\d\d by CPU time .*\[target >= 0\.25: ", out)
     assert m and float(m.group(1)) > 0 and float(m.group(2)) > 0, out
-    m = re.search(r"start-up +: (\d+\.\d\d) s wall .*\[target <= 1\.0: (met|NOT met)\]; by phase \(s wall\): "
+    m = re.search(r"start-up +: (\d+\.\d\d) s wall, (\d+\.\d\d) CPU s .*\[target <= 1\.0: (met|NOT met)\]; by phase "
+                  r"\(s wall\): "
                   r"python [\d.]+, imports [\d.]+, scenario [\d.]+, model [\d.]+, numba [\d.]+, prepare [\d.]+, "
                   r"stepping [\d.]+, log [\d.]+, exit [\d.]+", out)
-    assert m and float(m.group(1)) > 0, out
+    assert m and float(m.group(1)) > 0 and float(m.group(2)) > 0, out
     assert re.search(r"numba +: [\d.]+ s wall, [\d.]+ CPU s = the first kernel call \(plant_state_kernel", out), out
     assert not (tmp_path / "renders").exists()  # --quick prints only
 
