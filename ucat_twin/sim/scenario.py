@@ -26,13 +26,10 @@ defaults to its file's stem, its description to "". A value's errors name the fi
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import numbers
 import os
 import re
-import reprlib
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -43,6 +40,7 @@ from ucat_twin.control.guidance import HEADINGS
 from ucat_twin.control.laws import REGISTRY as _LAW_REGISTRY
 from ucat_twin.core.constants import CAMERAS, FAULT_KINDS, RENDER_SIZE_MAX, RENDER_SIZE_MIN, SWITCHING_KINDS
 from ucat_twin.core.constants import SCENE_KINDS
+from ucat_twin.core import inputs as _inputs
 from ucat_twin.core.errors import ScenarioError
 from ucat_twin.core.resources import data_dir
 from ucat_twin.core.types import FaultSpec
@@ -109,7 +107,7 @@ CONTROLLER_TYPES: tuple[str, ...] = tuple(_LAW_REGISTRY)
 """the registered control laws (ucat_twin.control.laws.REGISTRY)."""
 ALLOCATIONS: tuple[str, ...] = NOMINAL_METHODS
 """the nominal allocation methods (ucat_twin.control.allocation.NOMINAL_METHODS)."""
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
+_NAME_RE = _inputs.NAME_RE
 
 
 # --------------------------------------------------------------------------- the dataclasses
@@ -370,63 +368,21 @@ _ALL_TOP = _TOP_KEYS + tuple(_TABLES) + ("faults",)
 
 
 # --------------------------------------------------------------------------- messages
+# (the one-line form and the escaping are shared with the campaign loader: ucat_twin.core.inputs)
 
-_repr = reprlib.Repr()
-_repr.maxstring = 60
-_repr.maxother = 60
-_repr.maxlist = 7
-_repr.maxtuple = 7
-_repr.maxdict = 4
-_repr.maxlevel = 3
-
-
-class _Missing:
-    """Stands for a key that is absent, in messages: "(got nothing; ...)"."""
-
-    def __repr__(self) -> str:
-        return "nothing"
-
-
-MISSING = _Missing()
-
-
-def _show(value: Any) -> str:
-    """A short, one-line, never-failing rendering of a user value."""
-    if value is MISSING:
-        return "nothing"
-    try:
-        text = _repr.repr(value)
-    except Exception:  # e.g. an int too long to print, a broken __repr__
-        text = f"<unprintable {type(value).__name__}>"
-    return _one_line(text)
-
-
-def _one_line(text: str) -> str:
-    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
+_show = _inputs.show
+_one_line = _inputs.printable
+MISSING = _inputs.MISSING
 
 
 def _error(file: str, fld: str, problem: str, got: Any = None, allowed: str | None = None, *,
            show_got: bool = True) -> ScenarioError:
-    msg = f"{file}: {fld}: {problem}"
-    parts = []
-    if show_got:
-        parts.append(f"got {_show(got)}")
-    if allowed:
-        parts.append(f"allowed {allowed}")
-    if parts:
-        msg += f" ({'; '.join(parts)})"
-    err = ScenarioError(_one_line(msg))
-    err.file, err.field, err.value = file, fld, got
-    return err
+    return _inputs.field_error(ScenarioError, file, fld, problem, got, allowed, show_got=show_got)
 
 
 def _suggest(word: Any, choices: tuple[str, ...]) -> str:
-    """' did you mean 'x'?' or '' (case-insensitive match of the closest allowed word)."""
-    if not isinstance(word, str):
-        return ""
-    lower = {c.lower(): c for c in choices}
-    hit = difflib.get_close_matches(word.lower(), list(lower), n=1, cutoff=0.6)
-    return f"; did you mean {lower[hit[0]]!r}?" if hit else ""
+    """'; did you mean 'x'?' or '' (case-insensitive match of the closest allowed word)."""
+    return _inputs.suggest(word, choices)
 
 
 def _oneof(choices: tuple[str, ...]) -> str:
@@ -446,46 +402,11 @@ class _ModelPath:
 
 def _parse_file(path: Path, shown: str) -> dict:
     """Read and parse one TOML file; every failure is a ScenarioError naming the file."""
-    try:
-        if not path.exists():
-            raise _error(shown, "file", "scenario file not found", str(path), "an existing .toml file")
-        if not path.is_file():
-            raise _error(shown, "file", "not a regular file", str(path), "an existing .toml file")
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise _error(shown, "file", "file too large", f"{size} bytes", f"at most {MAX_FILE_BYTES} bytes")
-        raw = path.read_bytes()
-    except ScenarioError:
-        raise  # already one clean line (a ScenarioError is a ValueError: never wrap it again)
-    except ValueError as exc:  # e.g. an embedded NUL in the path
-        raise _error(shown, "file", f"not a usable path ({exc})", str(path), "an existing .toml file") from None
-    except OSError as exc:
-        raise _error(shown, "file", f"cannot read ({exc.strerror or exc})", str(path),
-                     "a readable .toml file") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise _error(shown, f"line {line}", "file is not UTF-8 text",
-                     raw[exc.start: exc.start + 4], "UTF-8 encoded TOML") from None
-    return _parse_text(text, shown)
+    return _inputs.read_toml(path, shown, ScenarioError, "scenario file", MAX_FILE_BYTES)
 
 
 def _parse_text(text: str, shown: str) -> dict:
-    if text.startswith("\ufeff"):
-        text = text[1:]
-    try:
-        return tomllib.loads(text)
-    except (ValueError, OverflowError, RecursionError) as exc:
-        msg = str(exc) if not isinstance(exc, RecursionError) else "nesting too deep"
-        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
-        if m:
-            where = f"line {m.group(1)}"
-            msg = msg[: m.start()].strip() + f" (column {m.group(2)})"
-        else:
-            where = f"line {text.count(chr(10)) + 1}"
-            msg = msg.strip()
-        raise _error(shown, where, f"TOML syntax error: {msg}", show_got=False) from None
+    return _inputs.parse_toml(text, shown, ScenarioError)
 
 
 # --------------------------------------------------------------------------- layers and merging
@@ -683,8 +604,8 @@ def _build(data: Any, file: str, base_dir: Path, source: Path | None,
                     inherits=bases)
 
 
-_NAME_ALLOWED = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
-_DESCRIPTION_ALLOWED = "one line of at most 500 printable characters (no control characters)"
+_NAME_ALLOWED = _inputs.NAME_ALLOWED
+_DESCRIPTION_ALLOWED = _inputs.DESCRIPTION_ALLOWED
 
 
 def _build_identity(data: Mapping, file: str, source: Path | None, ck: "_Checker") -> tuple[str, str]:
@@ -701,14 +622,8 @@ def _build_identity(data: Mapping, file: str, source: Path | None, ck: "_Checker
         raise _error(file, "name", "missing required key", MISSING, _NAME_ALLOWED)
     description = ""
     if "description" in data:
-        description = ck.string("description", data["description"], _DESCRIPTION_ALLOWED)
-        if "\n" in description or "\r" in description or len(description) > 500:
-            raise _error(file, "description", "must be one line of at most 500 characters",
-                         description, _DESCRIPTION_ALLOWED)
-        bad = next((ch for ch in description if not ch.isprintable()), None)
-        if bad is not None:  # terminal escapes (ESC, BEL), U+2028 line separators, tabs ...
-            raise _error(file, "description", f"holds the control or separator character U+{ord(bad):04X}",
-                         description, _DESCRIPTION_ALLOWED)
+        description = _inputs.check_description(ScenarioError, file,
+                                                ck.string("description", data["description"], _DESCRIPTION_ALLOWED))
     return name, description
 
 
