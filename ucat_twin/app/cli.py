@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ucat_twin.core.constants import CAMERAS, DEFAULT_DECIMATE, LOG_MODES, RENDER_SIZE_MAX, RENDER_SIZE_MIN
+from ucat_twin.core.constants import CAMPAIGN_MAX_SAMPLES, CONNECT_TIMEOUT_S, WORKERS_PER_CORE
 from ucat_twin.sim.runfolder import LOG_FILE, METRICS_FILE, RUNS_SUBDIR, is_run_folder
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
@@ -146,6 +147,43 @@ def _nonneg_int(name):
     return conv
 
 
+def _int_in(name, lo, hi, why: str = ""):
+    """An integer option in [lo, hi] (``hi`` a number or a function giving it at parse time): the
+    one bound and the one message of the option (the command does not check it again)."""
+    def conv(text):
+        top = hi() if callable(hi) else hi
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or not lo <= v <= top:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {top}]{why}, got {text!r}")
+        return v
+
+    return conv
+
+
+def max_workers() -> int:
+    """The largest ``--workers``: WORKERS_PER_CORE x the cores this process may run on."""
+    from ucat_twin.core.constants import WORKERS_PER_CORE
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return WORKERS_PER_CORE * max(1, cores)
+
+
+def _seconds_in(name, lo, hi):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            v = None
+        if v is None or not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be a number of seconds in [{lo:g}, {hi:g}], got {text!r}")
+        return v
+
+    return conv
+
+
 def _size(name, lo=RENDER_SIZE_MIN, hi=RENDER_SIZE_MAX):
     def conv(text):
         try:
@@ -256,12 +294,17 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("campaign", metavar="FILE", help="a campaign file, or a name in scenarios/campaigns/")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/campaigns/NAME)")
-    p.add_argument("--samples", type=_nonneg_int("--samples"), default=None,
-                   help="run this many design points instead of the file's (a quick look)")
-    p.add_argument("--workers", type=_nonneg_int("--workers"), default=None,
-                   help="local worker processes (default: one per core)")
+    p.add_argument("--samples", type=_int_in("--samples", 1, CAMPAIGN_MAX_SAMPLES), default=None,
+                   help=f"run this many design points instead of the file's (a quick look; at most "
+                   f"{CAMPAIGN_MAX_SAMPLES})")
+    p.add_argument("--workers", type=_int_in("--workers", 1, max_workers, f" ({WORKERS_PER_CORE} per usable core)"),
+                   default=None, help=f"local worker processes (default: one per core; at most {WORKERS_PER_CORE} "
+                   "per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="an existing Dask scheduler, e.g. tcp://host:8786 (instead of a local cluster)")
+                   help="an existing Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT (instead of a local "
+                   "cluster); checked before anything is written")
+    p.add_argument("--connect-timeout", type=_seconds_in("--connect-timeout", 0.1, 600.0), default=CONNECT_TIMEOUT_S,
+                   metavar="S", help=f"seconds to wait for the --scheduler to answer (default {CONNECT_TIMEOUT_S:g})")
     p.add_argument("--export", choices=("csv",), default=None, help="also write OUT/campaign.csv (tidy)")
     p.add_argument("--report", action="store_true", help="also write the robustness maps and summary.md")
     p.set_defaults(func=cmd_campaign)
@@ -274,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--main-job", action="store_true", help="also time the whole ten-scenario main job")
     p.add_argument("--campaign", action="store_true",
                    help="campaign throughput on all cores against the mj_step floor x cores (instead)")
-    p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
+    p.add_argument("--campaign-laps", type=_int_in("--campaign-laps", 1, CAMPAIGN_MAX_SAMPLES), default=1000,
                    help="one-lap runs in the --campaign measurement (default 1000)")
     p.set_defaults(func=cmd_bench)
 
@@ -296,7 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
 # -- commands ---------------------------------------------------------------------------------
 def printable(text: str) -> str:
     """``text`` with every control or separator character escaped (never raw to a terminal)."""
-    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in str(text))
+    from ucat_twin.core.inputs import printable as escaped
+
+    return escaped(text)
 
 
 def cmd_list(args) -> int:
@@ -454,8 +499,6 @@ def cmd_bench(args) -> int:
     from ucat_twin.app import bench
 
     if getattr(args, "campaign", False):
-        if args.campaign_laps < 1:
-            raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
         return bench.campaign_main(laps=args.campaign_laps)
     return bench.main(quick=args.quick, main_job=args.main_job)
 

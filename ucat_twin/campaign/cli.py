@@ -21,15 +21,12 @@ def run(args, out=None) -> int:
     from ucat_twin.campaign.spec import load_campaign, resolve_campaign_path
     from ucat_twin.campaign.store import CSV_FILE, Store
 
-    if args.samples is not None and args.samples < 1:
-        raise ConfigError(f"--samples: must be >= 1 (got {args.samples})")
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers: must be >= 1 (got {args.workers})")
+    # (--samples and --workers are bounded by the parser: one bound, one message)
     if args.workers is not None and args.scheduler is not None:
         raise ConfigError("--workers: only for the local cluster, not with --scheduler")
     if args.scheduler is not None and not str(args.scheduler).strip():
         raise ConfigError("--scheduler: empty address (allowed e.g. tcp://host:8786)")
-    camp = load_campaign(resolve_campaign_path(args.campaign))
+    camp = load_campaign(resolve_campaign_path(args.campaign), samples=args.samples)
     folder = Path(args.out) if args.out is not None else DEFAULT_OUT / camp.name
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"--out {str(folder)!r}: not a folder")

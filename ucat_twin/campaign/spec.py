@@ -41,16 +41,14 @@ import json
 import math
 import numbers
 import os
-import re
-import reprlib
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ucat_twin.core.constants import FAULT_KINDS
+from ucat_twin.core import inputs as _inputs
+from ucat_twin.core.constants import CAMPAIGN_MAX_SAMPLES, FAULT_KINDS
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import FIN_NAMES, WaterParams
 from ucat_twin.core.paramsets import parameter_set, vary
@@ -67,11 +65,13 @@ CAMPAIGN_DIR = SCENARIO_DIR / "campaigns"
 """The folder of the shipped campaign files (repository root / scenarios / campaigns)."""
 
 SAMPLINGS = ("grid", "sobol", "lhs")
-MAX_SAMPLES = 1_000_000
-"""largest number of samples (points x bases) of one campaign (a guard against typos)."""
+MAX_SAMPLES = CAMPAIGN_MAX_SAMPLES
+"""largest number of samples (points x bases) of one campaign's design, and of ``--samples``:
+computed from the axes before anything is expanded. A sample scenario holds about 16 KB while the
+campaign runs (1.6 GB at this bound) and is validated in about 5 ms (a few minutes at this bound)."""
 MAX_STEPS = 10_000
 """largest ``steps`` of one grid axis."""
-MAX_FILE_BYTES = 1 << 20
+MAX_FILE_BYTES = _inputs.MAX_FILE_BYTES
 PLANT_PREFIX = "plant."
 """plant axes are named plant.<uncertain value> ([axes.plant.drag_surge] in a file)."""
 NO_FAULT = "none"
@@ -80,7 +80,6 @@ NO_FAULT = "none"
 _WATER = WaterParams()
 _TOP_KEYS = ("name", "description", "base", "duration", "sampling", "samples", "seed", "axes")
 _AXIS_KEYS = ("values", "range", "steps")
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
 
 
 class CampaignError(ConfigError):
@@ -170,6 +169,14 @@ class Axis:
     def definition(self) -> AxisDef:
         return self.adef if self.adef is not None else AXES[self.name]
 
+    def grid_size(self) -> int:
+        """len(grid_values()), computed without building them."""
+        if self.values is not None:
+            return len(self.values)
+        if self.definition.kind == "int":
+            return int(self.range[1]) - int(self.range[0]) + 1
+        return int(self.steps)
+
     def grid_values(self) -> tuple:
         if self.values is not None:
             return self.values
@@ -190,32 +197,12 @@ class Axis:
 
 # --------------------------------------------------------------------------- messages
 
-_repr = reprlib.Repr()
-_repr.maxstring = 60
-_repr.maxother = 60
-_repr.maxlist = 7
-_repr.maxlevel = 3
-
-
-def _show(value: Any) -> str:
-    try:
-        text = _repr.repr(value)
-    except Exception:
-        text = f"<unprintable {type(value).__name__}>"
-    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
+_show = _inputs.show
 
 
 def _error(file: str, fld: str, problem: str, got: Any = None, allowed: str | None = None,
            show_got: bool = True) -> CampaignError:
-    parts = []
-    if show_got:
-        parts.append(f"got {_show(got)}")
-    if allowed:
-        parts.append(f"allowed {allowed}")
-    msg = f"{file}: {fld}: {problem}" + (f" ({'; '.join(parts)})" if parts else "")
-    err = CampaignError(msg.replace("\n", " "))
-    err.file, err.field, err.value = file, fld, got
-    return err
+    return _inputs.field_error(CampaignError, file, fld, problem, got, allowed, show_got=show_got)
 
 
 def _is_number(v: Any) -> bool:
@@ -254,14 +241,20 @@ class Campaign:
     name: str
     description: str
     source: Path
+    """the campaign file, resolved (absolute) when it was loaded."""
     file_hash: str
-    """sha256 of the campaign file's bytes."""
+    """sha256 of the campaign file's parsed content (canonical JSON): a comment, spacing or key
+    order does not change it (:func:`ucat_twin.core.inputs.content_digest`)."""
     bases: tuple[Scenario, ...]
     duration: float | None
     sampling: str
     samples: int | None
     seed: int
     axes: tuple[Axis, ...]
+    design_hash: str = ""
+    """sha256 of the resolved design: the campaign's parsed content and every base scenario's full
+    resolved scenario (Scenario.to_dict, after its own ``base`` inheritance), so that a changed base
+    file is a different design (the store refuses it)."""
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -271,21 +264,51 @@ class Campaign:
     def base_names(self) -> tuple[str, ...]:
         return tuple(b.name for b in self.bases)
 
+    def design_size(self) -> int:
+        """Points of the full design, computed from the axes (nothing expanded)."""
+        if self.sampling != "grid":
+            return int(self.samples)
+        return math.prod(a.grid_size() for a in self.axes)
+
     def n_points(self, samples: int | None = None) -> int:
-        return len(self.design(samples))
+        """Points that ``design(samples)`` gives, computed without expanding it."""
+        n = self.design_size()
+        if samples is None:
+            return n
+        if self.sampling == "grid":
+            return len(self._grid_indices(samples)) if samples < n else n
+        return samples
+
+    def _grid_indices(self, samples: int) -> np.ndarray:
+        n = self.design_size()
+        return np.unique(np.round(np.linspace(0, n - 1, samples)).astype(np.int64))
+
+    def _grid_point(self, index: int, values: list[tuple]) -> dict:
+        """The grid point at ``index`` of the product in file order (last axis fastest)."""
+        out = {}
+        for a, vals in zip(reversed(self.axes), reversed(values)):
+            index, r = divmod(int(index), len(vals))
+            out[a.name] = vals[r]
+        return {a.name: out[a.name] for a in self.axes}
 
     def design(self, samples: int | None = None) -> list[dict]:
         """The design points (axis -> value), deterministic: the same file gives the same points.
 
         ``samples`` (CLI ``--samples``) overrides the file's sample count; on a grid it takes that
-        many points evenly spread over the grid's order (a quick look before the full grid)."""
+        many points evenly spread over the grid's order (a quick look before the full grid), found
+        by index arithmetic: only the points that run are ever built."""
+        if samples is not None and not (_is_int(samples) and 1 <= samples <= MAX_SAMPLES):
+            raise _error(str(self.source), "samples", "not a sample count", samples,
+                         f"an integer in [1, {MAX_SAMPLES}]")
         if self.sampling == "grid":
-            grid = [dict(zip(self.axis_names, combo))
-                    for combo in itertools.product(*(a.grid_values() for a in self.axes))]
-            if samples is not None and samples < len(grid):
-                idx = np.unique(np.round(np.linspace(0, len(grid) - 1, samples)).astype(int))
-                grid = [grid[i] for i in idx]
-            return grid
+            n = self.design_size()
+            if n * len(self.bases) > MAX_SAMPLES and (samples is None or samples * len(self.bases) > MAX_SAMPLES):
+                raise _error(str(self.source), "axes", "design too large (points x bases)",
+                             n * len(self.bases), f"at most {MAX_SAMPLES} samples")
+            values = [a.grid_values() for a in self.axes]
+            if samples is not None and samples < n:
+                return [self._grid_point(i, values) for i in self._grid_indices(samples)]
+            return [dict(zip(self.axis_names, combo)) for combo in itertools.product(*values)]
         n = self.samples if samples is None else samples
         d = len(self.axes)
         from scipy.stats import qmc
@@ -301,36 +324,65 @@ class Campaign:
     def tasks(self, samples: int | None = None) -> list[SampleTask]:
         """Every sample of the design as a validated SampleTask (points x bases, in that order;
         samples that give the same scenario are kept once). Raises ScenarioError (the scenario
-        loader's message, naming the sample) for a sample that is not a valid scenario."""
+        loader's message, naming the sample) for a sample that is not a valid scenario. The
+        result is kept: a second call with the same ``samples`` validates nothing again."""
+        cache = self.__dict__.setdefault("_tasks", {})
+        if samples in cache:
+            return list(cache[samples])
+        if self.n_points(samples) * len(self.bases) > MAX_SAMPLES:
+            raise _error(str(self.source), "samples", "too many samples (points x bases)",
+                         self.n_points(samples) * len(self.bases), f"at most {MAX_SAMPLES}")
         out: list[SampleTask] = []
         seen: set[str] = set()
         points = self.design(samples)
-        if len(points) * len(self.bases) > MAX_SAMPLES:
-            raise _error(str(self.source), "samples", "too many samples (points x bases)",
-                         len(points) * len(self.bases), f"at most {MAX_SAMPLES}")
         nb = len(self.bases)
         for p, point in enumerate(points):
             for b, base in enumerate(self.bases):
-                index = p * nb + b
-                data = apply_point(base, point, self.duration)
-                shown = ", ".join(f"{k} = {_show(v)}" for k, v in point.items())
-                label = f"{self.source} sample {index} (base {base.name}{'; ' + shown if shown else ''})"
-                sc = scenario_from_dict(data, source=label)
-                d = sc.to_dict()
-                plant = plant_values(point)
-                if plant:
-                    try:
-                        vary(sc.model.parameters, **plant)  # the parameter set's own range checks
-                    except ValueError as exc:
-                        raise _error(label, "plant", str(exc), plant, "values inside the set's ranges") from None
-                ident = d if not plant else {"scenario": d, "plant": plant}
-                key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
-                if key in seen:
+                task = self._task(p * nb + b, base, point)
+                if task.key in seen:
                     continue
-                seen.add(key)
-                out.append(SampleTask(index=index, key=key, base=base.name, point=dict(point), scenario=d,
-                                      controller=sc.controller.type, plant=plant))
+                seen.add(task.key)
+                out.append(task)
+        cache[samples] = tuple(out)
         return out
+
+    def _task(self, index: int, base: Scenario, point: dict) -> SampleTask:
+        data = apply_point(base, point, self.duration)
+        shown = ", ".join(f"{k} = {_show(v)}" for k, v in point.items())
+        what = f"sample {index}" if index >= 0 else "design check"
+        label = f"{self.source} {what} (base {base.name}{'; ' + shown if shown else ''})"
+        sc = scenario_from_dict(data, source=label)
+        d = sc.to_dict()
+        plant = plant_values(point)
+        if plant:
+            try:
+                vary(sc.model.parameters, **plant)  # the parameter set's own range checks
+            except ValueError as exc:
+                raise _error(label, "plant", str(exc), plant, "values inside the set's ranges") from None
+        ident = d if not plant else {"scenario": d, "plant": plant}
+        key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
+        return SampleTask(index=index, key=key, base=base.name, point=dict(point), scenario=d,
+                          controller=sc.controller.type, plant=plant)
+
+    def check_axes(self) -> None:
+        """The cheap structural check of the whole design, without expanding it: with every other
+        axis at its first value (a list's first, a range's low end), each value of each axis (each
+        listed value; a range's two ends) on every base is validated as a sample scenario, so that
+        a value no base can take (a pose outside a pool's walls, a fault after the end) is refused
+        before anything runs. What depends on other combinations is checked as each sample is
+        built (:meth:`tasks`)."""
+        first = {a.name: (a.values[0] if a.values is not None else a.range[0]) for a in self.axes}
+        checked: set[str] = set()
+        for a in self.axes:
+            ends = a.values if a.values is not None else a.range
+            for v in dict.fromkeys(ends):
+                point = dict(first, **{a.name: v})
+                pj = point_json(point)
+                if pj in checked:
+                    continue
+                checked.add(pj)
+                for base in self.bases:
+                    self._task(-1, base, point)
 
 
 def apply_point(base: Scenario, point: dict, duration: float | None = None) -> dict:
@@ -409,41 +461,33 @@ def _resolve_base(file: str, folder: Path, entry: Any, fld: str) -> Path:
     return path
 
 
-def load_campaign(path: str | os.PathLike) -> Campaign:
-    """Load and validate a campaign file (and its base scenarios and every sample scenario);
-    raises CampaignError or ScenarioError (both ConfigError) with one line."""
+def load_campaign(path: str | os.PathLike, samples: int | None = None) -> Campaign:
+    """Load and validate a campaign file: its fields, its base scenarios, the design's size
+    (computed from the axes, before anything is expanded), a structural check of every axis value
+    (:meth:`Campaign.check_axes`) and every sample scenario that will run (all of them, or the
+    ``samples`` of a quick look); raises CampaignError or ScenarioError (both ConfigError) with
+    one line."""
+    quick_look = samples  # (the name ``samples`` is the file's field below)
     p = Path(path)
     file = str(path)
     try:
-        if not p.is_file():
-            raise _error(file, "file", "campaign file not found" if not p.exists() else "not a regular file",
-                         file, "an existing .toml file (or a name in scenarios/campaigns/)")
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise _error(file, "file", f"cannot read ({exc.strerror or exc})", file, "a readable .toml file") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise _error(file, "file", "file too large", f"{len(raw)} bytes", f"at most {MAX_FILE_BYTES} bytes")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise _error(file, "file", "file is not UTF-8 text", show_got=False) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise _error(file, "file", f"TOML syntax error: {exc}", show_got=False) from None
-    file_hash = hashlib.sha256(raw).hexdigest()
+        p.resolve()
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise _error(file, "file", f"not a usable path ({exc})", file, "an existing .toml file") from None
+    data = _inputs.read_toml(p, file, CampaignError, "campaign file", MAX_FILE_BYTES)
+    file_hash = _inputs.content_digest(data)
     folder = p.resolve().parent
 
     for key in data:
         if key not in _TOP_KEYS:
-            raise _error(file, str(key), "unknown key", key, ", ".join(_TOP_KEYS))
+            raise _error(file, _inputs.key_field("", key), "unknown key" + _inputs.suggest(key, _TOP_KEYS), key,
+                         ", ".join(_TOP_KEYS))
 
-    name_allowed = "1-100 characters from A-Z a-z 0-9 _ . -, starting with a letter or digit"
-    name = data.get("name", p.stem)
-    if not isinstance(name, str) or not _NAME_RE.match(name):
-        raise _error(file, "name", "not a valid campaign name", name, name_allowed)
-    description = data.get("description", "")
-    if not isinstance(description, str) or "\n" in description or len(description) > 500:
-        raise _error(file, "description", "must be one line of at most 500 characters", description,
-                     "one line of text")
+    if "name" in data:
+        name = _inputs.check_name(CampaignError, file, data["name"], "campaign name")
+    else:
+        name = _inputs.check_name(CampaignError, file, p.stem, "campaign name (the file's stem); set name")
+    description = _inputs.check_description(CampaignError, file, data.get("description", ""))
 
     # base scenarios -----------------------------------------------------------------------------
     if "base" not in data:
@@ -537,9 +581,15 @@ def load_campaign(path: str | os.PathLike) -> Campaign:
         if not partial:
             raise _error(file, "axes.fault_effectiveness", "no sample has a partial fault to apply it to",
                          "fault_effectiveness", "a fault_kind axis with 'partial', or partial base faults")
-    camp = Campaign(name=name, description=description, source=p, file_hash=file_hash, bases=tuple(bases),
-                    duration=duration, sampling=sampling, samples=samples, seed=int(seed), axes=tuple(axes))
-    camp.tasks()  # every sample validated as a scenario before anything is written
+    design_hash = _inputs.content_digest({"campaign": data, "bases": [b.to_dict() for b in bases]})
+    camp = Campaign(name=name, description=description, source=p.resolve(), file_hash=file_hash,
+                    bases=tuple(bases), duration=duration, sampling=sampling, samples=samples, seed=int(seed),
+                    axes=tuple(axes), design_hash=design_hash)
+    size = camp.design_size() * len(bases)
+    if size > MAX_SAMPLES:  # computed, nothing expanded
+        raise _error(file, "axes", "design too large (points x bases)", size, f"at most {MAX_SAMPLES} samples")
+    camp.check_axes()
+    camp.tasks(quick_look)  # every sample that will run validated as a scenario before anything is written
     return camp
 
 

@@ -42,3 +42,15 @@ DEFAULT_DECIMATE = 10
 """Rows kept by the "decimated" log: one every 10 ticks (0.1 s at the default 10 ms period)."""
 
 __all__ += ["LOG_MODES", "DEFAULT_DECIMATE"]
+
+CAMPAIGN_MAX_SAMPLES = 100_000
+"""Most samples (design points x base scenarios) of one campaign, and the largest ``--samples``:
+a campaign's size is computed from its axes and refused above this before anything is expanded
+(a sample scenario holds about 16 KB while its campaign runs: 1.6 GB at this bound)."""
+WORKERS_PER_CORE = 2
+"""Most local campaign worker processes per usable core (``--workers`` is at most this many times
+the cores this process may run on): more only share the cores and multiply the memory."""
+CONNECT_TIMEOUT_S = 5.0
+"""Default seconds a campaign waits to connect to a ``--scheduler`` (``--connect-timeout``)."""
+
+__all__ += ["CAMPAIGN_MAX_SAMPLES", "CONNECT_TIMEOUT_S", "WORKERS_PER_CORE"]
