@@ -400,7 +400,7 @@ def test_a_failing_sample_is_recorded_and_a_done_row_never_rewritten(tmp_path):
     st.close()
     # another campaign file in the same folder is refused
     other_camp = load_campaign(_write(tmp_path, 'base = ["nominal_smc"]\nduration = 1.0\n', "other.toml"))
-    with pytest.raises(ConfigError, match="from another campaign file"):
+    with pytest.raises(ConfigError, match="holds another design of campaign"):
         Store.open(tmp_path / "out", other_camp)
 
 

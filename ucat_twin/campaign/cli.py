@@ -24,13 +24,17 @@ def run(args, out=None) -> int:
     # (--samples and --workers are bounded by the parser: one bound, one message)
     if args.workers is not None and args.scheduler is not None:
         raise ConfigError("--workers: only for the local cluster, not with --scheduler")
-    if args.scheduler is not None and not str(args.scheduler).strip():
-        raise ConfigError("--scheduler: empty address (allowed e.g. tcp://host:8786)")
+    if args.scheduler is not None:
+        from ucat_twin.campaign.driver import check_scheduler_address
+
+        check_scheduler_address(args.scheduler)  # scheme, host, port: before anything else
     camp = load_campaign(resolve_campaign_path(args.campaign), samples=args.samples)
     folder = Path(args.out) if args.out is not None else DEFAULT_OUT / camp.name
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"--out {str(folder)!r}: not a folder")
-    res = run_campaign(camp, folder, samples=args.samples, workers=args.workers, scheduler=args.scheduler)
+    timeout = getattr(args, "connect_timeout", None)
+    res = run_campaign(camp, folder, samples=args.samples, workers=args.workers, scheduler=args.scheduler,
+                       **({} if timeout is None else {"connect_timeout": timeout}))
     st = Store.read(folder)
     try:
         keys = {t.key for t in camp.tasks(args.samples)}
@@ -67,12 +71,14 @@ def report_folder(folder: Path, out_dir: Path | None = None, out=None) -> int:
     st = Store.read(Path(folder))
     try:
         meta = st.meta()
+        st.rows()  # every row parses (a damaged row: one line, before anything is written)
     finally:
         st.close()
     camp = load_campaign(meta["source"])
-    if camp.file_hash != meta.get("file_hash"):
-        raise ConfigError(f"{folder}: its campaign file {meta['source']} has changed since the campaign ran "
-                          f"(file hash {meta.get('file_hash', '?')[:12]}, now {camp.file_hash[:12]})")
+    if camp.design_hash != meta.get("design_hash"):
+        raise ConfigError(f"{folder}: its campaign's design has changed since the campaign ran (the file "
+                          f"{meta['source']} or its base scenarios: design {meta['design_hash'][:12]}, now "
+                          f"{camp.design_hash[:12]})")
     for w in make_campaign_report(camp, Path(folder), out_dir=out_dir):
         print(f"wrote {w}", file=out)
     return EXIT_OK

@@ -38,9 +38,21 @@ _REPO = Path(__file__).resolve().parents[2]
 
 @functools.lru_cache(maxsize=1)
 def code_version() -> str:
-    """The package version and, in a git checkout, its commit (``+dirty`` with local changes)."""
+    """The package's own version (``ucat_twin.__version__``) and, only where the package *is* a
+    git checkout (the folder above it is the top of a work tree that tracks the package's files),
+    its commit (``+dirty`` with local changes). A package installed inside another repository (a
+    wheel in somebody's virtual environment there) records its version alone, never that
+    repository's commit."""
     version = ucat_twin.__version__
     try:
+        top = subprocess.run(["git", "-C", str(_REPO), "rev-parse", "--show-toplevel"], capture_output=True,
+                             text=True, timeout=10)
+        if top.returncode != 0 or Path(top.stdout.strip()).resolve() != _REPO:
+            return version
+        tracked = subprocess.run(["git", "-C", str(_REPO), "ls-files", "--error-unmatch", "ucat_twin/__init__.py"],
+                                 capture_output=True, text=True, timeout=10)
+        if tracked.returncode != 0:
+            return version
         rev = subprocess.run(["git", "-C", str(_REPO), "rev-parse", "--short=12", "HEAD"], capture_output=True,
                              text=True, timeout=10)
         if rev.returncode == 0 and rev.stdout.strip():
