@@ -345,22 +345,25 @@ def printable(text: str) -> str:
 
 
 def cmd_list(args) -> int:
-    from ucat_twin.sim.scenario import list_scenarios
-
+    """Every scenario file with its plant set and description; a file that does not load is
+    listed too, marked INVALID with its one-line error (and the exit code is 2)."""
     from ucat_twin.core.errors import ConfigError
-    from ucat_twin.sim.scenario import load_scenario
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
     rows = []
-    for path, name, desc in list_scenarios():
+    bad = 0
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
         try:
-            plant = load_scenario(path).model.parameters  # the plant parameter set
-        except ConfigError:
-            plant = "?"
-        rows.append((printable(name), plant, printable(desc)))
+            sc = load_scenario(path)
+        except ConfigError as err:
+            bad += 1
+            rows.append((printable(path.stem), "INVALID", printable(err)))
+            continue
+        rows.append((printable(sc.name), sc.model.parameters, printable(sc.description)))
     width = max((len(name) for name, _, _ in rows), default=4)
     for name, plant, desc in rows:
         print(f"{name:<{width}}  [{plant}]  {desc}")
-    return EXIT_OK
+    return EXIT_BAD_INPUT if bad else EXIT_OK
 
 
 def _summary_line(name: str, m: dict) -> str:
@@ -471,14 +474,19 @@ def cmd_report(args) -> int:
     from ucat_twin.campaign.store import DB_FILE
     from ucat_twin.report import load_runs, write_report
 
-    if len(args.runs) == 1 and (args.runs[0] / DB_FILE).is_file():  # a campaign folder
+    if len(args.runs) == 1 and (args.runs[0] / DB_FILE).exists():  # a campaign folder
         from ucat_twin.campaign import cli as campaign_cli
+        from ucat_twin.core.io import remove_empty_dirs
 
-        out = None
+        out, created = None, []
         if args.out != RENDERS_DIR:
-            check_writable_dir(args.out)
+            created = check_writable_dir(args.out)
             out = args.out
-        return campaign_cli.report_folder(args.runs[0], out)
+        try:
+            return campaign_cli.report_folder(args.runs[0], out)
+        except BaseException:
+            remove_empty_dirs(created)  # nothing written: the folder this command made goes again
+            raise
     for d in args.runs:
         if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs {METRICS_FILE} and {LOG_FILE})")
@@ -601,8 +609,23 @@ def _restore_signal_handlers(previous: dict) -> None:
             signal.signal(sig, handler)
 
 
+WARNINGS: list[str] = []
+"""Python warnings raised while a command ran (e.g. GLFW's "GLFWError: ... DISPLAY ..." in a
+headless command), one line each: kept here, not printed, so that stderr holds the command's own
+lines only. MuJoCo's warnings are routed likewise (ucat_twin.plant.mjc.WARNINGS)."""
+
+
+def _record_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    WARNINGS.append(printable(" ".join(f"{category.__name__}: {message}".split())))
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     _RECEIVED.clear()
+    WARNINGS.clear()
+    show = warnings.showwarning
+    warnings.showwarning = _record_warning
     hook = sys.unraisablehook
     sys.unraisablehook = _unraisable(hook)
     previous = _install_signal_handlers()
@@ -618,6 +641,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _restore_signal_handlers(previous)
         sys.unraisablehook = hook
+        warnings.showwarning = show
 
 
 def _silence_stdout() -> None:
@@ -628,6 +652,11 @@ def _silence_stdout() -> None:
         os.close(devnull)
     except (OSError, ValueError):
         pass
+
+
+def _one_line_of(err: BaseException) -> str:
+    text = " ".join(str(err).split()) or type(err).__name__
+    return printable(text if len(text) <= 500 else text[:497] + "...")
 
 
 def _main(argv: list[str] | None) -> int:
@@ -661,6 +690,22 @@ def _main(argv: list[str] | None) -> int:
         return EXIT_FAILURE
     except UcatError as err:
         print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    except ValueError as err:  # bad input that no check caught at its source: still one line
+        print(f"error: {_one_line_of(err)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RecursionError:
+        print("error: input nested too deep (recursion limit reached)", file=sys.stderr)
+        return EXIT_FAILURE
+    except MemoryError:
+        print("error: out of memory", file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception as err:
+        import sqlite3
+
+        if not isinstance(err, sqlite3.Error):
+            raise
+        print(f"error: campaign store: {_one_line_of(err)}", file=sys.stderr)
         return EXIT_FAILURE
     except KeyboardInterrupt as err:
         signum = err.signum if isinstance(err, Terminated) else 2

@@ -52,6 +52,7 @@ from ucat_twin.core.constants import CAMPAIGN_MAX_SAMPLES, FAULT_KINDS
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import FIN_NAMES, WaterParams
 from ucat_twin.core.paramsets import parameter_set, vary
+from ucat_twin.plant.scene import OPEN_WATER_SEABED_DEPTH, OPEN_WATER_SPAN, scene_limits
 from ucat_twin.sim.scenario import (
     PAPER_SCENARIOS,
     SCENARIO_DIR,
@@ -78,6 +79,7 @@ NO_FAULT = "none"
 """the fault_fin value that means "no fault" (the other fault axes are then ignored)."""
 
 _WATER = WaterParams()
+_POOL_LIMITS = scene_limits("pool")
 _TOP_KEYS = ("name", "description", "base", "duration", "sampling", "samples", "seed", "axes")
 _AXIS_KEYS = ("values", "range", "steps")
 
@@ -141,9 +143,12 @@ _AXIS_LIST = (
     AxisDef("rate_noise", "float", "rad/s", "sensor noise on p, q, r", 0.0, 10.0),
     AxisDef("fin_angle_noise", "float", "rad", "sensor noise on the fin hinge angles", 0.0, math.pi),
     AxisDef("initial_x", "float", "m", "initial north position (the rest of the pose from the base, "
-            "or the pool's recommended start)", -_WATER.pool_x, _WATER.pool_x),
-    AxisDef("initial_y", "float", "m", "initial east position", -_WATER.pool_y, _WATER.pool_y),
-    AxisDef("initial_z", "float", "m", "initial depth", 0.0, _WATER.depth),
+            "or the pool's recommended start); each sample's scene limits it (the pool: inside its walls, "
+            f"|x| <= {_POOL_LIMITS[0]:g} m; open water: its span)", -OPEN_WATER_SPAN, OPEN_WATER_SPAN),
+    AxisDef("initial_y", "float", "m", f"initial east position (the pool: |y| <= {_POOL_LIMITS[1]:g} m)",
+            -OPEN_WATER_SPAN, OPEN_WATER_SPAN),
+    AxisDef("initial_z", "float", "m", f"initial depth (the pool: at most {_POOL_LIMITS[2]:g} m; open water: "
+            f"above its seabed at {OPEN_WATER_SEABED_DEPTH:g} m)", 0.0, OPEN_WATER_SEABED_DEPTH),
     AxisDef("initial_psi", "float", "rad", "initial heading", -math.pi, math.pi),
     AxisDef("seed", "int", "", "the run's seed (sensor noise draws)", 0, SEED_MAX),
 )

@@ -9,10 +9,18 @@ states are bit-identical to stepping from Python (tests/test_engine.py).
 
 ``MJ_STEP`` is None where the shared library cannot be found (a MuJoCo build laid out
 differently); the engine then steps from Python, tick by tick, with the same kernels.
+
+MuJoCo's warnings (``Nan, Inf or huge value in QACC at DOF 5. The simulation is unstable. ...``)
+are routed here (``mujoco.set_mju_user_warning``) when the package's plant is imported: MuJoCo's
+default handler prints them to the terminal and appends them to ``MUJOCO_LOG.TXT`` in the current
+directory. They are kept in :data:`WARNINGS` instead (the latest 100, one line each) and a run's
+record names the warning through its counters (a diverged run's error: ``MuJoCo warning
+mjWARN_BADQACC at t=...``), so a failing command prints its one error line and nothing else.
 """
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import glob
 import os
@@ -40,9 +48,25 @@ MJ_STEP = _load()
 """ctypes ``void mj_step(const mjModel*, mjData*)``, or None."""
 
 
+WARNINGS: collections.deque = collections.deque(maxlen=100)
+"""MuJoCo's warning texts in this process, latest last (one line each, at most 100)."""
+
+
+def _record_warning(message) -> None:
+    WARNINGS.append(" ".join(str(message).split()))
+
+
+def route_warnings() -> None:
+    """Send MuJoCo's warnings to :data:`WARNINGS` (not to the terminal or MUJOCO_LOG.TXT)."""
+    mujoco.set_mju_user_warning(_record_warning)
+
+
+route_warnings()
+
+
 def pointers(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
     """The C addresses of a model and its data, for kernels that call :data:`MJ_STEP`."""
     return int(model._address), int(data._address)
 
 
-__all__ = ["MJ_STEP", "pointers"]
+__all__ = ["MJ_STEP", "WARNINGS", "pointers", "route_warnings"]

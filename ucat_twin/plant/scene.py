@@ -600,3 +600,18 @@ def add_scene(spec: mujoco.MjSpec, water: WaterParams = WaterParams(), kind: str
         add_open_water(spec, water)
     else:
         raise ConfigError(f"scene kind = {kind!r} is not allowed; allowed: {' | '.join(SCENE_KINDS)}")
+
+
+def scene_limits(kind: str, water: WaterParams = WaterParams(), pool: PoolParams = PoolParams()
+                 ) -> tuple[float, float, float]:
+    """Where the robot's centre may start in a scene: (|x| max, |y| max, z max) in m, earth NED
+    (z down from the surface, 0 <= z). The pool: inside its walls' inner faces (the grid's half
+    extent plus ``PoolParams.wall_margin``: 2.25 m and 1.75 m) and above its floor (``WaterParams.depth``,
+    1.30 m). Open water: its surface's half span (``OPEN_WATER_SPAN``) and above its seabed
+    (``OPEN_WATER_SEABED_DEPTH``, 8 m)."""
+    if kind == "open_water":
+        return OPEN_WATER_SPAN, OPEN_WATER_SPAN, OPEN_WATER_SEABED_DEPTH
+    return water.pool_x / 2 + pool.wall_margin, water.pool_y / 2 + pool.wall_margin, water.depth
+
+
+__all__ += ["scene_limits"]

@@ -67,6 +67,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ucat_twin.plant import mjc as _mjc  # noqa: F401  (routes MuJoCo's warnings: plant/mjc.py)
 from ucat_twin.plant import mjcf as mdl
 from ucat_twin.core.errors import ConfigError, PhysicsError
 from ucat_twin.core.frames import pose_to_mj, vec_to_ned, world_ned_to_mj

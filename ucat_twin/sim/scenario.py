@@ -772,12 +772,27 @@ def _build_sensors(ck: "_Checker", sim: SimSection) -> SensorSection:
 
 
 def _build_initial(ck: "_Checker") -> InitialSection:
+    """[initial] eta inside the scene's own limits (plant.scene.scene_limits: the pool's walls and
+    floor, or open water's span and seabed), the hull's centre at or below the surface."""
     if not ck.has("initial.eta"):
         return InitialSection()
-    allowed = f"6 finite numbers [x, y, z, phi, theta, psi] in m and rad, NED, 0 <= z <= {_WATER.depth:g} m"
+    from ucat_twin.plant.scene import scene_limits
+
+    kind = ck.get("scene.kind", SceneSection.kind) if ck.has("scene.kind") else SceneSection.kind
+    kind = kind if kind in SCENE_KINDS else SceneSection.kind  # (a bad kind is the scene's own error)
+    hx, hy, zmax = scene_limits(kind)
+    where = "pool's walls" if kind == "pool" else "open water's span"
+    water = "pool's water (above its floor, below the surface)" if kind == "pool" else \
+        "open water (above its seabed, below the surface)"
+    allowed = (f"6 finite numbers [x, y, z, phi, theta, psi] in m and rad, NED, in the {kind} scene |x| <= {hx:g} m, "
+               f"|y| <= {hy:g} m, 0 <= z <= {zmax:g} m")
     eta = ck.vector("initial.eta", ck.get("initial.eta"), 6, allowed)
-    if not 0.0 <= eta[2] <= _WATER.depth:
-        raise ck.fail("initial.eta", "depth z outside the water", ck.get("initial.eta")[2], allowed,
+    for i, (axis, lim) in enumerate((("x", hx), ("y", hy))):
+        if not -lim <= eta[i] <= lim:
+            raise ck.fail("initial.eta", f"position {axis} outside the {where}", ck.get("initial.eta")[i], allowed,
+                          fld=f"initial.eta[{i}]")
+    if not 0.0 <= eta[2] <= zmax:
+        raise ck.fail("initial.eta", f"depth z outside the {water}", ck.get("initial.eta")[2], allowed,
                       fld="initial.eta[2]")
     return InitialSection(eta=eta)
 
