@@ -171,3 +171,39 @@ def test_signal_while_report_writes_figures_leaves_complete_files_and_no_tempora
     assert done == names[: len(done)] and 1 <= len(done) < len(names), done
     for name in done:  # the files completed before the signal are whole: the bytes of a full report
         assert (out / name).read_bytes() == _reference_png(name, run_dirs), name
+
+
+class _SignalsInDel:
+    """Sends SIGTERM to this process from its ``__del__``, where Python swallows the exception the
+    CLI's handler raises (it prints nothing: the CLI's unraisablehook keeps it quiet)."""
+
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def test_a_signal_swallowed_while_a_figure_is_drawn_stops_the_report_at_the_next_figure(tmp_path, run_dirs,
+                                                                                       monkeypatch, capsys):
+    """The cause of the figures case's rare failure: a signal whose exception Python swallowed (it
+    landed in a weakref callback or ``__del__`` while Matplotlib drew) was recorded but not acted
+    on until the report had written every figure; the report now checks between figures."""
+    import ucat_twin.report.figures as figs
+    from ucat_twin.app.cli import main
+
+    real = figs.figure_png
+    drawn = []
+
+    def draw(name, runs):
+        png = real(name, runs)
+        drawn.append(name)
+        if len(drawn) == 2:
+            obj = _SignalsInDel()
+            del obj  # the handler's Terminated is raised inside __del__ and swallowed
+        return png
+
+    monkeypatch.setattr(figs, "figure_png", draw)
+    out = tmp_path / "out"
+    assert main(["report", *map(str, run_dirs), "--out", str(out)]) == 128 + signal.SIGTERM
+    assert capsys.readouterr().err.strip().splitlines()[-1] == f"terminated by signal {int(signal.SIGTERM)}"
+    names = figure_names(load_runs(run_dirs))
+    assert sorted(f.name for f in out.iterdir()) == sorted(names[:2])  # stopped before the third figure
+    assert not list(out.glob(TEMPORARY))

@@ -519,17 +519,8 @@ def cmd_sensitivity(args) -> int:
                                only=args.only)
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised in the main thread so that it unwinds exactly like Ctrl-C:
-    every atomic output in progress deletes its temporary file, complete earlier files stay."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-_RECEIVED: list[int] = []
-"""Signals received while a command runs (SIGINT/SIGTERM/SIGHUP), in order."""
+from ucat_twin.core.signals import RECEIVED as _RECEIVED  # noqa: E402  (signals received, in order)
+from ucat_twin.core.signals import Terminated  # noqa: E402,F401  (SIGTERM/SIGHUP as an exception)
 
 
 def _raise_terminated(signum, frame):
@@ -546,15 +537,13 @@ def _raise_interrupt(signum, frame):
 
 
 def check_signals() -> None:
-    """Raise the signal already received again (KeyboardInterrupt for SIGINT, Terminated for
-    the others). Python swallows an exception that a signal handler raises while it runs a
-    weakref callback or ``__del__`` (it prints "Exception ignored" and goes on), and so does
-    numba's compiler, so the command checks at each stretch of control ticks and before it
-    writes: a signal is never lost."""
-    if _RECEIVED:
-        if _RECEIVED[0] == 2:
-            raise KeyboardInterrupt
-        raise Terminated(_RECEIVED[0])
+    """Raise the signal already received again (ucat_twin.core.signals.check): Python swallows an
+    exception that a signal handler raises while it runs a weakref callback or ``__del__``, and so
+    does numba's compiler, so the command checks at each stretch of control ticks, between the
+    report's files and before it writes: a signal is never lost."""
+    from ucat_twin.core import signals
+
+    signals.check()
 
 
 def _unraisable(hook):
@@ -582,31 +571,25 @@ class _CheckedProgress:
 
 def _install_signal_handlers() -> dict:
     """SIGTERM and SIGHUP raise Terminated, SIGINT KeyboardInterrupt, each recorded, while a
-    command runs; returns the handlers before."""
+    command runs (ignored ones stay ignored); returns the handlers before."""
     import signal
-    import threading
 
-    if threading.current_thread() is not threading.main_thread():
-        return {}  # signal handlers can only be set in the main thread
-    previous = {}
-    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
-        if signal.getsignal(sig) is signal.SIG_IGN:
-            continue  # ignored on purpose (nohup's SIGHUP): stays ignored
-        previous[sig] = signal.signal(sig, _raise_interrupt if sig == signal.SIGINT else _raise_terminated)
-    return previous
+    from ucat_twin.core import signals
+
+    return signals.install({signal.SIGTERM: _raise_terminated, signal.SIGHUP: _raise_terminated,
+                            signal.SIGINT: _raise_interrupt})
 
 
 def _restore_signal_handlers(previous: dict) -> None:
     """Back to the handlers before :func:`main` (the default: a signal ends the process). A
     signal after the command, while the interpreter shuts down, must not raise Terminated in an
     atexit hook (a traceback printed after the work was complete)."""
-    import signal
+    from ucat_twin.core import signals
 
-    for sig, handler in previous.items():
-        try:
-            signal.signal(sig, handler)
-        except KeyboardInterrupt:  # one more signal as the command ends: its work is done
-            signal.signal(sig, handler)
+    try:
+        signals.restore(previous)
+    except KeyboardInterrupt:  # one more signal as the command ends: its work is done
+        pass
 
 
 WARNINGS: list[str] = []
@@ -640,6 +623,7 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + signum
     finally:
         _restore_signal_handlers(previous)
+        _RECEIVED.clear()  # (the command's own: a later call in this process starts clean)
         sys.unraisablehook = hook
         warnings.showwarning = show
 

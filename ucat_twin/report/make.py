@@ -23,6 +23,7 @@ from typing import Sequence
 
 from ucat_twin.report.figures import figure_names, write_figure
 from ucat_twin.report.findings import findings_jsonable, findings_markdown, findings_of_runs
+from ucat_twin.core import signals
 from ucat_twin.report.output import write_text
 from ucat_twin.report.runs import Run, load_runs
 from ucat_twin.report.tables import table_csv, table_markdown, table_rows
@@ -45,7 +46,11 @@ def write_report(runs: Sequence[Run], out_dir: str | Path) -> list[Path]:
     found = findings_of_runs(runs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    written = [write_figure(name, runs, out) for name in names]
+    written = []
+    for name in names:
+        signals.check()  # a signal swallowed while the last figure was drawn stops the report here
+        written.append(write_figure(name, runs, out))
+    signals.check()
     written.append(write_text(out / "rms_table.md", table_markdown(rows)))
     written.append(write_text(out / "rms_table.csv", table_csv(rows)))
     # as ucat_twin.core.io.write_json writes it

@@ -18,6 +18,7 @@ import threading
 from pathlib import Path
 from typing import Iterator
 
+from ucat_twin.core import signals
 from ucat_twin.core.io import atomic_path
 
 DEFERRED_SIGNALS: tuple[int, ...] = tuple(
@@ -38,13 +39,10 @@ def signals_deferred() -> Iterator[None]:
 
     previous = {}
     try:
-        for sig in DEFERRED_SIGNALS:
-            if signal.getsignal(sig) not in (None, signal.SIG_IGN):  # None: set outside Python; both left alone
-                previous[sig] = signal.signal(sig, hold)
+        previous = signals.install({sig: hold for sig in DEFERRED_SIGNALS})  # (ignored ones stay ignored)
         yield
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        signals.restore(previous)
         if pending:
             signal.raise_signal(pending[0])  # delivered now, to the handler restored above
 
