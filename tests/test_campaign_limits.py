@@ -6,6 +6,7 @@ and the campaign's identity follows its parsed content, not its bytes.
 """
 from __future__ import annotations
 
+import os
 import textwrap
 import tracemalloc
 from pathlib import Path
@@ -173,3 +174,19 @@ def test_the_design_digest_follows_the_base_scenarios_content(tmp_path):
     two = load_campaign(camp)
     assert one.file_hash == two.file_hash  # the campaign file is the same ...
     assert one.design_hash != two.design_hash  # ... its resolved design is not
+
+
+def test_workers_are_bounded_by_the_documented_rule(tmp_path, capsys):
+    from ucat_twin.app.cli import max_workers
+    from ucat_twin.core.constants import WORKERS_PER_CORE
+
+    cores = len(os.sched_getaffinity(0))
+    assert max_workers() == WORKERS_PER_CORE * cores
+    path = _write(tmp_path, 'base = ["nominal_smc"]\n[axes.seed]\nvalues = [1, 2]\n')
+    for bad in ("1000", "0", str(max_workers() + 1)):
+        with pytest.raises(SystemExit) as ex:
+            main(["campaign", str(path), "--out", str(tmp_path / "out"), "--workers", bad])
+        assert ex.value.code == 2
+        assert capsys.readouterr().err.splitlines()[-1].endswith(
+            f"--workers must be an integer in [1, {max_workers()}] ({WORKERS_PER_CORE} per usable core), got {bad!r}")
+    assert not (tmp_path / "out").exists()
