@@ -77,23 +77,25 @@ def test_chaotic_growth_documented():
 
 
 TIE_BREAKS = {"fr_detector_smc": (33.06, 0.02)}
-"""Scenarios whose run meets an exact tie that one ulp decides (scenario: (time s, bound on the
+"""Scenarios whose reference was decided by the earlier tie rule (scenario: (time s, bound on the
 position-RMS difference m)). fr_detector_smc: at t = 33.06 s the allocation reverses fin RL's
-zero-direction by exactly pi; the command filter's tie rule (control.filters: a reversal by pi
-goes the way that ends nearer 2 pi round(target / 2 pi)) meets round(-0.5) in the engine and
-round(-0.5 - 1 ulp) in the old loop, the ulp coming from libm's atan2 against NumPy's. The fin then
-turns the other way round and the runs separate (measured: 3e-14 m apart until 33.06 s, RMS
-0.2860648 against 0.2736570 m). No operation order reproduces a coin toss; the README says so."""
+zero-direction by pi from a target of -pi. The earlier rule (the end nearer 2 pi round(target /
+2 pi)) met round(-0.5 - 1 ulp) in the loop that recorded the reference and went to -2 pi; the
+current rule (control.filters: a band around pi, then the end nearer the unwound zero) goes to 0
+whatever the last bit (tests/test_filters.py), and the runs separate there (measured: 3e-14 m
+apart until 33.06 s, RMS 0.2860648 against the reference's 0.2736570 m)."""
 
 
 def test_tie_break_is_where_the_runs_part():
     """The documented tie: fr_detector_smc follows the reference to 1e-9 m over 30 s, and at
     t = 33.06 s the allocation reverses fin RL's zero-direction by pi (to rounding), which the
-    command filter's tie rule then decides."""
+    command filter's tie rule then decides: towards 0, not -2 pi (the reference's way)."""
     sc = _sc("fr_detector_smc", 33.2)
     sim = Simulation(sc)
     cmd = []
-    sim.run(on_tick=lambda s: cmd.append((s.controller.info.t, s.controller.info.zero_direction_cmd[2])))
+    filt = []
+    sim.run(on_tick=lambda s: (cmd.append((s.controller.info.t, s.controller.info.zero_direction_cmd[2])),
+                               filt.append(s.controller.info.zero_direction_f[2])))
     n30 = len(REF_NPZ[sc.name + "/t"])
     assert np.max(np.abs(sim.log["eta"][:n30, :3] - REF_NPZ[sc.name + "/eta"][:, :3])) <= 1e-9
     t, z = np.array(cmd).T
@@ -102,6 +104,8 @@ def test_tie_break_is_where_the_runs_part():
     k = int(np.argmax(jumps))
     assert t[k + 1] == pytest.approx(TIE_BREAKS[sc.name][0], abs=0.011)
     assert jumps[k] == pytest.approx(math.pi, abs=1e-6)
+    # the filtered zero-direction heads from about -pi towards 0 (the reference went on to -2 pi)
+    assert filt[k] < -2.0 and filt[-1] > filt[k] + 0.1
 
 
 BATCH = ["nominal_smc", "nominal_pid", "fr_smc", "rl_pid", "fr_fails_mid_smc", "fr_detector_smc",

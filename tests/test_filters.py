@@ -277,3 +277,29 @@ def test_short_way_kernel_and_wrap_by_hand():
     rng = np.random.default_rng(2)
     vals = np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0]])
     assert [wrap_pi_float(float(a)) for a in vals] == wrap_pi(vals).tolist()
+
+
+def test_the_tie_rule_does_not_hinge_on_one_ulp():
+    """The documented tie rule (control.filters: a band around pi; the end nearer the current
+    turn's zero; half a turn: the end nearer the unwound zero; equally near: +pi): a target or a
+    command one ulp either side of a tie gives the same end. fr_detector_smc meets such a tie at
+    33.06 s (a target of -pi, a command of 0), which the earlier rule, 2 pi round(target / 2 pi),
+    decided by the last bit of an atan2."""
+    sw = fm.short_way_kernel
+    up, down = math.inf, -math.inf
+    for target in (-math.pi, math.nextafter(-math.pi, up), math.nextafter(-math.pi, down), -math.pi + 5e-7):
+        for cmd in (0.0, math.nextafter(0.0, up), math.nextafter(0.0, down)):
+            assert sw(target, cmd) == pytest.approx(0.0, abs=1e-6), (target, cmd)  # never -2 pi
+            assert sw(-target, cmd) == pytest.approx(0.0, abs=1e-6)  # the mirror: never +2 pi
+    for target in (3 * math.pi, math.nextafter(3 * math.pi, up), math.nextafter(3 * math.pi, down)):
+        assert sw(target, 0.0) == pytest.approx(2 * math.pi, abs=1e-6)  # half a turn: unwinds, not on to 4 pi
+    # ends equally near home (target 0, command a half turn away): +pi, however the wrap came out
+    for cmd in (math.pi, math.nextafter(math.pi, down), math.nextafter(-math.pi, up), -math.pi + 2e-7):
+        assert sw(0.0, cmd) == pytest.approx(math.pi, abs=1e-6), cmd
+        assert sw(2 * math.pi, cmd) == pytest.approx(3 * math.pi, abs=1e-6), cmd
+    # a tie elsewhere keeps the current turn's rule: through the turn's zero-direction
+    assert sw(math.pi / 2, math.nextafter(-math.pi / 2, up)) == pytest.approx(-math.pi / 2, abs=1e-12)
+    assert sw(math.pi / 2, math.nextafter(-math.pi / 2, down)) == pytest.approx(-math.pi / 2, abs=1e-12)
+    assert sw(2 * math.pi - math.pi / 2, math.pi / 2) == pytest.approx(2 * math.pi + math.pi / 2, abs=1e-12)
+    # outside the band it is the plain short way
+    assert sw(0.0, math.pi - 2 * fm.TIE_TOLERANCE) == math.pi - 2 * fm.TIE_TOLERANCE

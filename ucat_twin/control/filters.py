@@ -25,10 +25,27 @@ A reversal by (almost) exactly pi has no short way: it happens whenever a fin's 
 is 0 and its vertical force changes sign (+pi/2 -> -pi/2, common with the Heaviside allocation,
 whose fins are never asked beyond +-pi/2). A fixed rule ("exactly pi goes +pi") would then turn
 the fin a further half turn each time and wind it up by whole turns over a run (measured: 7 turns
-in a nominal SMC lap). Ties (|step| >= pi - TIE_TOLERANCE) therefore go the way that ends nearer
-the fin's zero-direction 0 of its current turn (2 pi round(target / 2 pi)), i.e. through the
-fin's forward direction rather than through its backward one: the fin swings back and forth
-instead of winding.
+in a nominal SMC lap). Ties (``|step| >= pi - TIE_TOLERANCE``, a band, not an exact pi)
+therefore go the way that ends nearer the fin's zero-direction of its current turn,
+``home = 2 pi round(target / 2 pi)``, i.e. through the fin's forward direction rather than through
+its backward one: the fin swings back and forth instead of winding.
+
+Two cases make that rule hinge on one ulp, and each has a band and a stated choice (a modelling
+choice: the paper's filters, Eqs. 33-34, filter an angle and never meet a winding):
+
+* The target within TIE_TOLERANCE of a half turn (an odd multiple of pi): its current turn is
+  undecided (``round(-0.5)`` against ``round(-0.5 - 1 ulp)``) and both ends are zero-directions.
+  The fin takes the end nearer the unwound zero (``|end|`` smaller): its winding is undone, never
+  extended. (For a target of +-pi this is the end 0, which the earlier rule also gave when the
+  target was exactly +-pi, by round-half-to-even.)
+* The two ends equally near ``home`` within TIE_TOLERANCE (the target at home, the command a
+  half turn away): the fin goes ``+pi`` (the way the wrap to (-pi, pi] gives an exact reversal),
+  whether the command's wrap came out at +pi or one ulp above -pi.
+
+fr_detector_smc meets the first case at 33.06 s (fin RL, a target one ulp beyond -pi in the loop
+that recorded the test reference, exactly -pi in the engine): the earlier rule sent the one to
+-2 pi and the other to 0 (0.012 m of position RMS between two correct runs); the band sends both
+to 0, whatever that bit.
 
 Compiled kernels (issue 10): the arithmetic is written once, as numba kernels over packed
 float64 rows (:mod:`ucat_twin.core.jit`); :class:`CommandFilter` validates and packs its
@@ -62,7 +79,10 @@ from ucat_twin.core.layout import Layout, adopt_rows
 from ucat_twin.core.params import FilterParams
 
 TIE_TOLERANCE = 1e-6
-"""rad: a wrapped step within this of +-pi is a tie between the two ways round (see above)."""
+"""rad: a wrapped step within this of +-pi is a tie between the two ways round, a target within
+this of an odd multiple of pi is half a turn, and two ends whose distances from home differ by
+less than this are equally near (see above)."""
+
 
 FILTER_N = 4
 """Channels in one filter row (the four fins)."""
@@ -90,13 +110,20 @@ _STATE_FIELDS = ("amplitude", "amplitude_rate", "zero_direction", "zero_directio
 @njit
 def short_way_kernel(target, cmd):
     """The unwrapped new target: ``target`` moved the short way to the command angle ``cmd``;
-    ties (a reversal by pi) go towards the zero-direction of the current turn."""
+    a tie (a reversal by pi, within TIE_TOLERANCE) goes to the end nearer the zero-direction of
+    the current turn; a target within the band of a half turn to the end nearer the unwound
+    zero; two ends equally near home to +pi (module doc)."""
     d = wrap_pi_float(cmd - target)
     if abs(d) >= math.pi - TIE_TOLERANCE:
-        home = 2.0 * math.pi * round(target / (2.0 * math.pi))
-        other = d - math.copysign(2.0 * math.pi, d)
-        if abs(target + other - home) < abs(target + d - home):
-            d = other
+        up = d if d > 0.0 else d + 2.0 * math.pi  # the two ways round: + and -
+        down = up - 2.0 * math.pi
+        turns = target / (2.0 * math.pi)
+        if abs(turns - math.floor(turns) - 0.5) * 2.0 * math.pi <= TIE_TOLERANCE:
+            d = down if abs(target + down) < abs(target + up) else up  # half a turn: unwind
+        else:
+            home = 2.0 * math.pi * round(turns)
+            a, b = abs(target + up - home), abs(target + down - home)
+            d = down if b < a - TIE_TOLERANCE else up
     return target + d
 
 
