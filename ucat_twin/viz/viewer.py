@@ -347,9 +347,9 @@ def view(scenario, max_time: float | None = None, *, state_path: str | os.PathLi
     import signal
     import threading
 
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM closes the window cleanly
+    from ucat_twin.core import signals
+
+    previous = signals.install({signal.SIGTERM: _interrupt}, keep_ignored=False)  # SIGTERM closes the window
     before = set(threading.enumerate())
     handle = mujoco.viewer.launch_passive(model, data, key_callback=key_callback,
                                           show_left_ui=show_ui, show_right_ui=show_ui)
@@ -379,8 +379,7 @@ def view(scenario, max_time: float | None = None, *, state_path: str | os.PathLi
         # ran glfw.terminate at exit) while it still renders, the two deadlock.
         for t in viewer_threads:
             t.join(timeout=10.0)
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        signals.restore(previous)
         if state_path is not None:
             from ucat_twin.core.io import write_json
 
