@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ucat_twin.core.constants import CAMERAS, DEFAULT_DECIMATE, LOG_MODES, RENDER_SIZE_MAX, RENDER_SIZE_MIN
+from ucat_twin.core.constants import CAMPAIGN_MAX_SAMPLES, CONNECT_TIMEOUT_S, WORKERS_PER_CORE
 from ucat_twin.sim.runfolder import LOG_FILE, METRICS_FILE, RUNS_SUBDIR, is_run_folder
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
@@ -146,6 +147,43 @@ def _nonneg_int(name):
     return conv
 
 
+def _int_in(name, lo, hi, why: str = ""):
+    """An integer option in [lo, hi] (``hi`` a number or a function giving it at parse time): the
+    one bound and the one message of the option (the command does not check it again)."""
+    def conv(text):
+        top = hi() if callable(hi) else hi
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or not lo <= v <= top:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {top}]{why}, got {text!r}")
+        return v
+
+    return conv
+
+
+def max_workers() -> int:
+    """The largest ``--workers``: WORKERS_PER_CORE x the cores this process may run on."""
+    from ucat_twin.core.constants import WORKERS_PER_CORE
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return WORKERS_PER_CORE * max(1, cores)
+
+
+def _seconds_in(name, lo, hi):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            v = None
+        if v is None or not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be a number of seconds in [{lo:g}, {hi:g}], got {text!r}")
+        return v
+
+    return conv
+
+
 def _size(name, lo=RENDER_SIZE_MIN, hi=RENDER_SIZE_MAX):
     def conv(text):
         try:
@@ -256,12 +294,17 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("campaign", metavar="FILE", help="a campaign file, or a name in scenarios/campaigns/")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/campaigns/NAME)")
-    p.add_argument("--samples", type=_nonneg_int("--samples"), default=None,
-                   help="run this many design points instead of the file's (a quick look)")
-    p.add_argument("--workers", type=_nonneg_int("--workers"), default=None,
-                   help="local worker processes (default: one per core)")
+    p.add_argument("--samples", type=_int_in("--samples", 1, CAMPAIGN_MAX_SAMPLES), default=None,
+                   help=f"run this many design points instead of the file's (a quick look; at most "
+                   f"{CAMPAIGN_MAX_SAMPLES})")
+    p.add_argument("--workers", type=_int_in("--workers", 1, max_workers, f" ({WORKERS_PER_CORE} per usable core)"),
+                   default=None, help=f"local worker processes (default: one per core; at most {WORKERS_PER_CORE} "
+                   "per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="an existing Dask scheduler, e.g. tcp://host:8786 (instead of a local cluster)")
+                   help="an existing Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT (instead of a local "
+                   "cluster); checked before anything is written")
+    p.add_argument("--connect-timeout", type=_seconds_in("--connect-timeout", 0.1, 600.0), default=CONNECT_TIMEOUT_S,
+                   metavar="S", help=f"seconds to wait for the --scheduler to answer (default {CONNECT_TIMEOUT_S:g})")
     p.add_argument("--export", choices=("csv",), default=None, help="also write OUT/campaign.csv (tidy)")
     p.add_argument("--report", action="store_true", help="also write the robustness maps and summary.md")
     p.set_defaults(func=cmd_campaign)
@@ -299,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--main-job", action="store_true", help="also time the whole ten-scenario main job")
     p.add_argument("--campaign", action="store_true",
                    help="campaign throughput on all cores against the mj_step floor x cores (instead)")
-    p.add_argument("--campaign-laps", type=_nonneg_int("--campaign-laps"), default=1000,
+    p.add_argument("--campaign-laps", type=_int_in("--campaign-laps", 1, CAMPAIGN_MAX_SAMPLES), default=1000,
                    help="one-lap runs in the --campaign measurement (default 1000)")
     p.add_argument("--startup", action="store_true",
                    help="only the start-up figures: a CLI lap by phase, cold and warm numba cache (instead)")
@@ -348,32 +391,37 @@ def build_parser() -> argparse.ArgumentParser:
 # -- commands ---------------------------------------------------------------------------------
 def printable(text: str) -> str:
     """``text`` with every control or separator character escaped (never raw to a terminal)."""
-    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in str(text))
+    from ucat_twin.core.inputs import printable as escaped
+
+    return escaped(text)
 
 
 def cmd_list(args) -> int:
-    from ucat_twin.sim.scenario import list_scenarios
-
+    """Every scenario file with its plant set and description; a file that does not load is
+    listed too, marked INVALID with its one-line error (and the exit code is 2)."""
     from ucat_twin.core.errors import ConfigError
-    from ucat_twin.sim.scenario import load_scenario
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
 
     from ucat_twin.sim.build import nominal_model_note
 
     rows = []
-    for path, name, desc in list_scenarios():
+    bad = 0
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
         try:
-            s = load_scenario(path)
-            plant = s.model.parameters  # the plant parameter set
-            model = nominal_model_note(s)  # the controller's model (laws that take one)
-            plant += f"; model {model}" if model else ""
-        except ConfigError:
-            plant = "?"
-        rows.append((printable(name), plant, printable(desc)))
+            sc = load_scenario(path)
+        except ConfigError as err:
+            bad += 1
+            rows.append((printable(path.stem), "INVALID", printable(err)))
+            continue
+        plant = sc.model.parameters  # the plant parameter set
+        model = nominal_model_note(sc)  # the controller's model (laws that take one)
+        plant += f"; model {model}" if model else ""
+        rows.append((printable(sc.name), plant, printable(sc.description)))
     width = max((len(name) for name, _, _ in rows), default=4)
     pw = max((len(plant) for _, plant, _ in rows), default=1)
     for name, plant, desc in rows:
         print(f"{name:<{width}}  {'[' + plant + ']':<{pw + 2}}  {desc}")
-    return EXIT_OK
+    return EXIT_BAD_INPUT if bad else EXIT_OK
 
 
 def _summary_line(name: str, m: dict) -> str:
@@ -495,14 +543,19 @@ def cmd_report(args) -> int:
     from ucat_twin.campaign.store import DB_FILE
     from ucat_twin.report import load_runs, write_report
 
-    if len(args.runs) == 1 and (args.runs[0] / DB_FILE).is_file():  # a campaign folder
+    if len(args.runs) == 1 and (args.runs[0] / DB_FILE).exists():  # a campaign folder
         from ucat_twin.campaign import cli as campaign_cli
+        from ucat_twin.core.io import remove_empty_dirs
 
-        out = None
+        out, created = None, []
         if args.out != RENDERS_DIR:
-            check_writable_dir(args.out)
+            created = check_writable_dir(args.out)
             out = args.out
-        return campaign_cli.report_folder(args.runs[0], out)
+        try:
+            return campaign_cli.report_folder(args.runs[0], out)
+        except BaseException:
+            remove_empty_dirs(created)  # nothing written: the folder this command made goes again
+            raise
     for d in args.runs:
         if not is_run_folder(d):
             raise BadInput(f"report: {str(d)!r} is not a run folder (needs {METRICS_FILE} and {LOG_FILE})")
@@ -523,9 +576,7 @@ def cmd_bench(args) -> int:
     from ucat_twin.app import bench
     from ucat_twin.core.io import write_text
 
-    campaign = getattr(args, "campaign", False)
-    if campaign and args.campaign_laps < 1:
-        raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
+    campaign = getattr(args, "campaign", False)  # --campaign-laps is bounded by the parser
     md = getattr(args, "markdown", None)
     if md is not None:
         md = Path(md)
@@ -609,17 +660,8 @@ def cmd_diagnose(args) -> int:
     return diagnostics.run_cli(args.out, duration=args.duration)
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised in the main thread so that it unwinds exactly like Ctrl-C:
-    every atomic output in progress deletes its temporary file, complete earlier files stay."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-_RECEIVED: list[int] = []
-"""Signals received while a command runs (SIGINT/SIGTERM/SIGHUP), in order."""
+from ucat_twin.core.signals import RECEIVED as _RECEIVED  # noqa: E402  (signals received, in order)
+from ucat_twin.core.signals import Terminated  # noqa: E402,F401  (SIGTERM/SIGHUP as an exception)
 
 
 def _raise_terminated(signum, frame):
@@ -636,15 +678,13 @@ def _raise_interrupt(signum, frame):
 
 
 def check_signals() -> None:
-    """Raise the signal already received again (KeyboardInterrupt for SIGINT, Terminated for
-    the others). Python swallows an exception that a signal handler raises while it runs a
-    weakref callback or ``__del__`` (it prints "Exception ignored" and goes on), and so does
-    numba's compiler, so the command checks at each stretch of control ticks and before it
-    writes: a signal is never lost."""
-    if _RECEIVED:
-        if _RECEIVED[0] == 2:
-            raise KeyboardInterrupt
-        raise Terminated(_RECEIVED[0])
+    """Raise the signal already received again (ucat_twin.core.signals.check): Python swallows an
+    exception that a signal handler raises while it runs a weakref callback or ``__del__``, and so
+    does numba's compiler, so the command checks at each stretch of control ticks, between the
+    report's files and before it writes: a signal is never lost."""
+    from ucat_twin.core import signals
+
+    signals.check()
 
 
 def _unraisable(hook):
@@ -672,35 +712,44 @@ class _CheckedProgress:
 
 def _install_signal_handlers() -> dict:
     """SIGTERM and SIGHUP raise Terminated, SIGINT KeyboardInterrupt, each recorded, while a
-    command runs; returns the handlers before."""
+    command runs (ignored ones stay ignored); returns the handlers before."""
     import signal
-    import threading
 
-    if threading.current_thread() is not threading.main_thread():
-        return {}  # signal handlers can only be set in the main thread
-    previous = {}
-    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
-        if signal.getsignal(sig) is signal.SIG_IGN:
-            continue  # ignored on purpose (nohup's SIGHUP): stays ignored
-        previous[sig] = signal.signal(sig, _raise_interrupt if sig == signal.SIGINT else _raise_terminated)
-    return previous
+    from ucat_twin.core import signals
+
+    return signals.install({signal.SIGTERM: _raise_terminated, signal.SIGHUP: _raise_terminated,
+                            signal.SIGINT: _raise_interrupt})
 
 
 def _restore_signal_handlers(previous: dict) -> None:
     """Back to the handlers before :func:`main` (the default: a signal ends the process). A
     signal after the command, while the interpreter shuts down, must not raise Terminated in an
     atexit hook (a traceback printed after the work was complete)."""
-    import signal
+    from ucat_twin.core import signals
 
-    for sig, handler in previous.items():
-        try:
-            signal.signal(sig, handler)
-        except KeyboardInterrupt:  # one more signal as the command ends: its work is done
-            signal.signal(sig, handler)
+    try:
+        signals.restore(previous)
+    except KeyboardInterrupt:  # one more signal as the command ends: its work is done
+        pass
+
+
+WARNINGS: list[str] = []
+"""Python warnings raised while a command ran (e.g. GLFW's "GLFWError: ... DISPLAY ..." in a
+headless command), one line each: kept here, not printed, so that stderr holds the command's own
+lines only. MuJoCo's warnings are routed likewise (ucat_twin.plant.mjc.WARNINGS)."""
+
+
+def _record_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    WARNINGS.append(printable(" ".join(f"{category.__name__}: {message}".split())))
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     _RECEIVED.clear()
+    WARNINGS.clear()
+    show = warnings.showwarning
+    warnings.showwarning = _record_warning
     hook = sys.unraisablehook
     sys.unraisablehook = _unraisable(hook)
     previous = _install_signal_handlers()
@@ -715,7 +764,9 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + signum
     finally:
         _restore_signal_handlers(previous)
+        _RECEIVED.clear()  # (the command's own: a later call in this process starts clean)
         sys.unraisablehook = hook
+        warnings.showwarning = show
 
 
 def _silence_stdout() -> None:
@@ -726,6 +777,11 @@ def _silence_stdout() -> None:
         os.close(devnull)
     except (OSError, ValueError):
         pass
+
+
+def _one_line_of(err: BaseException) -> str:
+    text = " ".join(str(err).split()) or type(err).__name__
+    return printable(text if len(text) <= 500 else text[:497] + "...")
 
 
 def _main(argv: list[str] | None) -> int:
@@ -759,6 +815,22 @@ def _main(argv: list[str] | None) -> int:
         return EXIT_FAILURE
     except UcatError as err:
         print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    except ValueError as err:  # bad input that no check caught at its source: still one line
+        print(f"error: {_one_line_of(err)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RecursionError:
+        print("error: input nested too deep (recursion limit reached)", file=sys.stderr)
+        return EXIT_FAILURE
+    except MemoryError:
+        print("error: out of memory", file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception as err:
+        import sqlite3
+
+        if not isinstance(err, sqlite3.Error):
+            raise
+        print(f"error: campaign store: {_one_line_of(err)}", file=sys.stderr)
         return EXIT_FAILURE
     except KeyboardInterrupt as err:
         signum = err.signum if isinstance(err, Terminated) else 2
