@@ -72,10 +72,37 @@ def oracle_compute_metrics(log, scenario, error=None) -> dict:
     out["depth_max_m"] = float(np.max(z))
     thrust = log["thrust"][finite]
     out["mean_thrust_N"] = {f: float(np.mean(thrust[:, i])) for i, f in enumerate(FIN_NAMES)}
+    out.update(oracle_command_metrics(log, finite, errs, out["duration_s"]))
     return out
 
 
-EXACT = ("ticks", "duration_s", "max_abs_error", "depth_min_m", "depth_max_m")
+def oracle_command_metrics(log, finite, errs, duration) -> dict:
+    """The fields added for the paper's claims, written directly in NumPy over the finite rows:
+    signed mean errors; per fin the total variation of the commanded amplitude and zero-direction
+    per second of run; the share of rows whose wrapped zero-direction is within pi/4 of pi; sign
+    changes of the wrapped zero-direction per second (a step to or from exactly 0 is no change)."""
+    amp = log["amplitude_cmd"][finite]
+    zero = log["zero_direction_cmd"][finite]
+    w = _oracle_wrap(zero)
+    sign = np.sign(w)
+    changes = (sign[1:] * sign[:-1]) < 0
+
+    def per_s(total):
+        return float(total) / duration if duration > 0 else float("nan")
+
+    return {
+        "mean_error": {k: float(np.mean(v)) for k, v in errs.items()},
+        "command_tv_per_s": {
+            "amplitude": {f: per_s(np.sum(np.abs(np.diff(amp[:, i])))) for i, f in enumerate(FIN_NAMES)},
+            "zero_direction": {f: per_s(np.sum(np.abs(np.diff(zero[:, i])))) for i, f in enumerate(FIN_NAMES)}},
+        "zero_direction_near_pi_fraction": {f: float(np.mean(np.abs(w[:, i]) > 0.75 * np.pi))
+                                            for i, f in enumerate(FIN_NAMES)},
+        "zero_direction_sign_changes_per_s": {f: per_s(np.sum(changes[:, i])) for i, f in enumerate(FIN_NAMES)},
+    }
+
+
+EXACT = ("ticks", "duration_s", "max_abs_error", "depth_min_m", "depth_max_m", "zero_direction_near_pi_fraction",
+         "zero_direction_sign_changes_per_s")
 
 
 def assert_metrics_agree(new: dict, old: dict, rel: float = 1e-12) -> float:
@@ -308,3 +335,32 @@ def test_kernel_agrees_with_the_old_numpy_metrics_on_real_runs(name, duration):
     new.pop("detected")
     assert_metrics_agree(new, old)
     assert new["ticks"] == round(duration / 0.01)
+
+
+def test_command_metrics_on_analytic_rows():
+    # RR's zero-direction 0.1, -0.1, 3.0, 3.2 (wraps to 3.2 - 2 pi), 3.2 and amplitude 0, 0.5, 0.5,
+    # 1.0, 0.2 over t = 0 .. 0.04 s; a depth error of +0.2 m throughout (the robot above z_d)
+    from ucat_twin.sim.runlog import L_AMP_CMD, L_ZERO_CMD
+
+    acc = metrics_acc()
+    zero = [0.1, -0.1, 3.0, 3.2, 3.2]
+    amp = [0.0, 0.5, 0.5, 1.0, 0.2]
+    for k in range(5):
+        row = np.zeros(L_SIZE)
+        row[L_T] = 0.01 * k
+        row[L_ETA_D + 2] = 0.5
+        row[L_ETA + 2] = 0.3
+        row[L_ZERO_CMD + 1] = zero[k]
+        row[L_AMP_CMD + 1] = amp[k]
+        metrics_accumulate_kernel(acc, row)
+    m = metrics_from_acc(acc, _scenario())
+    assert m["mean_error"]["z"] == pytest.approx(0.2, rel=1e-14) and m["mean_error"]["x"] == 0.0
+    tv = m["command_tv_per_s"]
+    assert tv["zero_direction"]["RR"] == pytest.approx((0.2 + 3.1 + 0.2) / 0.04, rel=1e-12)
+    assert tv["amplitude"]["RR"] == pytest.approx((0.5 + 0.5 + 0.8) / 0.04, rel=1e-12)
+    assert tv["zero_direction"]["FR"] == 0.0 and tv["amplitude"]["FL"] == 0.0
+    assert m["zero_direction_near_pi_fraction"]["RR"] == pytest.approx(0.6, rel=1e-15)
+    assert m["zero_direction_near_pi_fraction"]["FR"] == 0.0  # a fin held at 0 faces forward
+    # 0.1 -> -0.1, -0.1 -> 3.0, 3.0 -> 3.2 (wrapped: -3.08): three sign changes in 0.04 s
+    assert m["zero_direction_sign_changes_per_s"]["RR"] == pytest.approx(3 / 0.04, rel=1e-12)
+    assert m["zero_direction_sign_changes_per_s"]["FR"] == 0.0

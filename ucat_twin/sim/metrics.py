@@ -13,19 +13,28 @@ the errors, saturation, scale, depth and thrust. Tracking errors e = eta_d - eta
 psi, the heading error wrapped to [-pi, pi) (``(e + pi) % 2 pi - pi``, NumPy's floor-mod rule;
 :func:`ucat_twin.core.kinematics.wrap_angle`).
 
-Accumulator ``METRIC_ACC`` (float64 (MA_SIZE,) = (32,); start from :func:`metrics_acc` or
+Accumulator ``METRIC_ACC`` (float64 (MA_SIZE,) = (81,); start from :func:`metrics_acc` or
 ``METRIC_ACC.zeros()`` followed by :func:`metrics_reset_kernel`):
 
   MA_ROWS = 0      rows seen (ticks), finite or not
   MA_FINITE = 1    finite rows
   MA_LAST_T = 2    t of the last row seen (finite or not; 0 before the first)
-  MA_SUM = 3 (11)  running sums over finite rows, index MS_*: MS_X, MS_Y, MS_Z, MS_PSI = 0..3
+  MA_SUM = 3 (31)  running sums over finite rows, index MS_*: MS_X, MS_Y, MS_Z, MS_PSI = 0..3
                    (squared errors), MS_POS = 4 (ex^2 + ey^2 + ez^2 per row), MS_SAT = 5
-                   (saturated), MS_SCALE = 6 (scale), MS_THRUST = 7..10 (thrust per fin FR..FL)
-  MA_COMP = 14 (11) Neumaier compensation of each sum (the sum is MA_SUM[i] + MA_COMP[i])
-  MA_MAX_ABS = 25 (4) max |error| x, y, z, psi over finite rows (0 before the first)
-  MA_DEPTH_MIN = 29, MA_DEPTH_MAX = 30   min / max of z (+inf / -inf before the first)
-  MA_SPARE = 31    unused (0)
+                   (saturated), MS_SCALE = 6 (scale), MS_THRUST = 7..10 (thrust per fin FR..FL),
+                   MS_ERR = 11..14 (signed errors x, y, z, psi), MS_TV_AMP = 15..18 and
+                   MS_TV_ZERO = 19..22 (per fin, |change| of the commanded amplitude and
+                   zero-direction from the previous finite row), MS_NEAR_PI = 23..26 (per fin,
+                   rows whose wrapped zero-direction command is nearest pi of 0, +-pi/2, pi:
+                   |wrap(phi)| > 3 pi / 4), MS_SIGN = 27..30 (per fin, rows where the sign of the
+                   wrapped zero-direction command differs from the previous finite row's)
+  MA_COMP = 34 (31) Neumaier compensation of each sum (the sum is MA_SUM[i] + MA_COMP[i])
+  MA_MAX_ABS = 65 (4) max |error| x, y, z, psi over finite rows (0 before the first)
+  MA_DEPTH_MIN = 69, MA_DEPTH_MAX = 70   min / max of z (+inf / -inf before the first)
+  MA_SPARE = 71    unused (0)
+  MA_PREV = 72 (9) the previous finite row's commanded amplitudes (4) and zero-directions (4),
+                   and 1 once there is one (slot 8): the changes above start at the second
+                   finite row
 
 The sums are compensated (Neumaier) so that a run of 10^4..10^6 ticks keeps about one rounding
 of accuracy (a plain running sum loses up to n eps); the old NumPy means (pairwise sums) agree
@@ -61,13 +70,20 @@ from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import wrap_angle, wrap_angle_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.params import FIN_NAMES
-from ucat_twin.sim.runlog import L_ETA, L_ETA_D, L_SATURATED, L_SCALE, L_SIZE, L_T, L_THRUST
+from ucat_twin.sim.runlog import (L_AMP_CMD, L_ETA, L_ETA_D, L_SATURATED, L_SCALE, L_SIZE, L_T, L_THRUST,
+                                  L_ZERO_CMD)
 
-N_SUMS = 11
+N_SUMS = 31
 MS_X, MS_Y, MS_Z, MS_PSI, MS_POS, MS_SAT, MS_SCALE, MS_THRUST = 0, 1, 2, 3, 4, 5, 6, 7
+MS_ERR, MS_TV_AMP, MS_TV_ZERO, MS_NEAR_PI, MS_SIGN = 11, 15, 19, 23, 27
+
+NEAR_PI_MIN: float = 0.75 * math.pi
+"""rad: a zero-direction counts as "at pi" (the fin turned to face backwards) when its wrapped
+value is nearer pi than any other of the four principal directions 0, +-pi/2, pi, i.e.
+|wrap(phi)| > 3 pi / 4. A geometric choice (the quadrant around pi), made before any run."""
 
 METRIC_ACC = Layout(("rows", 1), ("finite", 1), ("last_t", 1), ("sum", N_SUMS), ("comp", N_SUMS),
-                    ("max_abs", 4), ("depth_min", 1), ("depth_max", 1), ("spare", 1))
+                    ("max_abs", 4), ("depth_min", 1), ("depth_max", 1), ("spare", 1), ("prev", 9))
 MA_ROWS = METRIC_ACC.offset("rows")
 MA_FINITE = METRIC_ACC.offset("finite")
 MA_LAST_T = METRIC_ACC.offset("last_t")
@@ -76,6 +92,7 @@ MA_COMP = METRIC_ACC.offset("comp")
 MA_MAX_ABS = METRIC_ACC.offset("max_abs")
 MA_DEPTH_MIN = METRIC_ACC.offset("depth_min")
 MA_DEPTH_MAX = METRIC_ACC.offset("depth_max")
+MA_PREV = METRIC_ACC.offset("prev")
 MA_SIZE = METRIC_ACC.size
 
 
@@ -141,6 +158,26 @@ def metrics_accumulate_kernel(acc, row):
         acc[MA_DEPTH_MIN] = z
     if z > acc[MA_DEPTH_MAX]:
         acc[MA_DEPTH_MAX] = z
+    _add(acc, MS_ERR, ex)
+    _add(acc, MS_ERR + 1, ey)
+    _add(acc, MS_ERR + 2, ez)
+    _add(acc, MS_ERR + 3, epsi)
+    has_prev = acc[MA_PREV + 8] != 0.0
+    for i in range(4):
+        a = row[L_AMP_CMD + i]
+        ph = row[L_ZERO_CMD + i]
+        w = wrap_angle_float(ph)
+        if abs(w) > NEAR_PI_MIN:
+            _add(acc, MS_NEAR_PI + i, 1.0)
+        if has_prev:
+            _add(acc, MS_TV_AMP + i, abs(a - acc[MA_PREV + i]))
+            _add(acc, MS_TV_ZERO + i, abs(ph - acc[MA_PREV + 4 + i]))
+            w0 = wrap_angle_float(acc[MA_PREV + 4 + i])
+            if (w > 0.0 and w0 < 0.0) or (w < 0.0 and w0 > 0.0):
+                _add(acc, MS_SIGN + i, 1.0)
+        acc[MA_PREV + i] = a
+        acc[MA_PREV + 4 + i] = ph
+    acc[MA_PREV + 8] = 1.0
     return 1
 
 
@@ -219,6 +256,7 @@ def metrics_from_acc(acc, scenario, error=None, ticks: int | None = None) -> dic
         out["depth_min_m"] = None
         out["depth_max_m"] = None
         out["mean_thrust_N"] = {f: nan for f in FIN_NAMES}
+        out.update(_command_metrics(acc, m, out["duration_s"]))
         return out
     out["rms"] = {k: math.sqrt(_mean(acc, i, m)) for k, i in (("x", MS_X), ("y", MS_Y), ("z", MS_Z), ("psi", MS_PSI))}
     out["rms_position"] = math.sqrt(_mean(acc, MS_POS, m))
@@ -228,7 +266,39 @@ def metrics_from_acc(acc, scenario, error=None, ticks: int | None = None) -> dic
     out["depth_min_m"] = float(acc[MA_DEPTH_MIN])
     out["depth_max_m"] = float(acc[MA_DEPTH_MAX])
     out["mean_thrust_N"] = {f: _mean(acc, MS_THRUST + i, m) for i, f in enumerate(FIN_NAMES)}
+    out.update(_command_metrics(acc, m, out["duration_s"]))
     return out
+
+
+COMMAND_METRICS: tuple[str, ...] = ("mean_error", "command_tv_per_s", "zero_direction_near_pi_fraction",
+                                    "zero_direction_sign_changes_per_s")
+"""The metrics.json fields of :func:`_command_metrics` (the claims of the paper's Sec. 4.2 read
+them: an offset, the smoothness of the fin commands, a fin turned to pi, sign switches)."""
+
+
+def _command_metrics(acc: np.ndarray, m: float, duration: float) -> dict:
+    """The signed mean errors, and per fin the commands' total variation per second (amplitude
+    and zero-direction, rad/s: the sum of |change| between consecutive finite rows over the run's
+    duration), the fraction of finite rows with the zero-direction at pi (:data:`NEAR_PI_MIN`) and
+    its sign changes per second. NaN where there is no finite row (or no duration)."""
+    nan = float("nan")
+    if m == 0.0:
+        return {"mean_error": {k: nan for k in ("x", "y", "z", "psi")},
+                "command_tv_per_s": {"amplitude": {f: nan for f in FIN_NAMES},
+                                     "zero_direction": {f: nan for f in FIN_NAMES}},
+                "zero_direction_near_pi_fraction": {f: nan for f in FIN_NAMES},
+                "zero_direction_sign_changes_per_s": {f: nan for f in FIN_NAMES}}
+
+    def per_s(i):
+        return float((acc[MA_SUM + i] + acc[MA_COMP + i]) / duration) if duration > 0 else nan
+
+    return {
+        "mean_error": {k: _mean(acc, MS_ERR + j, m) for j, k in enumerate(("x", "y", "z", "psi"))},
+        "command_tv_per_s": {"amplitude": {f: per_s(MS_TV_AMP + i) for i, f in enumerate(FIN_NAMES)},
+                             "zero_direction": {f: per_s(MS_TV_ZERO + i) for i, f in enumerate(FIN_NAMES)}},
+        "zero_direction_near_pi_fraction": {f: _mean(acc, MS_NEAR_PI + i, m) for i, f in enumerate(FIN_NAMES)},
+        "zero_direction_sign_changes_per_s": {f: per_s(MS_SIGN + i) for i, f in enumerate(FIN_NAMES)},
+    }
 
 
 def compute_metrics(log, scenario, error=None) -> dict:
@@ -254,7 +324,8 @@ def tracking_errors(log) -> dict[str, np.ndarray]:
 
 
 __all__ = ["METRIC_ACC", "MA_ROWS", "MA_FINITE", "MA_LAST_T", "MA_SUM", "MA_COMP", "MA_MAX_ABS", "MA_DEPTH_MIN",
-           "MA_DEPTH_MAX", "MA_SIZE", "MS_X", "MS_Y", "MS_Z", "MS_PSI", "MS_POS", "MS_SAT", "MS_SCALE", "MS_THRUST",
+           "MA_DEPTH_MAX", "MA_PREV", "MA_SIZE", "MS_X", "MS_Y", "MS_Z", "MS_PSI", "MS_POS", "MS_SAT", "MS_SCALE", "MS_THRUST",
+           "MS_ERR", "MS_TV_AMP", "MS_TV_ZERO", "MS_NEAR_PI", "MS_SIGN", "NEAR_PI_MIN", "COMMAND_METRICS",
            "N_SUMS", "metrics_reset_kernel", "metrics_accumulate_kernel", "metrics_accumulate_rows_kernel",
            "metrics_accumulate_batch_kernel",
            "metrics_acc", "metrics_from_acc", "compute_metrics", "rms", "tracking_errors"]
