@@ -20,6 +20,7 @@ from matplotlib.image import imread
 from ucat_twin.report import figures, paper, runs
 from ucat_twin.report import findings as fnd
 from ucat_twin.report import make_report
+from ucat_twin.report.claims import load_claims
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.io import write_json
 from ucat_twin.sim.metrics import compute_metrics
@@ -86,7 +87,7 @@ def make_run(root: Path, name, controller, err=(0.05, 0.02, 0.01, 0.03), faults=
     return folder
 
 
-PAPER_ERRORS = {  # (ex, ey, ez, epsi): crafted so that all five findings hold
+PAPER_ERRORS = {  # (ex, ey, ez, epsi): crafted so that the RMS claims hold
     "nominal_pid": (0.05, 0.03, 0.02, 0.05),
     "nominal_smc": (0.03, 0.02, 0.01, 0.03),
     "rr_pid": (0.08, 0.05, 0.09, 0.08),
@@ -136,7 +137,7 @@ def test_every_file_is_written_and_pngs_decode_at_their_size(full_report):
     expected = sorted([
         "fig6_paths_pid.png", "fig7_paths_smc.png", "fig8_fins_pid.png", "fig9_fins_smc.png",
         "fig10_rms.png", "fig11_xy_errors.png", "saturation.png", "run_fr_fails_mid_smc.png",
-        "rms_table.md", "rms_table.csv", "findings.json", "findings.md",
+        "rms_table.md", "rms_table.csv", "findings.json", "findings.md", "claims.md",
     ])
     assert names == expected
     kinds = {"fig6_paths_pid.png": "paths", "fig7_paths_smc.png": "paths", "fig8_fins_pid.png": "fins",
@@ -181,23 +182,32 @@ def test_table_numbers_equal_the_metrics(full_report, paper_runs):
     assert float(by["nominal_smc"]["saturation_fraction"]) == pytest.approx(0.25, abs=0.01)
 
 
-def test_findings_all_hold_on_crafted_runs(paper_runs, full_report):
-    _, dirs = paper_runs
-    res = fnd.findings(dirs)
-    assert [f["id"] for f in res] == ["nominal_tracking", "smc_better_under_faults", "fr_hardest_for_pid",
-                                      "fl_degrades_x", "rl_hurts_pid_heading"]
-    assert [f["holds"] for f in res] == [True] * 5, [f["explanation"] for f in res]
-    f1 = res[0]
-    assert f1["numbers"]["nominal_pid_rms_position_m"] == pytest.approx(math.sqrt(0.05**2 + 0.03**2 + 0.02**2))
-    f4 = res[3]
-    assert f4["numbers"]["pid_delta_rms_x_m"] == pytest.approx(0.10)
-    f5 = res[4]
-    assert f5["numbers"]["ratio_to_nominal"] == pytest.approx(8.0)
+def test_claims_are_scored_from_the_runs_metrics(paper_runs, full_report):
+    root, dirs = paper_runs
     out, _ = full_report
-    assert json.loads((out / "findings.json").read_text())[2]["holds"] is True
-    md = (out / "findings.md").read_text().splitlines()
-    assert len(md) == 5 and all("**reproduced**" in line for line in md)
-    assert "8.0 x nominal 0.050 rad" in md[4]
+    data = json.loads((out / "findings.json").read_text())
+    res = {r["id"]: r for r in data["claims"]}
+    assert data["bands"] == [0.05, 0.1, 0.2, 0.5, 1.0]
+    ex = {n: PAPER_ERRORS[n] for n in ("nominal_pid", "nominal_smc")}
+    geo = math.prod(s / p for s, p in zip(ex["nominal_smc"], ex["nominal_pid"])) ** 0.25
+    r = res["nominal_smc_lower_rms"]
+    assert r["holds"] is True and r["numbers"]["nominal_smc/nominal_pid_geomean"] == pytest.approx(geo, rel=1e-9)
+    # the largest nominal error over its scale: PID's x 0.05 m of L_y = 0.75 m
+    assert res["nominal_accurate"]["numbers"]["largest_rms_over_scale"] == pytest.approx(0.05 / 0.75, rel=1e-9)
+    assert res["nominal_accurate"]["holds_at"] == [False, True, True, True, True]
+    assert res["fr_smc_all_dofs_better"]["holds"] is True and res["rl_pid_all_dofs_decline"]["holds_at"] == [True] * 5
+    assert res["nominal_lag"]["holds"] is None and res["nominal_lag"]["evaluator"] == "unscored"
+    # the synthetic logs give every fin the same command pattern in every run: no smoother controller
+    assert res["rr_smc_smoother"]["holds_at"] == [False] * 5
+    # the flat verdicts of the folders are the same results
+    flat = fnd.findings(dirs)
+    assert [f["id"] for f in flat] == list(fnd.FINDING_IDS)
+    assert {f["id"]: f["holds"] for f in flat}["fl_pid_only_x@50"] == res["fl_pid_only_x"]["holds_at"][3]
+    md = (out / "findings.md").read_text()
+    assert md.count("\n## ") == len(data["claims"]) and "> For Scenario 1 (nominal), both the PID" in md
+    table = (out / "claims.md").read_text().splitlines()
+    assert table[0] == "| claim | where | verdict |"
+    assert sum(line.startswith("| Nominal: both controllers track accurately |") for line in table) == 2
 
 
 def _metrics(**errs):
@@ -206,7 +216,7 @@ def _metrics(**errs):
     for name, e in errs.items():
         x, y, z, psi = e[:4]
         complete = e[4] if len(e) > 4 else True
-        out[name] = {"scenario": name, "controller": name.split("_")[1], "complete": complete,
+        out[name] = {"scenario": name, "controller": name.split("_")[1], "complete": complete, "faults": [],
                      "rms": {"x": x, "y": y, "z": z, "psi": psi},
                      "rms_position": math.sqrt(x * x + y * y + z * z), "duration_s": LAP,
                      "duration_requested_s": LAP}
@@ -217,39 +227,22 @@ def _base_metrics():
     return _metrics(**{n: e for n, e in PAPER_ERRORS.items()})
 
 
-def test_findings_fail_where_the_crafted_metrics_contradict_the_paper():
+def test_findings_from_metrics_flip_where_the_crafted_metrics_contradict_the_paper():
     m = _base_metrics()
-    assert [f["holds"] for f in fnd.findings_from_metrics(m)] == [True] * 5
+    before = {f["id"]: f["holds"] for f in fnd.findings_from_metrics(m)}
+    assert before["smc_better_under_faults"] is True and before["fr_worst_case_pid"] is True
     bad = dict(m)
-    bad.update(_metrics(nominal_smc=(0.2, 0.0, 0.0, 0.01)))   # 0.2 m > 0.10 m threshold
-    bad.update(_metrics(rr_smc=(0.09, 0.05, 0.09, 0.08)))     # SMC worse than PID under RR
-    bad.update(_metrics(rl_pid=(0.45, 0.30, 0.10, 0.09)))     # RL now PID's hardest; heading < 2x
-    bad.update(_metrics(fl_pid=(0.06, 0.20, 0.03, 0.07)))     # FL degrades y, not x
+    bad.update(_metrics(rr_smc=(0.09, 0.06, 0.10, 0.09)))     # SMC worse than PID under RR
+    bad.update(_metrics(rl_pid=(0.45, 0.35, 0.10, 0.40)))     # RL now PID's hardest
     res = {f["id"]: f for f in fnd.findings_from_metrics(bad)}
-    assert res["nominal_tracking"]["holds"] is False
-    assert res["smc_better_under_faults"]["holds"] is False
-    assert "RR" in res["smc_better_under_faults"]["explanation"]
-    assert res["fr_hardest_for_pid"]["holds"] is False
-    assert res["fr_hardest_for_pid"]["numbers"]["hardest"] == "rl"
-    assert res["fl_degrades_x"]["holds"] is False
-    assert res["rl_hurts_pid_heading"]["holds"] is False
-    assert res["rl_hurts_pid_heading"]["numbers"]["ratio_to_nominal"] == pytest.approx(0.09 / 0.05)
-
-
-def test_findings_threshold_and_stopped_runs():
-    m = _base_metrics()
-    res = fnd.findings_from_metrics(m, nominal_threshold=0.05)
-    assert res[0]["holds"] is False  # nominal PID 0.062 m is above 0.05 m
-    # a PID run that stopped early counts as the worst, an SMC one as worse than PID
-    m2 = dict(m)
-    m2.update(_metrics(fr_smc=(0.01, 0.01, 0.01, 0.01, False)))
-    res2 = {f["id"]: f for f in fnd.findings_from_metrics(m2)}
-    assert res2["smc_better_under_faults"]["holds"] is False
-    m3 = dict(m)
-    m3.update(_metrics(fl_pid=(0.15, 0.04, 0.03, 0.07, False)))
-    assert {f["id"]: f["holds"] for f in fnd.findings_from_metrics(m3)}["fl_degrades_x"] is None
-    with pytest.raises(ConfigError, match="nominal_threshold"):
-        fnd.findings_from_metrics(m, nominal_threshold=-1.0)
+    assert res["smc_better_under_faults"]["holds"] is False and res["rr_smc_better"]["holds"] is False
+    assert "rr_smc/rr_pid" in res["smc_better_under_faults"]["explanation"]
+    assert res["fr_worst_case_pid"]["holds"] is False
+    # metrics without the command fields (an older version): those claims are not evaluated
+    assert res["rr_smc_smoother@20"]["holds"] is None and "lack command_tv_per_s" in res["rr_smc_smoother@20"][
+        "explanation"]
+    with pytest.raises(ConfigError, match="rms.x"):
+        fnd.findings_from_metrics({"nominal_pid": {**m["nominal_pid"], "rms": {"x": "big", "y": 0, "z": 0, "psi": 0}}})
 
 
 def test_findings_are_none_for_missing_runs():
@@ -257,11 +250,10 @@ def test_findings_are_none_for_missing_runs():
     del m["fr_pid"]
     res = {f["id"]: f for f in fnd.findings_from_metrics(m)}
     assert res["smc_better_under_faults"]["holds"] is None
-    assert res["fr_hardest_for_pid"]["holds"] is None
-    assert "fr_pid" in res["fr_hardest_for_pid"]["explanation"]
-    assert res["nominal_tracking"]["holds"] is True
-    assert res["fl_degrades_x"]["holds"] is True
-    assert res["rl_hurts_pid_heading"]["holds"] is True
+    assert res["fr_worst_case_pid"]["holds"] is None
+    assert "fr_pid" in res["fr_worst_case_pid"]["explanation"]
+    assert res["nominal_smc_lower_rms"]["holds"] is True
+    assert res["rl_smc_superior"]["holds"] is True
 
 
 def test_subset_leaves_not_run_panels_and_is_deterministic(tmp_path, monkeypatch):
@@ -279,7 +271,7 @@ def test_subset_leaves_not_run_panels_and_is_deterministic(tmp_path, monkeypatch
     assert [t.get_text() for ax in fig.axes for t in ax.texts].count("not run") == 4 * 3
     a = make_report(dirs, tmp_path / "a")
     assert [p.name for p in a] == list(figures.FIGURES) + ["rms_table.md", "rms_table.csv", "findings.json",
-                                                          "findings.md"]
+                                                          "findings.md", "claims.md"]
     for name in ("fig6_paths_pid.png", "fig8_fins_pid.png"):  # same runs, same bytes
         again = figures.write_figure(name, runs.load_runs(dirs), tmp_path / "b")
         assert again.read_bytes() == (tmp_path / "a" / name).read_bytes(), name
@@ -288,7 +280,8 @@ def test_subset_leaves_not_run_panels_and_is_deterministic(tmp_path, monkeypatch
     rows = list(csv.DictReader((tmp_path / "a" / "rms_table.csv").open()))
     assert [(r["run"], r["complete"]) for r in rows] == [("rl_pid", "false"), ("fr_smc", "true")]
     assert all(f["holds"] is None for f in fnd.findings(dirs))
-    assert (tmp_path / "a" / "findings.md").read_text().count("*not evaluated*") == 5
+    md = (tmp_path / "a" / "findings.md").read_text()
+    assert md.count(": not evaluated\n") == sum(c.banded or c.evaluator != "unscored" for c in load_claims().claims)
 
 
 def test_folder_without_run_files_raises_config_error(tmp_path, paper_runs):

@@ -30,14 +30,16 @@ def test_flip_table_names_fragile_findings_and_what_flips_them():
         "blade_cn:low": {"overrides": {}, "runs": {}, "n_runs": 10},  # not finished: left out
     }}
     rows = {r["id"]: r for r in sens.flip_table(study)}
-    assert rows["nominal_tracking"]["verdict"] == "fragile"
-    assert rows["nominal_tracking"]["flipped_by"] == ["drag_surge:low"]
-    assert rows["smc_better_under_faults"]["verdict"].startswith("not reproduced; holds at some end")
-    assert rows["smc_better_under_faults"]["flipped_by"] == ["drag_surge:high"]
-    assert rows["fr_hardest_for_pid"]["verdict"] == "robust"
-    assert rows["fl_degrades_x"]["verdict"] == "not evaluated"
+    f = sens.FINDING_IDS
+    assert rows[f[0]]["verdict"] == "fragile"
+    assert rows[f[0]]["flipped_by"] == ["drag_surge:low"]
+    assert rows[f[1]]["verdict"].startswith("not reproduced; holds at some end")
+    assert rows[f[1]]["flipped_by"] == ["drag_surge:high"]
+    assert rows[f[2]]["verdict"] == "robust"
+    assert rows[f[3]]["verdict"] == "not evaluated"
+    assert rows[f[5]]["verdict"] == "not evaluated"  # no plant has a verdict for it
     md = sens.study_markdown(study)
-    assert "| nominal_tracking | holds | fragile | drag_surge:low |" in md
+    assert f"| {f[0]} | holds | fragile | drag_surge:low |" in md
     assert "blade_cn:low |" not in md
 
 

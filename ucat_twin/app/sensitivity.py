@@ -1,10 +1,11 @@
-"""How robust is each of the paper's five findings against the plant's uncertain parameters?
+"""How robust is each of the paper's claims against the plant's uncertain parameters?
 
 ``ucat-twin sensitivity`` (or ``python -m ucat_twin.app.sensitivity``) runs the paper's ten runs
 (PAPER_SCENARIOS, one lap each) on the ``derived`` plant at its nominal values, then for each
 uncertain value of the set (ucat_twin.core.paramsets.ParameterSet.uncertain) at the low and the
 high end of its range, the others nominal: 1 + 2 x 14 = 29 plants, 290 runs, on a process pool.
-Each plant's runs give the five findings (ucat_twin.report findings_from_metrics); a finding that
+Each plant's runs give the claims' verdicts (ucat_twin.report findings_from_metrics: one per plain
+claim, one per band of a banded claim, ids FINDING_IDS); a verdict that
 holds at the nominal plant but not at some end of a range is *fragile*, named with the parameter
 and end that flip it (and one that fails at the nominal plant but holds at some end is reported
 with what would make it hold).
@@ -28,8 +29,7 @@ from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.io import write_json, write_text
 from ucat_twin.core.paramsets import DEFAULT_SET, parameter_set, vary
 
-FINDING_IDS = ("nominal_tracking", "smc_better_under_faults", "fr_hardest_for_pid", "fl_degrades_x",
-               "rl_hurts_pid_heading")
+from ucat_twin.report.findings import FINDING_IDS
 
 
 def _findings_from_metrics(metrics: dict) -> list[dict]:
@@ -154,18 +154,19 @@ def study_markdown(study: dict) -> str:
     from ucat_twin.sim.scenario import PAPER_SCENARIOS
 
     pset = parameter_set(study["set"])
-    lines = [f"# Sensitivity of the paper's findings, plant set `{study['set']}`", "",
+    lines = [f"# Sensitivity of the paper's claims, plant set `{study['set']}`", "",
              "Each uncertain value at the low and high end of its range, the others nominal; the ten "
              "paper runs each (`ucat-twin sensitivity`).", "",
-             "| finding | nominal | verdict | flipped by |", "|---|---|---|---|"]
+             "| claim (@band %) | nominal | verdict | flipped by |", "|---|---|---|---|"]
     for r in flip_table(study):
         nom = {True: "holds", False: "fails", None: "n/a"}[r["nominal"]]
         lines.append(f"| {r['id']} | {nom} | {r['verdict']} | {', '.join(r['flipped_by']) or '-'} |")
     lines += ["", "## Ranges", "", "| value | nominal | low | high | unit |", "|---|---:|---:|---:|---|"]
     for u in pset.uncertain.values():
         lines.append(f"| {u.name} | {u.nominal:.4g} | {u.low:.4g} | {u.high:.4g} | {u.unit} |")
-    lines += ["", "## Position RMS (m) of the ten runs per plant, and the findings (1 = holds)", ""]
-    head = "| plant | " + " | ".join(PAPER_SCENARIOS) + " | findings 1-5 |"
+    lines += ["", "## Position RMS (m) of the ten runs per plant, and the verdicts (1 = holds, in the order of "
+              "the table above)", ""]
+    head = "| plant | " + " | ".join(PAPER_SCENARIOS) + " | verdicts |"
     lines += [head, "|---|" + "---:|" * len(PAPER_SCENARIOS) + "---|"]
     for label, r in _done(study).items():
         cells = [_v(r["runs"].get(n, {}).get("rms_position")) for n in PAPER_SCENARIOS]

@@ -6,11 +6,11 @@ Which maps are drawn depends on the axes the campaign varies:
   over fault time x failing fin, one panel per controller (PID, SMC);
 - ``robustness_current.png``: with current_speed and current_direction_deg axes: the position RMS
   over direction x speed, one panel per controller and fault case (fault_fin values);
-- ``findings_fraction.png``: when the bases hold the paper's ten runs: for each of the paper's five
-  findings, the fraction of design points (e.g. sampled plants) in which it holds, with a Wilson
-  95% interval. The findings are the report's own (``findings_from_metrics``) evaluated on the ten
-  runs of each point;
-- ``summary.md``: counts, throughput, per-base statistics, worst samples, the findings table.
+- ``findings_fraction.png``: when the bases hold the paper's ten runs: for each verdict of the
+  paper's claims (one per plain claim, one per band of a banded claim), the fraction of design
+  points (e.g. sampled plants) in which it holds, with a Wilson 95% interval. The verdicts are the
+  report's own (``findings_from_metrics``, the claims table) evaluated on the ten runs of each point;
+- ``summary.md``: counts, throughput, per-base statistics, worst samples, the claims table.
 
 A cell that holds several samples (other axes varied too) shows their mean. A run that stopped
 on a divergence has no meaningful RMS: it is drawn as a crossed grey cell and counted apart.
@@ -53,7 +53,7 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 
 def paper_findings(metrics_by_name: dict[str, dict]) -> list[dict]:
-    """The paper's five findings on one set of runs keyed by scenario name: the report layer's
+    """The claims' flat verdicts on one set of runs keyed by scenario name: the report layer's
     ``findings_from_metrics`` (one implementation for single runs and campaigns)."""
     from ucat_twin.report import findings_from_metrics
 
@@ -233,7 +233,7 @@ def current_map(rows, path: Path, title: str) -> Path:
 
 
 def findings_by_point(rows) -> tuple[list[dict], int]:
-    """For each design point holding all ten paper runs: the five findings. Returns (list of
+    """For each design point holding all ten paper runs: the claims' verdicts. Returns (list of
     {point, findings}, number of points missing a run)."""
     groups: dict[str, dict[str, dict]] = defaultdict(dict)
     points: dict[str, dict] = {}
@@ -250,7 +250,7 @@ def findings_by_point(rows) -> tuple[list[dict], int]:
 
 
 def findings_table(per_point: list[dict]) -> list[dict]:
-    """Per finding: id, claim, points where it holds / is evaluated, fraction, Wilson 95% interval."""
+    """Per verdict: id, claim, points where it holds / is evaluated, fraction, Wilson 95% interval."""
     table = []
     if not per_point:
         return table
@@ -265,7 +265,7 @@ def findings_table(per_point: list[dict]) -> list[dict]:
 
 
 def findings_map(table: list[dict], path: Path, title: str) -> Path:
-    fig, axs = _figure(1, 1, w=6.5, h=3.2)
+    fig, axs = _figure(1, 1, w=7.5, h=max(3.2, 0.6 + 0.16 * len(table)))
     ax = axs[0][0]
     y = np.arange(len(table))[::-1]
     frac = np.array([t["fraction"] for t in table])
@@ -276,9 +276,9 @@ def findings_map(table: list[dict], path: Path, title: str) -> Path:
     ax.errorbar(frac[ok], y[ok], xerr=[np.clip(frac - lo, 0, 1)[ok], np.clip(hi - frac, 0, 1)[ok]], fmt="none",
                 ecolor="black", capsize=3)
     ax.set_yticks(y)
-    ax.set_yticklabels([f"{t['id']}\n({t['holds']}/{t['evaluated']})" for t in table], fontsize=7)
+    ax.set_yticklabels([f"{t['id']} ({t['holds']}/{t['evaluated']})" for t in table], fontsize=6)
     ax.set_xlim(0, 1)
-    ax.set_xlabel("fraction of design points in which the finding holds (whiskers: Wilson 95% interval)",
+    ax.set_xlabel("fraction of design points in which the verdict holds (whiskers: Wilson 95% interval)",
                   fontsize=8)
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)
@@ -330,8 +330,8 @@ def summary_markdown(campaign, rows, store, table, missing_points, figures) -> s
         lines.append(f"| {b} | {len(rs)} | {sum(not r['complete'] for r in rs)} | {_fmt(float(np.median(arr)))} | "
                      f"{_fmt(float(np.percentile(arr, 90)))} | {_fmt(float(np.max(arr)))} | {wtxt or '-'} |")
     if table:
-        lines += ["", "## The paper's five findings across the design points", "",
-                  "| finding | holds in | fraction | Wilson 95% interval |", "|---|---|---|---|"]
+        lines += ["", "## The paper's claims across the design points", "",
+                  "| claim | holds in | fraction | Wilson 95% interval |", "|---|---|---|---|"]
         for t in table:
             lines.append(f"| {t['claim']} | {t['holds']}/{t['evaluated']} | {_fmt(t['fraction'], 2)} | "
                          f"[{_fmt(t['ci95'][0], 2)}, {_fmt(t['ci95'][1], 2)}] |")
@@ -367,7 +367,7 @@ def make_campaign_report(campaign, folder: Path, samples: int | None = None,
             table = findings_table(per_point)
             if table:
                 figures.append(findings_map(table, folder / FINDINGS_PNG,
-                                            f"{campaign.name}: the paper's findings over {len(per_point)} points"))
+                                            f"{campaign.name}: the paper's claims over {len(per_point)} points"))
         write_text(folder / SUMMARY_MD, summary_markdown(campaign, rows, store, table, missing, figures))
     finally:
         store.close()

@@ -529,7 +529,7 @@ def evaluate_claim(claim: Claim, metrics: Mapping[str, dict], table: ClaimsTable
     present = {n: metrics[n] for n in claim.runs if n in metrics}
     missing = [n for n in claim.runs if n not in metrics]
     if claim.evaluator == "unscored":
-        res["explanation"] = "not scored: " + claim.reading
+        res["explanation"] = " ".join(claim.reading.split())
         return res
     if missing:
         res["explanation"] = f"not run: {', '.join(missing)}"
@@ -579,7 +579,7 @@ def band_summary(bands: Sequence[float], holds_at: Sequence[bool | None]) -> str
             runs.append((start, a))
             start = b
     parts = [f"{100 * bands[s]:g}" + (f"-{100 * bands[e]:g}" if e > s else "") for s, e in runs]
-    return "holds at bands " + ", ".join(parts) + " %"
+    return ("holds at band " if len(idx) == 1 else "holds at bands ") + ", ".join(parts) + " %"
 
 
 def verdict_text(res: dict) -> str:

@@ -12,7 +12,9 @@ Files written by :func:`make_report` (each atomically, see :mod:`ucat_twin.repor
 - ``saturation.png``: fraction of control ticks with a saturated allocation, per run;
 - ``run_<name>.png``: one figure per run that is not one of the paper's ten;
 - ``rms_table.md`` / ``rms_table.csv``: one row per run;
-- ``findings.json`` / ``findings.md``: the paper's five findings on the runs (data / a Markdown list).
+- ``findings.json`` / ``findings.md``: the paper's claims (``ucat_twin/report/claims.toml``) scored on
+  the runs: every result with its numbers / every claim in full (quotation, reading, verdict);
+- ``claims.md``: the verdict table and the band table, for the documentation to include.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from pathlib import Path
 from typing import Sequence
 
 from ucat_twin.report.figures import figure_names, write_figure
-from ucat_twin.report.findings import findings_jsonable, findings_markdown, findings_of_runs
+from ucat_twin.report.claims import claims_markdown, findings_markdown, results_jsonable
+from ucat_twin.report.findings import claims_of_runs, findings_jsonable
 from ucat_twin.report.output import write_text
 from ucat_twin.report.runs import Run, load_runs
 from ucat_twin.report.tables import table_csv, table_markdown, table_rows
@@ -42,16 +45,17 @@ def write_report(runs: Sequence[Run], out_dir: str | Path) -> list[Path]:
     (so that a caller can check its output folder in between, once the input is known to be good)."""
     names = figure_names(runs)
     rows = table_rows(runs)
-    found = findings_of_runs(runs)
+    found = claims_of_runs(runs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = [write_figure(name, runs, out) for name in names]
     written.append(write_text(out / "rms_table.md", table_markdown(rows)))
     written.append(write_text(out / "rms_table.csv", table_csv(rows)))
     # as ucat_twin.core.io.write_json writes it
-    written.append(write_text(out / "findings.json", json.dumps(findings_jsonable(found), indent=2, sort_keys=True)
-                              + "\n"))
+    written.append(write_text(out / "findings.json", json.dumps(findings_jsonable(results_jsonable(found)), indent=2,
+                                                                sort_keys=True) + "\n"))
     written.append(write_text(out / "findings.md", findings_markdown(found)))
+    written.append(write_text(out / "claims.md", claims_markdown(found)))
     return written
 
 

@@ -68,6 +68,15 @@ def one_of(values: Sequence[str]) -> Spec:
     return Spec(lambda v: isinstance(v, str) and v in values, "one of " + ", ".join(values))
 
 
+def _numbers_in(v, depth: int) -> bool:
+    """An object nested ``depth`` deep whose leaves are numbers within +-VALUE_MAX, NaN or null."""
+    if not isinstance(v, dict):
+        return False
+    if depth > 1:
+        return all(_numbers_in(x, depth - 1) for x in v.values())
+    return all(x is None or (_is_number(x) and (math.isnan(x) or abs(x) <= VALUE_MAX)) for x in v.values())
+
+
 BOOLEAN = Spec(lambda v: isinstance(v, bool), "true or false")
 
 _RMS = number(0.0, VALUE_MAX, nan=True, null=True, unit="(m or rad)")
@@ -88,6 +97,12 @@ METRICS_FIELDS: dict[str, tuple[Spec, bool]] = {
     "detected": (Spec(lambda v: isinstance(v, dict), "an object fin -> detection time (s)"), False),
     "error_time_s": (number(0.0, VALUE_MAX, null=True, unit="s"), False),
     "error_quantity": (string(null=True), False),
+    "mean_error": (Spec(lambda v: _numbers_in(v, 1), "an object {x, y, z, psi} of numbers (m, rad) or null"), False),
+    "command_tv_per_s": (Spec(lambda v: _numbers_in(v, 2), "an object {zero_direction, amplitude} of objects fin -> "
+                                                           "number (rad/s) or null"), False),
+    "zero_direction_near_pi_fraction": (Spec(lambda v: _numbers_in(v, 1), "an object fin -> number or null"), False),
+    "zero_direction_sign_changes_per_s": (Spec(lambda v: _numbers_in(v, 1), "an object fin -> number (1/s) or null"),
+                                          False),
 }
 RMS_FIELDS: dict[str, Spec] = {k: _RMS for k in ("x", "y", "z", "psi")}
 FAULT_FIELDS: dict[str, tuple[Spec, bool]] = {
@@ -96,8 +111,11 @@ FAULT_FIELDS: dict[str, tuple[Spec, bool]] = {
     "time": (_TIME, True),
     "effectiveness": (number(0.0, 1.0, null=True), False),
 }
-#: The metrics fields the paper's findings read (:mod:`ucat_twin.report.findings`).
-FINDINGS_FIELDS: tuple[str, ...] = ("complete", "duration_s", "duration_requested_s", "rms", "rms_position")
+#: The metrics fields the paper's claims read (:mod:`ucat_twin.report.claims`); the last four are
+#: optional (metrics of an older version lack them: the claims that need them are not evaluated).
+FINDINGS_FIELDS: tuple[str, ...] = ("complete", "duration_s", "duration_requested_s", "rms", "rms_position", "faults",
+                                    "mean_error", "command_tv_per_s", "zero_direction_near_pi_fraction",
+                                    "zero_direction_sign_changes_per_s")
 
 
 def _shown(v) -> str:
