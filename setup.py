@@ -1,7 +1,8 @@
 """Packaging beyond what pyproject.toml can say: ship the repository's top-level ``models/`` and
 ``scenarios/`` folders (the layout is fixed) inside the package as ``ucat_twin/models`` and
 ``ucat_twin/scenarios`` (with every subfolder of scenarios, e.g. ``campaigns/``), so an installed
-wheel finds them through :mod:`importlib.resources` (``ucat_twin/core/resources.py``).
+wheel finds them through :mod:`importlib.resources` (``ucat_twin/core/resources.py``); and the
+data files that live beside the code (``ucat_twin/report/claims.toml``).
 Everything else (name, version, dependencies, scripts) is in pyproject.toml.
 """
 from pathlib import Path
@@ -25,8 +26,10 @@ def _data_packages():
 
 
 _PACKAGE_DATA = _data_packages()
+#: data files that live inside a code package (the report's claims table).
+CODE_PACKAGE_DATA = {"ucat_twin.report": ["claims.toml"]}
 setup(
     packages=find_packages(include=["ucat_twin", "ucat_twin.*"]) + list(_PACKAGE_DATA),
     package_dir={pkg: folder for pkg, (folder, _) in DATA.items()},
-    package_data=_PACKAGE_DATA,
+    package_data={**_PACKAGE_DATA, **CODE_PACKAGE_DATA},
 )

@@ -22,6 +22,7 @@ import pytest
 from ucat_twin.app.cli import RENDERS_DIR, build_parser
 from ucat_twin.core.resources import data_dir
 from ucat_twin.plant.mjcf import MODELS_DIR
+from ucat_twin.report.claims import load_claims
 from ucat_twin.sim.scenario import SCENARIO_DIR, list_scenarios, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -35,6 +36,7 @@ def _shipped_data() -> set[str]:
     out = {f"ucat_twin/models/{p.relative_to(REPO / 'models').as_posix()}" for p in (REPO / "models").rglob("*.xml")}
     out |= {f"ucat_twin/scenarios/{p.relative_to(REPO / 'scenarios').as_posix()}"
             for p in (REPO / "scenarios").rglob("*.toml")}
+    out.add("ucat_twin/report/claims.toml")  # the claims table the report scores
     return out
 
 
@@ -96,6 +98,10 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     site = Path(where[0]).resolve().parent
     assert tmp_path / "venv" in site.parents, f"ucat_twin imported from {site}, not the fresh venv"
     assert Path(where[1]) == site / "scenarios"
+
+    n_claims = _check([str(py), "-c", "from ucat_twin.report.claims import load_claims; "
+                       "print(len(load_claims().claims))"], work, env, 60).stdout
+    assert int(n_claims) == len(load_claims().claims)
 
     listed = _check([str(venv_bin / "ucat-twin"), "list"], work, env, 60).stdout
     rows = {line.split()[0] for line in listed.splitlines() if line.strip()}

@@ -290,6 +290,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated s per run (default: one lap)")
     p.add_argument("--only", nargs="+", default=None, metavar="VALUE", help="only these uncertain values")
     p.set_defaults(func=cmd_sensitivity)
+
+    p = sub.add_parser("readings", help="the paper's claims in three readings of its trial, side by side",
+                       description="Run the ten paper runs and the findings_robustness campaign in each reading: "
+                       "(a) the paper's gains with the plant as the SMC's nominal model, (b) the paper's gains with "
+                       "the lab_sim model, (c) gains tuned on the nominal lap (scenarios/gains/tuned_*.toml), "
+                       "frozen; write OUT/readings.md (one verdict column per reading, the robustness fractions) "
+                       "and OUT/readings.json. A reading that cannot be built is reported as not available.",
+                       epilog="examples:\n  ucat-twin readings                       # full: 3 x (10 + 640) laps\n"
+                       "  ucat-twin readings --samples 2 --duration 5 --out /tmp/r   # a quick look",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
+    p.add_argument("--runs", type=Path, default=None, help="campaign stores (default runs/readings/READING/)")
+    p.add_argument("--samples", type=_nonneg_int("--samples"), default=None,
+                   help="sampled plants per campaign (default: the campaign file's 64)")
+    p.add_argument("--workers", type=_nonneg_int("--workers"), default=None,
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="simulated s per run (default: one lap)")
+    p.add_argument("--only", nargs="+", default=None, metavar="READING",
+                   help="only these readings (paper_gains_plant_model, paper_gains_lab_sim_model, tuned_gains)")
+    p.add_argument("--no-campaign", action="store_true", help="the ten paper runs only, no robustness campaign")
+    p.set_defaults(func=cmd_readings)
     return ap
 
 
@@ -458,6 +480,15 @@ def cmd_bench(args) -> int:
             raise BadInput(f"--campaign-laps: must be >= 1, got {args.campaign_laps}")
         return bench.campaign_main(laps=args.campaign_laps)
     return bench.main(quick=args.quick, main_job=args.main_job)
+
+
+def cmd_readings(args) -> int:
+    from ucat_twin.app import readings
+
+    check_writable_dir(args.out)
+    return readings.run_cli(args.out, keys=args.only, samples=args.samples, workers=args.workers,
+                            duration=args.duration, runs_dir=args.runs or readings.DEFAULT_RUNS,
+                            campaign=not args.no_campaign)
 
 
 def cmd_sensitivity(args) -> int:

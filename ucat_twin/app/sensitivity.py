@@ -75,7 +75,8 @@ def _run(job: tuple[str, str, str, dict, float | None]) -> tuple[str, str, dict]
     result = sim.run()
     m = result.metrics
     keep = {k: m.get(k) for k in ("rms", "rms_position", "saturation_fraction", "complete", "duration_s",
-                                   "duration_requested_s", "error")}
+                                   "duration_requested_s", "error", "faults", "mean_error", "command_tv_per_s",
+                                   "zero_direction_near_pi_fraction", "zero_direction_sign_changes_per_s")}
     return label, scenario_name, keep
 
 
