@@ -188,6 +188,12 @@ def test_findings_check_the_fields_they_read():
         fnd.findings_from_metrics({"nominal_pid": {**m, "rms": {**m["rms"], "x": "0.1"}}})
     with pytest.raises(ConfigError, match=r"metrics of 'fr_smc': complete: missing"):
         fnd.findings_from_metrics({"fr_smc": {k: v for k, v in m.items() if k != "complete"}})
+    # the command fields the claims read: optional, but numbers where present
+    tv = {"zero_direction": {"FR": 1.0, "RR": "fast"}, "amplitude": {}}
+    with pytest.raises(ConfigError, match=r"metrics of 'rr_pid': command_tv_per_s: got"):
+        fnd.findings_from_metrics({"rr_pid": {**m, "command_tv_per_s": tv}})
+    with pytest.raises(ConfigError, match=r"zero_direction_near_pi_fraction: got \[0.5\]"):
+        fnd.findings_from_metrics({"fl_pid": {**m, "zero_direction_near_pi_fraction": [0.5]}})
 
 
 def test_two_other_runs_drawn_into_one_file_are_refused(tmp_path):

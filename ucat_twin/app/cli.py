@@ -298,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "frozen; write OUT/readings.md (one verdict column per reading, the robustness fractions) "
                        "and OUT/readings.json. A reading that cannot be built is reported as not available.",
                        epilog="examples:\n  ucat-twin readings                       # full: 3 x (10 + 640) laps\n"
-                       "  ucat-twin readings --samples 2 --duration 5 --out /tmp/r   # a quick look",
+                       "  ucat-twin readings --samples 2 --duration 5 --out quick-look   # a quick look",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
     p.add_argument("--runs", type=Path, default=None, help="campaign stores (default runs/readings/READING/)")

@@ -267,8 +267,10 @@ def check_out(folder: Path) -> Path:
 
 
 def run_cli(out: Path, *, keys: Sequence[str] | None = None, samples: int | None = None, workers: int | None = None,
-            duration: float | None = None, runs_dir: Path = DEFAULT_RUNS, campaign: bool = True, stream=None) -> int:
-    """The command: check the options, run every reading, write OUT/readings.md and .json."""
+            duration: float | None = None, runs_dir: Path = DEFAULT_RUNS, campaign: bool = True, stream=None,
+            scenario_dir: Path | None = None) -> int:
+    """The command: check the options, run every reading, write OUT/readings.md and .json
+    (``scenario_dir``: where the gains files are looked for, default the shipped scenarios/)."""
     import sys
 
     from ucat_twin.report.findings import findings_jsonable
@@ -289,7 +291,8 @@ def run_cli(out: Path, *, keys: Sequence[str] | None = None, samples: int | None
     if runs_dir.exists() and not runs_dir.is_dir():
         raise ConfigError(f"--runs {str(runs_dir)!r}: not a folder")
     study = run_readings(keys=keys, samples=samples, workers=workers, duration=duration, runs_dir=runs_dir,
-                         campaign=campaign, progress=lambda text: print(text, file=stream, flush=True))
+                         campaign=campaign, progress=lambda text: print(text, file=stream, flush=True),
+                         scenario_dir=scenario_dir)
     md = readings_markdown(study)
     text = json_text(findings_jsonable(study))
     out.mkdir(parents=True, exist_ok=True)

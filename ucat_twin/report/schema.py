@@ -111,9 +111,10 @@ FAULT_FIELDS: dict[str, tuple[Spec, bool]] = {
     "time": (_TIME, True),
     "effectiveness": (number(0.0, 1.0, null=True), False),
 }
-#: The metrics fields the paper's claims read (:mod:`ucat_twin.report.claims`); the last four are
-#: optional (metrics of an older version lack them: the claims that need them are not evaluated).
-FINDINGS_FIELDS: tuple[str, ...] = ("complete", "duration_s", "duration_requested_s", "rms", "rms_position", "faults",
+#: The metrics fields the paper's claims read (:mod:`ucat_twin.report.claims`; ``faults`` only where
+#: present, for the healthy fins); the last four are optional (metrics of an older version lack
+#: them: the claims that need them are not evaluated).
+FINDINGS_FIELDS: tuple[str, ...] = ("complete", "duration_s", "duration_requested_s", "rms", "rms_position",
                                     "mean_error", "command_tv_per_s", "zero_direction_near_pi_fraction",
                                     "zero_direction_sign_changes_per_s")
 
