@@ -44,6 +44,8 @@ def oracle_compute_metrics(log, scenario, error=None) -> dict:
         ],
         "seed": scenario.seed,
         "parameters": getattr(getattr(scenario, "model", None), "parameters", None),
+        # a scenario field (the law's resolved gain table), not accumulated; the synthetic scenarios have none
+        "gains": scenario.controller.gains_table() if hasattr(scenario.controller, "gains_table") else None,
         "complete": error is None,
         "ticks": n,
         "duration_s": float(log["t"][-1]) if n else 0.0,

@@ -237,8 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p)
     p.set_defaults(func=cmd_view)
 
-    p = sub.add_parser("report", help="paper-style figures and the RMS table from finished runs",
-                       description="Make the paper-style figures (Figs. 6-11) and the RMS table from "
+    p = sub.add_parser("report", help="paper-style figures, the RMS table and the claims from finished runs",
+                       description="Make the paper-style figures (Figs. 6-11), the RMS table and the paper's "
+                       "claims scored (findings.md/.json, claims.md) from "
                        f"finished run folders (each holding {METRICS_FILE} and {LOG_FILE}).",
                        epilog="example: ucat-twin report runs/* --out renders/")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
