@@ -26,7 +26,7 @@ def _gains_dir(tmp_path: Path) -> Path:
     (folder / "gains" / "tuned_pid.toml").write_text(
         '[controller]\ntype = "pid"\n\n[controller.pid]\nkp = { x = 2.5, z = 6.0, psi = 0.5 }\n')
     (folder / "gains" / "tuned_smc.toml").write_text(
-        '[controller]\ntype = "smc"\n\n[controller.smc]\nk = { x = 1.2 }\nalpha = { psi = 2.0 }\n')
+        '[controller]\ntype = "smc"\na_max = 1.1\n\n[controller.smc]\nk = { x = 1.2 }\nalpha = { psi = 2.0 }\n')
     return folder
 
 
@@ -41,6 +41,11 @@ def test_tuned_reading_takes_the_gains_files_and_keeps_the_rest(tmp_path):
     smc = rd.reading_scenario(TUNED, load_scenario(SCENARIO_DIR / "fr_smc.toml"), folder)
     assert smc.controller.gains.k[x] == 1.2 and smc.controller.gains.alpha[psi] == 2.0
     assert smc.controller.gains.k[z] == SMCGains().k[z]
+    assert smc.controller.a_max == 1.1  # the file's other [controller] fields come with its gains
+    assert pid.controller.a_max == load_scenario(SCENARIO_DIR / "rl_pid.toml").controller.a_max
+    (folder / "gains" / "tuned_pid.toml").write_text('[controller]\ntype = "smc"\n[controller.pid]\nkp = { x = 2.0 }\n')
+    with pytest.raises(ConfigError, match=r"tuned_pid.toml: controller.type: got 'smc'; allowed: 'pid'"):
+        rd.reading_scenario(TUNED, load_scenario(SCENARIO_DIR / "rl_pid.toml"), folder)
     with pytest.raises(ConfigError, match=r"tuned_pid.toml: missing \(write it with: ucat-twin tune pid"):
         rd.reading_scenario(TUNED, load_scenario(SCENARIO_DIR / "rl_pid.toml"), tmp_path / "nowhere")
 

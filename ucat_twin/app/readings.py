@@ -14,7 +14,8 @@ set's uncertainty box) in each of three readings:
     field);
 (c) ``tuned_gains``: the gains ``ucat-twin tune`` found on this plant's nominal lap
     (``scenarios/gains/tuned_pid.toml``, ``scenarios/gains/tuned_smc.toml``), frozen for every
-    fault run, the scenario's default nominal model.
+    fault run, with the nominal model they were tuned with (the file's ``[controller]`` fields, as
+    a scenario that bases on the file gets them).
 
 Each reading changes the scenarios only: the plants, faults, seeds and the claims table are the
 same. No reading, band or tuning objective was chosen by looking at the fault runs or at the
@@ -80,18 +81,21 @@ READINGS: tuple[Reading, ...] = (
 READING_KEYS = tuple(r.key for r in READINGS)
 
 
-def _gains_table(path: Path, ctype: str) -> dict:
-    """The ``[controller.<ctype>]`` table of a gains file; ConfigError naming what is wrong."""
+def _gains_file(path: Path, ctype: str) -> dict:
+    """The ``[controller]`` table of a gains file (its ``<ctype>`` gain table and any other field it
+    sets, e.g. the nominal model the gains were tuned with); ConfigError naming what is wrong."""
     if not path.is_file():
         raise ConfigError(f"{path}: missing (write it with: ucat-twin tune {ctype} --out {path})")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise ConfigError(f"{path}: not a readable gains file ({' '.join(str(err).split())})") from None
-    table = (data.get("controller") or {}).get(ctype)
-    if not isinstance(table, dict) or not table:
+    ctl = data.get("controller")
+    if not isinstance(ctl, dict) or not isinstance(ctl.get(ctype), dict) or not ctl[ctype]:
         raise ConfigError(f"{path}: controller.{ctype}: missing; allowed: the gain table written by ucat-twin tune")
-    return table
+    if ctl.get("type", ctype) != ctype:
+        raise ConfigError(f"{path}: controller.type: got {ctl['type']!r}; allowed: {ctype!r}")
+    return ctl
 
 
 def reading_scenario(reading: Reading, base, scenario_dir: Path | None = None):
@@ -105,10 +109,13 @@ def reading_scenario(reading: Reading, base, scenario_dir: Path | None = None):
     ctl.update(reading.controller)
     ctype = ctl.get("type")
     if ctype in reading.gains_files:
-        table = _gains_table(folder / reading.gains_files[ctype], ctype)
+        # as a scenario that bases on the gains file: its [controller] fields over the scenario's
+        # (the nominal model the gains were tuned with, if it names one), its gain table merged key by key
+        fctl = _gains_file(folder / reading.gains_files[ctype], ctype)
         merged = dict(ctl.get(ctype) or {})
-        for gain, per_dof in table.items():
+        for gain, per_dof in fctl[ctype].items():
             merged[gain] = {**(merged.get(gain) or {}), **per_dof} if isinstance(per_dof, dict) else per_dof
+        ctl.update({k: v for k, v in fctl.items() if k not in ("type", ctype)})
         ctl[ctype] = merged
     return scenario_from_dict(data, source=f"reading {reading.key}: {base.name}")
 
