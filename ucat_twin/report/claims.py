@@ -315,7 +315,8 @@ def _field(m: dict, name: str, *keys):
     for k in keys:
         v = v.get(k) if isinstance(v, Mapping) else None
     if v is None:
-        raise _Undecided(f"metrics of {m.get('scenario', '?')} lack {'.'.join((name,) + keys)} (an older version wrote them)")
+        what = ".".join((name,) + keys)
+        raise _Undecided(f"metrics of {m.get('scenario', '?')} lack {what} (an older version wrote them)")
     return num(v)
 
 
@@ -416,7 +417,8 @@ def _ev_smoothness(p, ms, table):
             nums[f"{n}_tv_per_s"] = vals[n]
         ratio = _ratio(vals[rough], vals[smooth])
         if math.isnan(ratio):
-            raise _Undecided(f"no total variation to compare ({rough} {_fmt(vals[rough])}, {smooth} {_fmt(vals[smooth])})")
+            raise _Undecided(f"no total variation to compare ({rough} {_fmt(vals[rough])}, "
+                             f"{smooth} {_fmt(vals[smooth])})")
         nums[f"{rough}/{smooth}"] = ratio
         ratios.append(ratio)
         parts.append(f"{p['signal'].replace('_', '-')} total variation per s (mean of {', '.join(fins)}) "

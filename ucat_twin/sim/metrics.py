@@ -331,7 +331,8 @@ def tracking_errors(log) -> dict[str, np.ndarray]:
 
 
 __all__ = ["METRIC_ACC", "MA_ROWS", "MA_FINITE", "MA_LAST_T", "MA_SUM", "MA_COMP", "MA_MAX_ABS", "MA_DEPTH_MIN",
-           "MA_DEPTH_MAX", "MA_PREV", "MA_SIZE", "MS_X", "MS_Y", "MS_Z", "MS_PSI", "MS_POS", "MS_SAT", "MS_SCALE", "MS_THRUST",
+           "MA_DEPTH_MAX", "MA_PREV", "MA_SIZE",
+           "MS_X", "MS_Y", "MS_Z", "MS_PSI", "MS_POS", "MS_SAT", "MS_SCALE", "MS_THRUST",
            "MS_ERR", "MS_TV_AMP", "MS_TV_ZERO", "MS_NEAR_PI", "MS_SIGN", "NEAR_PI_MIN", "COMMAND_METRICS",
            "N_SUMS", "metrics_reset_kernel", "metrics_accumulate_kernel", "metrics_accumulate_rows_kernel",
            "metrics_accumulate_batch_kernel",
