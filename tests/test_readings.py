@@ -50,14 +50,21 @@ def test_tuned_reading_takes_the_gains_files_and_keeps_the_rest(tmp_path):
         rd.reading_scenario(TUNED, load_scenario(SCENARIO_DIR / "rl_pid.toml"), tmp_path / "nowhere")
 
 
-def test_a_reading_that_cannot_be_built_is_reported_not_run(tmp_path):
+def test_a_reading_that_cannot_be_built_is_reported_and_the_others_run(tmp_path):
+    # the paper's gains with either model, 1 s runs, no campaign; the tuned reading without gains files
     out = tmp_path / "out"
-    assert rd.run_cli(out, keys=["tuned_gains"], campaign=False, scenario_dir=tmp_path, stream=None) == 0
+    assert rd.run_cli(out, duration=1.0, campaign=False, scenario_dir=tmp_path, stream=None) == 0
     study = json.loads((out / "readings.json").read_text())
-    (entry,) = study["readings"]
-    assert entry["available"] is False and "tuned_pid.toml: missing" in entry["reason"] and "claims" not in entry
+    a, b, c = study["readings"]
+    assert c["available"] is False and "tuned_pid.toml: missing" in c["reason"] and "claims" not in c
+    for entry, model in ((a, "plant"), (b, "lab_sim")):
+        assert entry["available"] is True and len(entry["claims"]) == len(study["claims"])
+        assert entry["runs"]["fr_smc"]["nominal_model"]["model"] == model
+        assert entry["runs"]["fr_pid"]["gains"] == entry["runs"]["nominal_pid"]["gains"]  # Table 4, frozen
+    # the PID takes no model: its runs are the same in both readings, bit for bit
+    assert a["runs"]["rl_pid"] == b["runs"]["rl_pid"] and a["runs"]["rl_smc"] != b["runs"]["rl_smc"]
     md = (out / "readings.md").read_text()
-    assert "*not available*" in md and rd.STATEMENT in md
+    assert "*not available*" in md and rd.STATEMENT in md and "Robustness" not in md
 
 
 def test_readings_command_on_a_tiny_configuration(tmp_path):

@@ -81,20 +81,32 @@ READINGS: tuple[Reading, ...] = (
 READING_KEYS = tuple(r.key for r in READINGS)
 
 
+def _shown_path(path: Path) -> str:
+    """A gains file's path as the messages show it: relative to the shipped scenarios' parent
+    (``scenarios/gains/tuned_pid.toml``) when it is there, else as given."""
+    from ucat_twin.sim.scenario import SCENARIO_DIR
+
+    try:
+        return str(Path(path).resolve().relative_to(SCENARIO_DIR.resolve().parent))
+    except ValueError:
+        return str(path)
+
+
 def _gains_file(path: Path, ctype: str) -> dict:
     """The ``[controller]`` table of a gains file (its ``<ctype>`` gain table and any other field it
     sets, e.g. the nominal model the gains were tuned with); ConfigError naming what is wrong."""
+    shown = _shown_path(path)
     if not path.is_file():
-        raise ConfigError(f"{path}: missing (write it with: ucat-twin tune {ctype} --out {path})")
+        raise ConfigError(f"{shown}: missing (write it with: ucat-twin tune {ctype} --out {shown})")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ConfigError(f"{path}: not a readable gains file ({' '.join(str(err).split())})") from None
+        raise ConfigError(f"{shown}: not a readable gains file ({' '.join(str(err).split())})") from None
     ctl = data.get("controller")
     if not isinstance(ctl, dict) or not isinstance(ctl.get(ctype), dict) or not ctl[ctype]:
-        raise ConfigError(f"{path}: controller.{ctype}: missing; allowed: the gain table written by ucat-twin tune")
+        raise ConfigError(f"{shown}: controller.{ctype}: missing; allowed: the gain table written by ucat-twin tune")
     if ctl.get("type", ctype) != ctype:
-        raise ConfigError(f"{path}: controller.type: got {ctl['type']!r}; allowed: {ctype!r}")
+        raise ConfigError(f"{shown}: controller.type: got {ctl['type']!r}; allowed: {ctype!r}")
     return ctl
 
 
@@ -207,7 +219,8 @@ def run_readings(*, keys: Sequence[str] = READING_KEYS, samples: int | None = No
         if progress:
             progress(f"{reading.key}: the ten paper runs")
         metrics = paper_runs(reading, duration, scenario_dir)
-        entry["runs"] = {n: {k: m.get(k) for k in ("complete", "rms", "rms_position", "saturation_fraction")}
+        entry["runs"] = {n: {k: m.get(k) for k in ("complete", "rms", "rms_position", "saturation_fraction", "gains",
+                                                    "nominal_model")}
                          for n, m in metrics.items()}
         entry["claims"] = claims_from_metrics(metrics)
         if campaign:
