@@ -275,8 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p)
     p.set_defaults(func=cmd_view)
 
-    p = sub.add_parser("report", help="paper-style figures and the RMS table from finished runs",
-                       description="Make the paper-style figures (Figs. 6-11) and the RMS table from "
+    p = sub.add_parser("report", help="paper-style figures, the RMS table and the claims from finished runs",
+                       description="Make the paper-style figures (Figs. 6-11), the RMS table and the paper's "
+                       "claims scored (findings.md/.json, claims.md) from "
                        f"finished run folders (each holding {METRICS_FILE} and {LOG_FILE}).",
                        epilog="example: ucat-twin report runs/* --out renders/")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
@@ -358,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example: ucat-twin warm")
     p.set_defaults(func=cmd_warm)
 
-    p = sub.add_parser("sensitivity", help="the paper's findings at the ends of every uncertain plant value",
+    p = sub.add_parser("sensitivity", help="the paper's claims at the ends of every uncertain plant value",
                        description="Run the ten paper runs on the derived plant at its nominal values and "
                        "with each uncertain value at the low and high end of its range (the campaign "
                        "scenarios/campaigns/sensitivity.toml on the campaign engine); write "
@@ -385,6 +386,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_float("--duration"), default=None,
                    help="simulated s per run (default: one lap)")
     p.set_defaults(func=cmd_diagnose)
+
+    p = sub.add_parser("readings", help="the paper's claims in three readings of its trial, side by side",
+                       description="Run the ten paper runs and the findings_robustness campaign in each reading: "
+                       "(a) the paper's gains with the plant as the SMC's nominal model, (b) the paper's gains with "
+                       "the lab_sim model, (c) gains tuned on the nominal lap (scenarios/gains/tuned_*.toml), "
+                       "frozen; write OUT/readings.md (one verdict column per reading, the robustness fractions) "
+                       "and OUT/readings.json. A reading that cannot be built is reported as not available.",
+                       epilog="examples:\n  ucat-twin readings                       # full: 3 x (10 + 640) laps\n"
+                       "  ucat-twin readings --samples 2 --duration 5 --out quick-look   # a quick look",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
+    p.add_argument("--runs", type=Path, default=None, help="campaign stores (default runs/readings/READING/)")
+    p.add_argument("--samples", type=_int_in("--samples", 1, CAMPAIGN_MAX_SAMPLES), default=None,
+                   help="sampled plants per campaign (default: the campaign file's)")
+    p.add_argument("--workers", type=_int_in("--workers", 1, max_workers, f" ({WORKERS_PER_CORE} per usable core)"),
+                   default=None, help="local worker processes (default: one per core)")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="simulated s per run (default: one lap)")
+    p.add_argument("--only", nargs="+", default=None, metavar="READING",
+                   help="only these readings (paper_gains_plant_model, paper_gains_lab_sim_model, tuned_gains)")
+    p.add_argument("--no-campaign", action="store_true", help="the ten paper runs only, no robustness campaign")
+    p.set_defaults(func=cmd_readings)
     return ap
 
 
@@ -602,6 +625,15 @@ def cmd_warm(args) -> int:
     from ucat_twin.app.startup import warm_cli
 
     return warm_cli()
+
+
+def cmd_readings(args) -> int:
+    from ucat_twin.app import readings
+
+    check_writable_dir(args.out)
+    return readings.run_cli(args.out, keys=args.only, samples=args.samples, workers=args.workers,
+                            duration=args.duration, runs_dir=args.runs or readings.DEFAULT_RUNS,
+                            campaign=not args.no_campaign)
 
 
 def _int_option(name: str, text: str, lo: int) -> int:
