@@ -72,10 +72,10 @@ nav:
   - Fault kinds: faults.md
   - Controller: controller.md
   - Tuning: tuning.md
-  # - Results against the paper: results.md
+  - Results against the paper: results.md
   - Diagnostics: diagnostics.md
   - Campaigns: campaigns.md
-  # - Reliability: reliability.md      (campaign and CLI hardening)
+  - Reliability: reliability.md
   - Engine: engine.md
   - Start-up: startup.md
   - Benchmark: benchmark.md
