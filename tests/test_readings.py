@@ -95,13 +95,19 @@ def test_readings_command_on_a_tiny_configuration(tmp_path):
     assert again["readings"][0]["claims"] == entry["claims"]
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["readings", "--only", "mine"], "--only 'mine': not a reading"),
-    (["readings", "--samples", "0"], "--samples: must be >= 1"),
-    (["readings", "--workers", "0"], "--workers: must be >= 1"),
-])
-def test_bad_options_are_one_line_exit_2(argv, match, capsys, tmp_path):
-    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+def test_bad_options_are_one_line_exit_2(capsys, tmp_path):
+    assert main(["readings", "--only", "mine", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
-    assert match in err and "\n" not in err and "Traceback" not in err
+    assert "--only 'mine': not a reading" in err and "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "o" / "readings.json").exists()
+
+
+@pytest.mark.parametrize("option", ["--samples", "--workers"])
+def test_counts_are_bounded_by_the_parser_as_in_campaign(option, capsys, tmp_path):
+    """--samples and --workers have the campaign command's one bound and one message."""
+    with pytest.raises(SystemExit) as ex:
+        main(["readings", option, "0", "--out", str(tmp_path / "o")])
+    assert ex.value.code == 2
+    line = capsys.readouterr().err.splitlines()[-1]  # (after argparse's usage lines)
+    assert f"{option} must be an integer in [1, " in line and line.endswith("got '0'")
+    assert not (tmp_path / "o").exists()
