@@ -21,7 +21,9 @@ reader can find where it comes from, or by a parameter of the code. Not counted 
 4. small integers 0-10 (counts and fin numbers: "the paper's 1..4"), and years 1950-2049 (citations);
 5. versions: a number after Python, MuJoCo, NumPy, numba, MkDocs, Material or "version";
 6. parameters of the code: a number equal to a field default of ``ucat_twin.core.params`` (the one
-   home of every physical parameter), rounded to the digits quoted;
+   home of every physical parameter), to a numeric upper-case constant of the modules that hold the
+   input bounds (``CODE_CONSTANT_MODULES``), or to a scene's start limits
+   (``ucat_twin.plant.scene.scene_limits``), rounded to the digits quoted;
 7. ``EXEMPT_PHRASES`` below, a short list of bibliographic phrases.
 """
 from __future__ import annotations
@@ -142,8 +144,17 @@ def generated_numbers(text: str, root: Path = ROOT) -> frozenset[float]:
 
 @lru_cache(maxsize=1)
 def code_parameters() -> tuple[float, ...]:
-    """Every numeric field default of the dataclasses in ucat_twin.core.params (tuples flattened)."""
+    """Every numeric field default of the dataclasses in ucat_twin.core.params (tuples flattened),
+    the numeric constants of CODE_CONSTANT_MODULES and the scenes' start limits."""
     from ucat_twin.core import params
+
+    import importlib
+
+    from ucat_twin.core.constants import SCENE_KINDS
+    from ucat_twin.plant.scene import scene_limits
+
+    def number(x) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
     out: list[float] = []
     for obj in vars(params).values():
@@ -151,9 +162,20 @@ def code_parameters() -> tuple[float, ...]:
             for f in dataclasses.fields(obj):
                 v = f.default
                 for x in (v if isinstance(v, tuple) else (v,)):
-                    if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x):
+                    if number(x):
                         out.append(abs(float(x)))
+    for name in CODE_CONSTANT_MODULES:
+        for key, x in vars(importlib.import_module(name)).items():
+            if key.isupper() and not key.startswith("_") and number(x):
+                out.append(abs(float(x)))
+    for kind in SCENE_KINDS:
+        out.extend(abs(float(x)) for x in scene_limits(kind))
     return tuple(out)
+
+
+CODE_CONSTANT_MODULES = ("ucat_twin.core.constants", "ucat_twin.core.inputs", "ucat_twin.campaign.spec")
+"""Modules whose numeric upper-case constants a page may quote (rule 6): the bounds of the CLI's,
+the scenarios' and the campaigns' inputs, each defined once there."""
 
 
 def _decimals(token: str) -> int:
