@@ -54,7 +54,7 @@ def test_list_shows_the_valid_files_and_marks_the_invalid_one(tmp_path, monkeypa
     out = capsys.readouterr().out.splitlines()
     assert [ln.split()[0] for ln in out] == ["broken", "fr_smc", "nominal_smc"]
     assert "[INVALID]" in out[0] and "duration" in out[0] and str(tmp_path / "broken.toml") in out[0]
-    assert "[derived]" in out[1] or "[lab_sim]" in out[1]
+    assert "[derived" in out[1] or "[lab_sim" in out[1]  # the plant set, then the controller's model note
 
 
 def test_a_diverging_run_prints_its_one_error_line_and_no_mujoco_warning(tmp_path):
