@@ -113,18 +113,13 @@ def _scenario(name: str = "nominal_smc", duration: float | None = None):
 
 def _short_scenario(name: str, duration: float, seed: int | None = None):
     """Scenario ``name`` cut to ``duration`` s; a fault scheduled at or after the new end moves to
-    the middle of the run (so a short run still has its mid-run fault); ``seed`` replaces its seed."""
-    from ucat_twin.sim.scenario import SCENARIO_DIR, scenario_from_dict
+    the middle of the run (so a short run still has its mid-run fault); ``seed`` replaces its seed
+    (:func:`ucat_twin.app.startup.shortened`)."""
+    from ucat_twin.app.startup import shortened
+    from ucat_twin.sim.scenario import SCENARIO_DIR
 
-    data = _scenario(name).to_dict()
-    data["duration"] = float(duration)
-    if seed is not None:
-        data["seed"] = int(seed)
-    period = float(data.get("sim", {}).get("control_period", 0.01))
-    for f in data.get("faults", []):
-        if f["time"] >= duration:
-            f["time"] = round(duration / 2 / period) * period
-    return scenario_from_dict(data, source=f"{name} (bench, {duration:g} s)", base_dir=SCENARIO_DIR)
+    return shortened(SCENARIO_DIR / f"{name}.toml", duration, seed=seed,
+                     source=f"{name} (bench, {duration:g} s)")
 
 
 def lockstep_pool(reference: str = "nominal_smc") -> list[str]:

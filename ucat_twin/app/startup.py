@@ -41,18 +41,21 @@ STARTUP_FILE = "bench_startup"
 
 
 # -- warm -------------------------------------------------------------------------------------
-def _short(path: Path, duration: float):
+def shortened(path: Path, duration: float, seed: int | None = None, source: str | None = None):
     """The scenario file at ``path`` cut to ``duration`` s, a fault scheduled at or after the new
-    end moved to mid-run (so that its fault paths run too)."""
+    end moved to mid-run (so that its fault paths run too); ``seed`` replaces its seed; ``source``
+    names it in errors (default "NAME (warm)"). ``warm`` and ``bench`` build their short runs here."""
     from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
 
     data = load_scenario(path).to_dict()
     data["duration"] = float(duration)
+    if seed is not None:
+        data["seed"] = int(seed)
     period = float(data.get("sim", {}).get("control_period", 0.01))
     for f in data.get("faults", []):
         if f["time"] >= duration:
             f["time"] = round(duration / 2 / period) * period
-    return scenario_from_dict(data, source=f"{path.name} (warm)", base_dir=SCENARIO_DIR)
+    return scenario_from_dict(data, source=source or f"{path.name} (warm)", base_dir=SCENARIO_DIR)
 
 
 def kernels() -> list:
@@ -82,7 +85,7 @@ def warm(duration: float = WARM_DURATION) -> dict:
     from ucat_twin.sim.loop import Simulation
     from ucat_twin.sim.scenario import SCENARIO_DIR
 
-    scenarios = [_short(p, duration) for p in sorted(SCENARIO_DIR.glob("*.toml"))]
+    scenarios = [shortened(p, duration) for p in sorted(SCENARIO_DIR.glob("*.toml"))]
     groups: dict[tuple, list] = {}
     for sc in scenarios:
         sim = Simulation(sc)
