@@ -135,7 +135,7 @@ def test_written_file_is_complete_or_absent(tmp_path):
 
 
 # -- commands import only what they use ------------------------------------------------------
-_HEAVY = ("dask", "distributed", "matplotlib", "scipy.optimize", "scipy.special", "scipy.stats", "imageio", "PIL",
+_HEAVY = ("dask", "distributed", "matplotlib", "scipy.linalg", "scipy.optimize", "scipy.special", "scipy.stats", "imageio", "PIL",
           "sqlite3")
 
 

@@ -25,6 +25,10 @@ and debuggers; slow).
 
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
+import os
+
 import numba
 
 KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": False}
@@ -37,5 +41,55 @@ def njit(fn=None, **overrides):
         return lambda f: numba.njit(**opts)(f)
     return numba.njit(**opts)(fn)
 
+
+def _blas_present() -> None:
+    """numba's BLAS check (``numba.np.linalg.ensure_blas``) without importing ``scipy.linalg``.
+
+    When numba's CPU target loads its first kernel it imports its array-math lowering, whose
+    module-level check imports ``scipy.linalg.cython_blas`` only to learn whether a BLAS is
+    there (``np.dot`` on floats compiles to a BLAS call if so). Importing it runs
+    ``scipy.linalg``'s whole package, a large part of a command's start-up. This check
+    finds the same extension module on disk instead and keeps numba's own integer-width guard;
+    the answer is the same, so every kernel compiles as before. numba's C helpers import
+    ``cython_blas`` themselves when a compiled BLAS call first runs."""
+    spec = importlib.util.find_spec("scipy")
+    names = ["cython_blas" + sfx for sfx in importlib.machinery.EXTENSION_SUFFIXES]
+    found = spec is not None and any(os.path.isfile(os.path.join(loc, "linalg", n))
+                                     for loc in (spec.submodule_search_locations or ()) for n in names)
+    if not found:
+        raise ImportError("scipy 0.16+ is required for linear algebra")
+    from numba.np import linalg
+
+    linalg._check_lapack_int_width()
+
+
+def _defer_scipy_linalg() -> None:
+    """Put :func:`_blas_present` in place of numba's check when numba's CPU target first loads
+    its registries (where it imports ``numba.np.linalg`` and the array-math module that runs the
+    check), not before: a command that calls no kernel imports neither. Nothing is changed
+    where numba's internals are not the ones this was written for (the check stays numba's)."""
+    from numba.core import cpu
+
+    original = getattr(cpu.CPUContext, "load_additional_registries", None)
+    if original is None or getattr(original, "_ucat_blas", False):
+        return
+
+    def load_additional_registries(self):
+        cpu.CPUContext.load_additional_registries = original
+        import sys
+
+        if "numba.np.arraymath" not in sys.modules:
+            from numba.np import linalg
+
+            if callable(getattr(linalg, "ensure_blas", None)) and callable(
+                    getattr(linalg, "_check_lapack_int_width", None)):
+                linalg.ensure_blas = _blas_present
+        return original(self)
+
+    load_additional_registries._ucat_blas = True
+    cpu.CPUContext.load_additional_registries = load_additional_registries
+
+
+_defer_scipy_linalg()
 
 __all__ = ["njit", "KERNEL_OPTIONS"]
