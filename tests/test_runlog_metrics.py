@@ -68,3 +68,40 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
             raise RuntimeError("interrupted")
     assert json.loads(target.read_text()) == {"a": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
+
+
+def _savetxt(log) -> str:
+    import io
+
+    buf = io.StringIO()
+    np.savetxt(buf, log.data, delimiter=",", fmt="%.17g", header=",".join(COLUMNS), comments="")
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 37])
+def test_csv_text_is_the_bytes_savetxt_writes(n, tmp_path):
+    # constant columns are written as text once: -0.0, nan, inf, tiny and huge values among
+    # them must come out as %.17g writes them; a column that varies in its last bit only is
+    # not constant
+    rng = np.random.default_rng(7)
+    log = RunLog(capacity=max(n, 1))
+    data = rng.standard_normal((n, len(COLUMNS))) * 10.0 ** rng.integers(-30, 30, size=len(COLUMNS))
+    data[:, 1] = -0.0
+    data[:, 2] = np.nan
+    data[:, 3] = -np.inf
+    data[:, 4] = 5e-324
+    data[:, 5] = 1.0 / 3.0
+    data[:, 6] = 0.1
+    if n > 1:
+        data[1, 6] = np.nextafter(0.1, 1.0)
+        data[:, 7] = rng.integers(0, 2, size=n)
+    log._data[:n] = data
+    log.n = n
+    text = log.to_csv_text()
+    assert text == _savetxt(log)
+    if n > 1:
+        assert text.splitlines()[2].split(",")[1:8] == ["-0", "nan", "-inf", "4.9406564584124654e-324",
+                                                         "0.33333333333333331", "0.10000000000000002",
+                                                         "%.17g" % data[1, 7]]
+    log.write_csv(tmp_path / "log.csv")
+    assert np.array_equal(RunLog.read_csv(tmp_path / "log.csv").data, data, equal_nan=True)  # exact both ways

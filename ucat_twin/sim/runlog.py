@@ -23,7 +23,6 @@ log is kept), and hands the array to :meth:`RunLog.over`, which wraps it without
 
 from __future__ import annotations
 
-import io as _io
 from pathlib import Path
 
 import numpy as np
@@ -157,10 +156,22 @@ class RunLog:
         return self.data[:, COLUMNS.index(key)]
 
     def to_csv_text(self) -> str:
-        buf = _io.StringIO()
-        # repr-exact floats: the CSV of a deterministic run is byte-identical run to run.
-        np.savetxt(buf, self.data, delimiter=",", fmt="%.17g", header=",".join(COLUMNS), comments="")
-        return buf.getvalue()
+        """The CSV text: the header, then one row per tick, every value as ``%.17g`` (exact: the
+        CSV of a deterministic run is byte-identical run to run), the bytes ``np.savetxt`` writes.
+
+        Formatting is most of a full log's cost, so a column whose values are all the same bits
+        (the pose channels a scenario holds at zero, the flags of the healthy fins: a third of
+        a typical run's columns) is formatted once and written into the row template as text;
+        the other columns are formatted in one pass over the whole table."""
+        data = self.data
+        header = ",".join(COLUMNS) + "\n"
+        if len(data) == 0:
+            return header
+        bits = np.ascontiguousarray(data).view(np.uint64)
+        const = np.all(bits == bits[0], axis=0)
+        fields = [("%.17g" % data[0, j]) if const[j] else "%.17g" for j in range(data.shape[1])]
+        row = ",".join(fields) + "\n"
+        return header + (row * len(data)) % tuple(data[:, ~const].ravel().tolist())
 
     def write_csv(self, path: str | Path) -> None:
         """The CSV at ``path``, atomically. The text is formatted before the temporary file is
