@@ -167,6 +167,34 @@ def test_run_imports_only_what_it_uses(tmp_path):
     assert [m for m in _HEAVY if _top(mods, m)] == []
 
 
+def test_the_program_loads_no_gl_backend_for_run_and_main_leaves_it_alone(tmp_path):
+    # the program (entry) turns MuJoCo's GL off for `run` unless the user chose a backend; main(),
+    # which tests call in a process that may render later, leaves MUJOCO_GL as it was
+    import json
+    import os
+    from pathlib import Path
+
+    code = ("import json, os, sys\n"
+            "argv = ['run', 'fr_smc', '--duration', '0.2', '--out', 'runs']\n"
+            "sys.argv = ['ucat-twin', *argv]\n"
+            "from ucat_twin.app import cli\n"
+            "try:\n"
+            "    rc = cli.entry() if os.environ['HOW'] == 'entry' else cli.main(argv)\n"
+            "except SystemExit as e:\n"
+            "    rc = e.code\n"
+            "print(json.dumps([rc, os.environ.get('MUJOCO_GL'), sorted(sys.modules)]))\n")
+    base = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    base["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
+    for how, user, expected in (("entry", None, "disable"), ("entry", "egl", "egl"), ("main", None, None)):
+        env = {**base, "HOW": how} if user is None else {**base, "HOW": how, "MUJOCO_GL": user}
+        p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
+                           timeout=600)
+        assert p.returncode == 0, p.stderr[-2000:]
+        rc, gl, mods = json.loads(p.stdout.strip().splitlines()[-1])
+        assert (how, rc, gl) == (how, 0, expected)
+        assert how != "entry" or user is not None or not _top(set(mods), "glfw")
+
+
 def test_list_imports_only_what_it_uses(tmp_path):
     rc, mods = _modules_after(["list"], tmp_path)
     assert rc == 0

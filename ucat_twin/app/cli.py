@@ -887,6 +887,9 @@ def entry() -> None:
     which tests call in one process many times, changes no collector setting."""
     import gc
 
+    from ucat_twin.viz.gl import use_headless
+
+    use_headless(sys.argv[1] if len(sys.argv) > 1 else None)  # `run`, `warm`: no OpenGL backend loaded
     gc.set_threshold(GC_THRESHOLD0, *gc.get_threshold()[1:])
     rc = main()
     gc.freeze()  # the standard streams are still flushed at shutdown, as before

@@ -20,10 +20,11 @@ probe so that the imports are one phase; what numba imports when it first loads 
 lowering registries) stays in the numba phase."""
 
 
-def _probe(t_spawn: float, t_start: float, scenario: str, out: str, duration: float | None = None) -> dict:
+def _probe(t_spawn: float, t_start: float, scenario: str, out: str, duration: float | None = None,
+           c_start: float | None = None) -> dict:
     """Do what ``ucat-twin run SCENARIO --out OUT [--duration D]`` does, phase by phase (wall and
-    CPU clocks)."""
-    c_start = time.process_time()
+    CPU clocks; ``c_start``: the CPU clock where ``t_start`` was read)."""
+    c_start = time.process_time() if c_start is None else c_start
     marks = [("python", t_start, c_start)]
 
     def mark(name):
@@ -112,11 +113,13 @@ def probe_main() -> None:  # pragma: no cover - runs in the probe's process
     """The probe process: request (JSON) on stdin, result (JSON) on stdout; exits as entry() does."""
     import gc
 
-    t_start = time.monotonic()
+    t_start, c_start = time.monotonic(), time.process_time()
     req = json.loads(sys.stdin.read())
     from ucat_twin.app.cli import GC_THRESHOLD0
+    from ucat_twin.viz.gl import use_headless
 
+    use_headless("run")  # as entry() does for `run`
     gc.set_threshold(GC_THRESHOLD0, *gc.get_threshold()[1:])
-    result = _probe(req["t_spawn"], t_start, req["scenario"], req["out"], req.get("duration"))
+    result = _probe(req["t_spawn"], t_start, req["scenario"], req["out"], req.get("duration"), c_start)
     print(json.dumps(result), flush=True)
     gc.freeze()

@@ -15,7 +15,8 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["OFFSCREEN_BACKEND", "use_offscreen", "use_window", "mujoco_imported", "backend_for_command"]
+__all__ = ["OFFSCREEN_BACKEND", "use_offscreen", "use_window", "mujoco_imported", "backend_for_command",
+           "HEADLESS_COMMANDS", "use_headless"]
 
 OFFSCREEN_BACKEND = "egl"
 """the backend for offscreen rendering when the user chose none (headless, GPU or Mesa)."""
@@ -38,6 +39,24 @@ def use_offscreen() -> str:
 
 def use_window() -> str | None:
     """Leave ``MUJOCO_GL`` as the user set it (unset: MuJoCo's platform default, GLFW)."""
+    return os.environ.get("MUJOCO_GL") or None
+
+
+HEADLESS_COMMANDS = ("run", "warm")
+"""Commands that draw nothing: the program (:func:`ucat_twin.app.cli.entry`) turns MuJoCo's GL
+off for them (:func:`use_headless`)."""
+HEADLESS_BACKEND = "disable"
+"""``MUJOCO_GL`` for a process that draws nothing: MuJoCo then loads no OpenGL backend (its GLFW
+backend looks for the GLFW library by starting a Python process to ask each candidate's version)."""
+
+
+def use_headless(command: str | None) -> str | None:
+    """For a command of :data:`HEADLESS_COMMANDS`, set ``MUJOCO_GL`` to "disable" unless the user
+    set it (before MuJoCo is imported); returns the backend in force. Only the program calls
+    this, for its one command: ``main()`` called in a process that may render later (a test) must
+    not turn rendering off for it."""
+    if command in HEADLESS_COMMANDS and not os.environ.get("MUJOCO_GL") and not mujoco_imported():
+        os.environ["MUJOCO_GL"] = HEADLESS_BACKEND
     return os.environ.get("MUJOCO_GL") or None
 
 
