@@ -216,6 +216,7 @@ def test_warm_from_an_empty_cache_leaves_nothing_for_run_to_compile(tmp_path):
     compiled = int(p.stdout.split(" signatures compiled now")[0].rsplit("(", 1)[1])
     assert compiled > 0, p.stdout  # the cache was empty: warm compiled
     assert str(tmp_path / "cache") in p.stdout  # and says where the kernels went
+    assert "modules byte-compiled" in p.stdout
     code = ("import sys\n"
             "from ucat_twin.app.cli import main\n"
             "from ucat_twin.app.startup import kernels\n"
@@ -293,3 +294,23 @@ def test_startup_markdown_has_every_phase_and_the_targets():
     assert f"| **start-up** (all but stepping) | **{start:.3f}** |" in text and "not met" in text
     assert f"**{104.7 / 2.0 / 400.0:.2f}** by wall time" in text  # the lap's rate over the floor's
     assert ">= 0.25: **not met**" in text
+
+
+def test_compile_package_leaves_every_module_an_up_to_date_pyc():
+    # what a wheel's install does; warm does it too, so that no command compiles a module
+    import importlib.util
+    import struct
+    from pathlib import Path
+
+    import ucat_twin
+    from ucat_twin.app.startup import compile_package
+
+    assert compile_package() is True
+    sources = sorted(Path(ucat_twin.__file__).parent.rglob("*.py"))
+    assert len(sources) > 50
+    for src in sources:
+        pyc = Path(importlib.util.cache_from_source(str(src)))
+        head = pyc.read_bytes()[:16]
+        assert head[:4] == importlib.util.MAGIC_NUMBER, src
+        flags, mtime, size = struct.unpack("<III", head[4:16])
+        assert flags == 0 and mtime == int(src.stat().st_mtime) & 0xFFFFFFFF and size == src.stat().st_size, src

@@ -77,10 +77,12 @@ def warm(duration: float = WARM_DURATION) -> dict:
     """Compile every kernel into numba's cache (or load it from there): every shipped scenario
     run briefly as ``run`` runs it (a batch of one, compiled between events), one of them tick by
     tick (``render`` and ``view``), and every group of scenarios sharing a model as one lockstep
-    batch (campaigns) in each log mode. Returns {"kernels", "compiled", "loaded", "seconds",
-    "cache"}: ``compiled`` counts the kernel signatures numba had to compile, ``loaded`` those it
-    found in its cache."""
+    batch (campaigns) in each log mode; first the package's modules are byte-compiled
+    (:func:`compile_package`). Returns {"kernels", "compiled", "loaded", "seconds", "cache",
+    "bytecode"}: ``compiled`` counts the kernel signatures numba had to compile, ``loaded`` those
+    it found in its cache, ``bytecode`` whether every module has its ``.pyc``."""
     t0 = time.perf_counter()
+    compiled_modules = compile_package()
     from ucat_twin.sim.engine import Engine
     from ucat_twin.sim.loop import Simulation
     from ucat_twin.sim.scenario import SCENARIO_DIR
@@ -103,7 +105,19 @@ def warm(duration: float = WARM_DURATION) -> dict:
     compiled = sum(sum(k.stats.cache_misses.values()) for k in found)
     loaded = sum(sum(k.stats.cache_hits.values()) for k in found)
     return {"kernels": len(found), "compiled": compiled, "loaded": loaded,
-            "seconds": time.perf_counter() - t0, "cache": cache_location()}
+            "seconds": time.perf_counter() - t0, "cache": cache_location(), "bytecode": compiled_modules}
+
+
+def compile_package() -> bool:
+    """Byte-compile the package's modules where no up-to-date ``.pyc`` is kept (what an install
+    from a wheel does; an editable install, or Python run with ``PYTHONDONTWRITEBYTECODE``, leaves
+    it to each import, which then compiles every module from source in every process). Returns
+    whether every module has its ``.pyc`` now (False where the package folder is read-only)."""
+    import compileall
+
+    import ucat_twin
+
+    return bool(compileall.compile_dir(str(Path(ucat_twin.__file__).parent), quiet=2, workers=1))
 
 
 def cache_location() -> str:
@@ -119,7 +133,8 @@ def warm_cli() -> int:
     """``ucat-twin warm``: :func:`warm`, one line of what it did."""
     r = warm()
     print(f"warm: {r['kernels']} kernels ready in {r['seconds']:.1f} s ({r['compiled']} signatures compiled now, "
-          f"{r['loaded']} loaded from the cache); cache: {r['cache']}")
+          f"{r['loaded']} loaded from the cache); cache: {r['cache']}; the package's modules "
+          f"{'byte-compiled' if r['bytecode'] else 'not byte-compiled (folder read-only)'}")
     return 0
 
 
@@ -211,7 +226,7 @@ def measure_startup(scenario: str = STARTUP_SCENARIO, reps: int = 3, cold: bool 
     empty cache, and a lap after it."""
     import tempfile
 
-    out: dict = {"scenario": scenario, "reps": reps}
+    out: dict = {"scenario": scenario, "reps": reps, "bytecode": compile_package()}  # as after an install
     with tempfile.TemporaryDirectory(prefix="ucat-startup-") as tmp:
         tmp = Path(tmp)
         cli_lap(scenario, tmp / "runs", cpu=cpu)  # everything in the OS's file cache and numba's
