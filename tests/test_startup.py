@@ -314,3 +314,26 @@ def test_compile_package_leaves_every_module_an_up_to_date_pyc():
         assert head[:4] == importlib.util.MAGIC_NUMBER, src
         flags, mtime, size = struct.unpack("<III", head[4:16])
         assert flags == 0 and mtime == int(src.stat().st_mtime) & 0xFFFFFFFF and size == src.stat().st_size, src
+
+
+def test_run_ends_without_the_shutdown_with_every_output_complete(tmp_path):
+    # the program ends `run` with os._exit after flushing: the summary still reaches a pipe, the
+    # log and metrics are complete, and a reader that went away is no error
+    import json
+    import os
+    from pathlib import Path
+
+    from ucat_twin.app.cli import FAST_EXIT_COMMANDS
+
+    assert FAST_EXIT_COMMANDS == ("run",)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    cmd = [sys.executable, "-m", "ucat_twin", "run", "fr_smc", "--duration", "0.5", "--out", "runs"]
+    p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.startswith("fr_smc: rms") and p.stdout.endswith("[ok]\n")
+    assert len((tmp_path / "runs" / "fr_smc" / "log.csv").read_text().splitlines()) == 1 + 50
+    assert json.loads((tmp_path / "runs" / "fr_smc" / "metrics.json").read_text())["ticks"] == 50
+    q = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    q.stdout.close()  # the reader goes away before the summary is printed
+    _, err = q.communicate(timeout=600)
+    assert q.returncode == 0 and b"Exception ignored" not in err and b"Traceback" not in err, err[-2000:]

@@ -889,11 +889,33 @@ def entry() -> None:
 
     from ucat_twin.viz.gl import use_headless
 
-    use_headless(sys.argv[1] if len(sys.argv) > 1 else None)  # `run`, `warm`: no OpenGL backend loaded
+    command = sys.argv[1] if len(sys.argv) > 1 else None
+    use_headless(command)  # `run`, `warm`: no OpenGL backend loaded
     gc.set_threshold(GC_THRESHOLD0, *gc.get_threshold()[1:])
     rc = main()
     gc.freeze()  # the standard streams are still flushed at shutdown, as before
+    if command in FAST_EXIT_COMMANDS and "coverage" not in sys.modules:
+        exit_now(rc)
     sys.exit(rc)
+
+
+FAST_EXIT_COMMANDS = ("run",)
+"""Commands after which the program ends without the interpreter's shutdown (:func:`exit_now`):
+when ``run`` returns, its outputs are written and closed, it started no process and no thread
+that is not a daemon, and what the shutdown would still do is release memory (numba's
+dispatchers, LLVM) that the process's end releases anyway. Not where a coverage tool is loaded
+(it saves its data at shutdown)."""
+
+
+def exit_now(rc: int) -> None:
+    """End the process with ``rc`` now: the standard streams flushed (a reader that went away is
+    not an error here), then ``os._exit``, without the interpreter's shutdown."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(rc)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -123,3 +123,7 @@ def probe_main() -> None:  # pragma: no cover - runs in the probe's process
     result = _probe(req["t_spawn"], t_start, req["scenario"], req["out"], req.get("duration"), c_start)
     print(json.dumps(result), flush=True)
     gc.freeze()
+    from ucat_twin.app.cli import FAST_EXIT_COMMANDS, exit_now
+
+    if "run" in FAST_EXIT_COMMANDS and "coverage" not in sys.modules:  # as entry() ends `run`
+        exit_now(0)
