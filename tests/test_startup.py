@@ -337,3 +337,31 @@ def test_run_ends_without_the_shutdown_with_every_output_complete(tmp_path):
     q.stdout.close()  # the reader goes away before the summary is printed
     _, err = q.communicate(timeout=600)
     assert q.returncode == 0 and b"Exception ignored" not in err and b"Traceback" not in err, err[-2000:]
+
+
+def test_kernel_caches_follow_the_code_they_are_built_from(tmp_path):
+    # a kernel compiles in what it calls and the layouts it reads from other modules; numba's own
+    # stamp covers only the kernel's file, so every cache entry carries the digest of the kernel
+    # layers too: an edit anywhere there changes it (and only there)
+    import shutil
+    from pathlib import Path
+
+    import ucat_twin
+    from ucat_twin.core import jit
+    from ucat_twin.sim import engine
+
+    pkg = Path(ucat_twin.__file__).parent
+    stamp = engine.run_single_kernel._cache._cache_file._source_stamp
+    assert stamp[1] == jit.code_stamp() and len(stamp[1]) == 64
+    copy = tmp_path / "pkg"
+    for layer in (*jit.KERNEL_LAYERS, "app"):
+        shutil.copytree(pkg / layer, copy / layer, ignore=shutil.ignore_patterns("__pycache__"))
+    base = jit.code_stamp(str(copy))
+    assert base == jit.code_stamp()  # the same bytes, the same digest
+    layout = copy / "control" / "guidance.py"
+    layout.write_text(layout.read_text() + "\n")
+    edited = jit.code_stamp.__wrapped__(str(copy))
+    assert edited != base
+    cli = copy / "app" / "cli.py"
+    cli.write_text(cli.read_text() + "\n")  # not a kernel layer: no kernel recompiles for it
+    assert jit.code_stamp.__wrapped__(str(copy)) == edited

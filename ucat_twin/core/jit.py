@@ -25,9 +25,12 @@ and debuggers; slow).
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import importlib.machinery
 import importlib.util
 import os
+from pathlib import Path
 
 import numba
 
@@ -35,11 +38,54 @@ KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmat
 
 
 def njit(fn=None, **overrides):
-    """``numba.njit`` with :data:`KERNEL_OPTIONS` (``@njit`` or ``@njit(inline="always")``)."""
+    """``numba.njit`` with :data:`KERNEL_OPTIONS` (``@njit`` or ``@njit(inline="always")``); the
+    kernel's cache entries are stamped with :func:`code_stamp` as well as its own file."""
     opts = {**KERNEL_OPTIONS, **overrides}
     if fn is None:
-        return lambda f: numba.njit(**opts)(f)
-    return numba.njit(**opts)(fn)
+        return lambda f: _stamped(numba.njit(**opts)(f))
+    return _stamped(numba.njit(**opts)(fn))
+
+
+KERNEL_LAYERS = ("core", "control", "plant", "sim")
+"""The package's folders whose modules kernels are built from (their code and the layouts and
+constants they compile in)."""
+
+
+@functools.lru_cache(maxsize=None)
+def code_stamp(root: str | None = None) -> str:
+    """A digest (sha256) of every module of :data:`KERNEL_LAYERS`, their paths and bytes.
+
+    numba keeps a cached kernel as long as the kernel's own source file is unchanged, but a
+    kernel compiles in what it calls and the constants it reads from other modules (a layout's
+    offsets, another module's kernel): after an edit there, numba would load the old machine
+    code, with the old offsets, for every caller in an unchanged file. Every kernel's cache
+    entry is therefore stamped with this digest as well: any change to the code kernels are
+    built from makes every kernel compile afresh (once; ``ucat-twin warm``). ``root``: the
+    package folder (default: this package's)."""
+    root = Path(root) if root is not None else Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for layer in KERNEL_LAYERS:
+        for path in sorted((root / layer).rglob("*.py")):
+            h.update(path.relative_to(root).as_posix().encode())
+            h.update(b"\0")
+            try:
+                h.update(path.read_bytes())
+            except OSError:  # pragma: no cover - a file that went away while reading
+                h.update(b"?")
+            h.update(b"\0")
+    return h.hexdigest()
+
+
+def _stamped(dispatcher):
+    """The dispatcher with its cache index stamped (numba's own stamp of the kernel's file, and
+    :func:`code_stamp`): an entry saved under another stamp is not loaded, the kernel compiles.
+    Where numba keeps no cache (``NUMBA_DISABLE_JIT``) or its internals are not the ones this was
+    written for, the dispatcher is returned as it is."""
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    stamp = getattr(cache_file, "_source_stamp", None)
+    if stamp is not None:
+        cache_file._source_stamp = (stamp, code_stamp())
+    return dispatcher
 
 
 def _blas_present() -> None:
@@ -92,4 +138,4 @@ def _defer_scipy_linalg() -> None:
 
 _defer_scipy_linalg()
 
-__all__ = ["njit", "KERNEL_OPTIONS"]
+__all__ = ["njit", "KERNEL_OPTIONS", "KERNEL_LAYERS", "code_stamp"]
