@@ -289,7 +289,8 @@ def test_lookahead_weights_and_one_step_lookahead_by_hand():
     a0 = g.params[gm.G_AHEAD_STATE]
     w = g.params[gm.G_AHEAD_INPUT:gm.G_AHEAD_INPUT + 20]
     assert a0 + w.sum() == pytest.approx(1.0, abs=1e-14)
-    assert np.all(g.params[gm.G_AHEAD_INPUT + 20:] == 0.0) and np.all(w[:-1] > 0.0)
+    assert np.all(g.params[gm.G_AHEAD_INPUT + 20:gm.G_AHEAD_SUMS] == 0.0) and np.all(w[:-1] > 0.0)
+    assert g.params[gm.G_AHEAD_SUMS] == math.fsum(w) and gm.G_AHEAD_SUMS + 5 == gm.GUIDANCE_P_SIZE
     # the last set-point does not reach the position yet (b[0] = 0); the one before by
     # (A b)[0] = dt * gamma^2 dt = 0.0025
     assert w[-1] == 0.0 and w[-2] == pytest.approx(0.0025, abs=1e-17)
@@ -357,3 +358,31 @@ def test_kernel_wrap_is_core_wrap_angle_bit_for_bit():
     rng = np.random.default_rng(3)
     vals = np.concatenate([rng.uniform(-40, 40, 300), [math.pi, -math.pi, 5 * math.pi, 0.0]])
     assert [wrap_angle_float(float(a)) for a in vals] == wrap_angle(vals).tolist()  # compiled = NumPy
+
+
+@pytest.mark.parametrize("zeta, dt, omega_x, omega_y", [(0.2, 0.01, 0.1, 0.2), (0.5, 0.01, 0.3, 0.05),
+                                                        (0.2, 0.0004, 0.7, 0.7), (0.01, 0.01, 2.0, 1.0)])
+def test_lookahead_closed_form_is_the_term_by_term_sum(zeta, dt, omega_x, omega_y):
+    # the look-ahead sums the N future set-points of Eqs. 46-47 in closed form (angle-sum
+    # identities over the weights' fixed sums): the term-by-term sum within round-off, at times
+    # far into a run as well
+    import math
+
+    params = GuidanceParams(zeta=zeta, omega_x=omega_x, omega_y=omega_y, l_x=1.3, l_y=0.9)
+    g = Guidance(params, dt=dt, heading="los")
+    eta0 = np.array([0.4, -0.7, 0.3, 0.0, 0.0, 0.2])
+    g.reset(eta0)
+    g.step(0.0, eta0)
+    n = g.lookahead_steps
+    assert n == round(zeta / dt) and n > 0
+    w = g.params[gm.G_AHEAD_INPUT:gm.G_AHEAD_INPUT + n]
+    a0, a1 = g.params[gm.G_AHEAD_STATE:gm.G_AHEAD_STATE + 2]
+    pos, vel = g.state[gm.G_POS:gm.G_POS + 2], g.state[gm.G_VEL:gm.G_VEL + 2]
+    for tau in (0.0, 0.37, 12.5, 104.0, 3000.0):
+        xs = [eta0[0] + 1.3 * (1.0 - math.cos(omega_x * (tau + k * dt))) for k in range(n)]
+        ys = [eta0[1] + 0.9 * math.sin(omega_y * (tau + k * dt)) for k in range(n)]
+        want = (a0 * pos[0] + a1 * vel[0] + math.fsum(w * xs), a0 * pos[1] + a1 * vel[1] + math.fsum(w * ys))
+        got = g.lookahead_xy(tau)
+        # cos(omega (tau + k dt)) itself carries round-off of omega * tau's size
+        tol = 1e-14 * (1.0 + omega_x * tau + omega_y * tau)
+        assert abs(got[0] - want[0]) <= tol and abs(got[1] - want[1]) <= tol, (tau, got, want)

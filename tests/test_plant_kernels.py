@@ -135,6 +135,27 @@ def test_periodic_lock_in_recovers_an_exact_sine_and_its_thrust():
     np.testing.assert_allclose(tw.thrust_wrench_body(), w @ hv, rtol=1e-12, atol=1e-12)
 
 
+def test_periodic_lock_in_is_each_sum_in_slot_order_bit_for_bit():
+    # the kernel takes the 12 projections in one pass over the ring; each must be the plain sum
+    # over the slots in ascending order (the same bits as one sum at a time)
+    tw = Twin(scene=False)
+    p, s = tw.params, tw.state
+    n = int(p[K.PP_NWIN])
+    rng = np.random.default_rng(11)
+    s[K.PS_RING:K.PS_RING + 4 * n] = rng.normal(size=4 * n) * 10.0 ** rng.integers(-8, 3, size=4 * n)
+    s[K.PS_EFF:K.PS_EFF + 4] = 1.0
+    K.plant_thrust_kernel(p, s)
+    want = np.zeros(12)
+    for r in range(3):
+        for f in range(4):
+            acc = 0.0
+            for j in range(n):
+                acc += float(p[K.PP_BASIS + r * K.PLANT_MAX_WINDOW + j]) * float(s[K.PS_RING + 4 * j + f])
+            want[4 * r + f] = acc
+    assert np.array_equal(s[K.PS_MEAN_REAL:K.PS_MEAN_REAL + 4], want[:4])
+    np.testing.assert_array_equal(s[K.PS_AMP_REAL:K.PS_AMP_REAL + 4], np.hypot(want[4:8], want[8:]))
+
+
 def test_non_periodic_window_is_the_least_squares_fit_of_the_ring():
     from ucat_twin.core.params import FinParams
 

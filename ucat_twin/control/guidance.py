@@ -64,14 +64,16 @@ Rows (offsets are module constants; sizes are fixed, whatever the configuration)
     gamma (1/s) RF_GAMMA = 0, dt (s) RF_DT = 1, n (channels, 1..RF_N_MAX = 6) RF_N = 2.
 ``RFILTER_S`` (its state), RF_S_SIZE = 12:
     position (6) RF_POS = 0, velocity (6) RF_VEL = 6 (channels >= n unused, kept 0).
-``GUIDANCE_P`` (:class:`Guidance` parameters), GUIDANCE_P_SIZE = 15 + GUIDANCE_LOOKAHEAD_MAX = 527:
+``GUIDANCE_P`` (:class:`Guidance` parameters), GUIDANCE_P_SIZE = 15 + GUIDANCE_LOOKAHEAD_MAX + 5 = 532:
     the RFILTER_P block first (G_GAMMA = RF_GAMMA, G_DT = RF_DT, G_N = RF_N, n = 6), then
     l_x G_LX = 3, omega_x G_OMEGA_X = 4, l_y G_LY = 5, omega_y G_OMEGA_Y = 6, zeta G_ZETA = 7,
     z_p G_ZP = 8, lookahead_distance G_DELTA = 9, min_aim_distance G_MIN_AIM = 10, heading code
     G_HEADING = 11 (HEADING_LOS = 0, HEADING_PAPER = 1, HEADING_TANGENT = 2), look-ahead steps
     N = round(zeta / dt) G_AHEAD_N = 12 (0..GUIDANCE_LOOKAHEAD_MAX = 512), the row of A^N giving the position
     G_AHEAD_STATE = 13 (2), the weights of x_p[k], k < N, G_AHEAD_INPUT = 15 (GUIDANCE_LOOKAHEAD_MAX;
-    zeros beyond N).
+    zeros beyond N), then the weights' sums G_AHEAD_SUMS = 527 (5): W = sum w_k, and
+    sum w_k cos(omega_x k dt), sum w_k sin(omega_x k dt), sum w_k cos(omega_y k dt),
+    sum w_k sin(omega_y k dt) (the look-ahead's sum over the set-points in closed form).
 ``GUIDANCE_S`` (its state), GUIDANCE_S_SIZE = 30:
     the RFILTER_S block first (G_POS = RF_POS = 0, G_VEL = RF_VEL = 6: eta_d, eta_d'), then
     origin (6) G_ORIGIN = 12 (the pose given to reset: x_i = origin[0], y_i = origin[1]), the
@@ -86,9 +88,10 @@ leading blocks are a filter's), :func:`guidance_reset_kernel`, :func:`guidance_s
 (returns GUIDANCE_OK = 0, GUIDANCE_NOT_RESET or GUIDANCE_TIME_BACKWARDS),
 :func:`guidance_lookahead_xy_kernel`, :func:`guidance_setpoint_xy_kernel`.
 
-Summation order: the look-ahead's sum over the N future set-points is a plain loop in k order.
-The old NumPy code summed it with ``numpy.dot`` (OpenBLAS's blocked order), so psi_p can differ
-from that code's by an ulp.
+Summation order: the look-ahead's sum over the N future set-points is taken in closed form (the
+angle-sum identities, with the weights' sums fixed by the parameters; see :func:`_lookahead_xy`),
+not term by term: psi_p can differ from a term-by-term sum (or the old NumPy code's
+``numpy.dot``) by round-off.
 """
 
 from __future__ import annotations
@@ -137,7 +140,7 @@ GUIDANCE_P = Layout(
     ("gamma", 1), ("dt", 1), ("n", 1),  # the ReferenceFilter's row, first
     ("l_x", 1), ("omega_x", 1), ("l_y", 1), ("omega_y", 1), ("zeta", 1), ("z_p", 1),
     ("lookahead_distance", 1), ("min_aim_distance", 1), ("heading", 1), ("ahead_n", 1),
-    ("ahead_state", 2), ("ahead_input", GUIDANCE_LOOKAHEAD_MAX),
+    ("ahead_state", 2), ("ahead_input", GUIDANCE_LOOKAHEAD_MAX), ("ahead_sums", 5),
 )
 G_GAMMA = GUIDANCE_P.offset("gamma")
 G_DT = GUIDANCE_P.offset("dt")
@@ -154,6 +157,7 @@ G_HEADING = GUIDANCE_P.offset("heading")
 G_AHEAD_N = GUIDANCE_P.offset("ahead_n")
 G_AHEAD_STATE = GUIDANCE_P.offset("ahead_state")
 G_AHEAD_INPUT = GUIDANCE_P.offset("ahead_input")
+G_AHEAD_SUMS = GUIDANCE_P.offset("ahead_sums")
 GUIDANCE_P_SIZE = GUIDANCE_P.size
 
 GUIDANCE_S = Layout(
@@ -287,23 +291,26 @@ def _setpoint_xy(p, s, tau):
 @njit
 def _lookahead_xy(p, s, tau):
     """x_d(t + zeta), y_d(t + zeta): the filter's x and y channels run ahead N = round(zeta / dt)
-    steps exactly, x_d(t + N dt) = a . [x_d, x_d'](t) + sum_k w_k x_p(t + k dt)."""
+    steps exactly, x_d(t + N dt) = a . [x_d, x_d'](t) + sum_k w_k x_p(t + k dt).
+
+    The sum over the N set-points of Eqs. 46-47 is taken in closed form: with c = cos(omega_x tau),
+    s = sin(omega_x tau), cos(omega_x (tau + k dt)) = c cos(omega_x k dt) - s sin(omega_x k dt),
+    so sum_k w_k x_p(tau + k dt) = W x_i + l_x (W - (c C_x - s S_x)) and likewise
+    sum_k w_k y_p = W y_i + l_y (sin(omega_y tau) C_y + cos(omega_y tau) S_y), with the weights'
+    sums W, C_x, S_x, C_y, S_y fixed by the parameters (G_AHEAD_SUMS): four trigonometric calls
+    instead of 2 N. The same numbers as the N-term sum up to round-off (tested)."""
     a0 = p[G_AHEAD_STATE]
     a1 = p[G_AHEAD_STATE + 1]
     x_ahead = a0 * s[G_POS] + a1 * s[G_VEL]
     y_ahead = a0 * s[G_POS + 1] + a1 * s[G_VEL + 1]
-    n = int(p[G_AHEAD_N])
-    if n > 0:
-        dt = p[G_DT]
-        sx = 0.0
-        sy = 0.0
-        for k in range(n):
-            x_p, y_p = _setpoint_xy(p, s, tau + dt * k)
-            w = p[G_AHEAD_INPUT + k]
-            sx += w * x_p
-            sy += w * y_p
-        x_ahead += sx
-        y_ahead += sy
+    if p[G_AHEAD_N] > 0.0:
+        w = p[G_AHEAD_SUMS]
+        ax = p[G_OMEGA_X] * tau
+        ay = p[G_OMEGA_Y] * tau
+        cx = math.cos(ax) * p[G_AHEAD_SUMS + 1] - math.sin(ax) * p[G_AHEAD_SUMS + 2]
+        sy = math.sin(ay) * p[G_AHEAD_SUMS + 3] + math.cos(ay) * p[G_AHEAD_SUMS + 4]
+        x_ahead += w * s[G_ORIGIN] + p[G_LX] * (w - cx)
+        y_ahead += w * s[G_ORIGIN + 1] + p[G_LY] * sy
     return x_ahead, y_ahead
 
 
@@ -504,6 +511,15 @@ def _lookahead_weights(gamma: float, dt: float, n: int) -> tuple[np.ndarray, np.
     return powers[n][0].copy(), np.array([(powers[n - 1 - k] @ b)[0] for k in range(n)])
 
 
+def _lookahead_sums(w: np.ndarray, omega_x: float, omega_y: float, dt: float) -> np.ndarray:
+    """(5,) the look-ahead weights' sums of :func:`_lookahead_xy`'s closed form: W = sum w_k,
+    C_x, S_x = sum w_k cos, sin(omega_x k dt), C_y, S_y = sum w_k cos, sin(omega_y k dt) (each
+    sum exactly rounded, math.fsum)."""
+    k = np.arange(len(w), dtype=float)
+    return np.array([math.fsum(w), math.fsum(w * np.cos(omega_x * k * dt)), math.fsum(w * np.sin(omega_x * k * dt)),
+                     math.fsum(w * np.cos(omega_y * k * dt)), math.fsum(w * np.sin(omega_y * k * dt))])
+
+
 class Guidance:
     """Reference generator of Section 4.1: Eqs. 46-49 set-points through the Eq. 45 filter.
 
@@ -536,13 +552,14 @@ class Guidance:
                 f"allowed: at most {GUIDANCE_LOOKAHEAD_MAX} steps (zeta <= {GUIDANCE_LOOKAHEAD_MAX} dt)"
             )
         ahead_state, ahead_input = _lookahead_weights(params.gamma, dt, n_ahead)
+        ahead_sums = _lookahead_sums(ahead_input, params.omega_x, params.omega_y, dt)
         self.config = params
         self.params = GUIDANCE_P.pack(
             gamma=params.gamma, dt=dt, n=6, l_x=params.l_x, omega_x=params.omega_x, l_y=params.l_y,
             omega_y=params.omega_y, zeta=params.zeta, z_p=params.z_p,
             lookahead_distance=params.lookahead_distance, min_aim_distance=min_aim,
             heading=HEADINGS.index(heading), ahead_n=n_ahead, ahead_state=ahead_state,
-            ahead_input=ahead_input,
+            ahead_input=ahead_input, ahead_sums=ahead_sums,
         )
         self.state = GUIDANCE_S.zeros()
 

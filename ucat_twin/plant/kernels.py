@@ -47,6 +47,8 @@ from ucat_twin.core.jit import njit
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.robot import N_FINS
 
+assert N_FINS == 4, "plant_thrust_kernel's lock-in is written out for four fins"
+
 PLANT_MAX_WINDOW = 512
 """Most control ticks in one lock-in window (one fin cycle, 2 pi / (omega T)): 512 ticks, e.g. a
 2.56 s cycle at a 5 ms control period."""
@@ -284,13 +286,32 @@ def plant_thrust_kernel(pp, ps) -> None:
     n = int(pp[PP_NWIN])
     coef = np.zeros(12)  # mean (4), in-phase (4), quadrature (4)
     if pp[PP_PERIODIC] != 0.0:
-        for r_ in range(3):
-            base = PP_BASIS + r_ * PLANT_MAX_WINDOW
-            for f in range(N_FINS):
-                acc = 0.0
-                for j in range(n):
-                    acc += pp[base + j] * ps[PS_RING + 4 * j + f]
-                coef[4 * r_ + f] = acc
+        # the three projections of the four fins in one pass over the ring, slot by slot: each
+        # of the 12 sums still adds its terms in ascending slot order (the same bits as one sum
+        # at a time), read once and in memory order
+        bm_, bs_, bc_ = PP_BASIS, PP_BASIS + PLANT_MAX_WINDOW, PP_BASIS + 2 * PLANT_MAX_WINDOW
+        m0 = m1 = m2 = m3 = 0.0
+        s0 = s1 = s2 = s3 = 0.0
+        c0 = c1 = c2 = c3 = 0.0
+        for j in range(n):
+            bm, bs, bc = pp[bm_ + j], pp[bs_ + j], pp[bc_ + j]
+            q = PS_RING + 4 * j
+            a0, a1, a2, a3 = ps[q], ps[q + 1], ps[q + 2], ps[q + 3]
+            m0 += bm * a0
+            m1 += bm * a1
+            m2 += bm * a2
+            m3 += bm * a3
+            s0 += bs * a0
+            s1 += bs * a1
+            s2 += bs * a2
+            s3 += bs * a3
+            c0 += bc * a0
+            c1 += bc * a1
+            c2 += bc * a2
+            c3 += bc * a3
+        coef[0], coef[1], coef[2], coef[3] = m0, m1, m2, m3
+        coef[4], coef[5], coef[6], coef[7] = s0, s1, s2, s3
+        coef[8], coef[9], coef[10], coef[11] = c0, c1, c2, c3
     else:
         # the window is not a whole cycle: least-squares fit of mean + a sin + b cos
         omega = pp[PP_OMEGA]
