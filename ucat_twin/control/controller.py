@@ -41,11 +41,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ucat_twin.control.allocation import (AO_AMP, AO_NEED_LP, AO_SIZE, AO_ZERO, PLAN_SET_SIZE, PLAN_SIZE, AllocationResult,
+from ucat_twin.control.allocation import (AO_AMP, AO_NEED_LP, AO_SCALE, AO_SIZE, AO_ZERO, PLAN_SET_SIZE, PLAN_SIZE, AllocationResult,
                                           allocate, allocate_kernel, allocate_lp, plan_offset, plan_set_row,
                                           result_from_out)
 from ucat_twin.control.laws import make_controller
-from ucat_twin.control.laws.base import LAW_P_SIZE, LAW_S_SIZE, ControlLaw
+from ucat_twin.control.laws.base import LAW_P_SIZE, LAW_S_SIZE, ControlLaw, fin_command_of, wrench_of
 from ucat_twin.control.laws.kernels import law_step_kernel
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.control.fault_detector import DET_P_SIZE, DET_S_SIZE, FaultDetector, detector_update_kernel
@@ -445,13 +445,7 @@ class FaultTolerantController:
         p, s, r = self.params, self.state, self.info_row
         while status != ST_OK:
             if status == ST_LAW:
-                meas = measurement_from_row(t, meas_row)
-                ref = Reference.from_row(r[I_REF:I_REF + R_SIZE])
-                tau = np.asarray(self.controller.compute(t, meas, ref), dtype=float).reshape(6)
-                r[I_TAU:I_TAU + 6] = tau
-                status = controller_allocate_kernel(p, s, r)
-                if status == ST_OK:
-                    controller_finish_kernel(p, s, r)
+                status = self._python_law(t, meas_row)
             elif status == ST_LP:
                 allocate_lp(self._plan_row(), r[I_TAU:I_TAU + 6].copy(), s[CS_PREV_ZERO:CS_PREV_ZERO + 4].copy(), 1.0,
                             r[I_ALLOC:I_ALLOC + AO_SIZE])
@@ -464,6 +458,38 @@ class FaultTolerantController:
                 raise ConfigError(
                     f"cannot treat another fin as failed: the allocation already treats "
                     f"{', '.join(self.allocation_faulty)} as failed and handles at most {MAX_ALLOCATION_FAULTS}")
+
+    def _python_law(self, t: float, meas_row: np.ndarray) -> int:
+        """A Python law's part of a tick: its ``compute`` with the measurement and the reference,
+        its return checked (LawOutputError naming the value). A wrench then goes through the
+        allocation and the command filters (returns the allocation's status); fin commands
+        (``output = "fins"``) skip the allocation (tau and the allocation's forces logged as 0)
+        and go through the command filters of Eqs. 33-34 unless the law's ``fin_filters`` is False."""
+        p, s, r = self.params, self.state, self.info_row
+        law = self.controller
+        meas = measurement_from_row(t, meas_row)
+        ref = Reference.from_row(r[I_REF:I_REF + R_SIZE])
+        out = law.compute(t, meas, ref)
+        if law.output != "fins":
+            r[I_TAU:I_TAU + 6] = wrench_of(law.name, t, out)
+            status = controller_allocate_kernel(p, s, r)
+            if status == ST_OK:
+                controller_finish_kernel(p, s, r)
+            return status
+        amp, zero = fin_command_of(law.name, t, out, float(self.fin.a_max))
+        r[I_TAU:I_TAU + 6] = 0.0
+        a = r[I_ALLOC:I_ALLOC + AO_SIZE]
+        a[:] = 0.0
+        a[AO_AMP:AO_AMP + 4] = amp
+        a[AO_ZERO:AO_ZERO + 4] = zero
+        a[AO_SCALE] = 1.0
+        controller_finish_kernel(p, s, r)
+        if not law.fin_filters:
+            r[I_AMP_F:I_AMP_F + 4] = amp
+            r[I_ZERO_F:I_ZERO_F + 4] = zero
+            s[CS_LAST_AMP:CS_LAST_AMP + 4] = amp
+            s[CS_LAST_ZERO:CS_LAST_ZERO + 4] = zero
+        return ST_OK
 
     # -- faults ----------------------------------------------------------------------------
     def refusal(self, fault: FaultSpec) -> str | None:

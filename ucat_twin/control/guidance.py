@@ -191,6 +191,15 @@ class Reference:
     eta_d:      filtered desired pose (m, rad); psi continuous (unwrapped).
     eta_d_dot:  its time derivative (m/s, rad/s).
     eta_d_ddot: its second derivative from Eq. 45 (m/s^2, rad/s^2).
+
+    A user's controller receives one each control tick (``compute(t, meas, ref)``).
+
+    Example::
+
+        >>> import numpy as np, ucat_twin
+        >>> r = ucat_twin.Reference(np.zeros(6), np.ones(6), np.zeros(6), np.zeros(6))
+        >>> float(r.eta_d[2])
+        1.0
     """
 
     eta_p: np.ndarray

@@ -5,11 +5,28 @@ from __future__ import annotations
 
 
 class UcatError(Exception):
-    """Base class of every error ucat-twin raises on purpose."""
+    """Base class of every error ucat-twin raises on purpose.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> issubclass(ucat_twin.PhysicsError, ucat_twin.UcatError)
+        True
+    """
 
 
 class ConfigError(UcatError, ValueError):
-    """A parameter or argument with an impossible value (names the parameter, value, allowed)."""
+    """A parameter or argument with an impossible value (names the parameter, value, allowed).
+
+    Example::
+
+        >>> import ucat_twin
+        >>> try:
+        ...     ucat_twin.load_scenario("no_such_scenario")
+        ... except ucat_twin.ConfigError as err:
+        ...     print(str(err)[:40])
+        scenario 'no_such_scenario': no such fil
+    """
 
 
 class ScenarioError(ConfigError):
@@ -17,7 +34,18 @@ class ScenarioError(ConfigError):
 
 
 class PhysicsError(UcatError, RuntimeError):
-    """The simulation diverged (NaN, infinity, MuJoCo warning): names the simulated time and quantity."""
+    """The simulation diverged (NaN, infinity, MuJoCo warning): names the simulated time and quantity.
+
+    ``t``: s, the simulated time; ``quantity``: what diverged. A run that diverges stops and its
+    RunResult carries the error.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> err = ucat_twin.PhysicsError("qvel is not finite at t = 3 s", t=3.0, quantity="qvel")
+        >>> err.t, err.quantity
+        (3.0, 'qvel')
+    """
 
     def __init__(self, message: str, t: float | None = None, quantity: str | None = None):
         super().__init__(message)

@@ -24,6 +24,15 @@ class FinCommand:
     amplitude:      (4,) rad, oscillation amplitude A_i, in [0, A_max].
     zero_direction: (4,) rad, zero-direction phi_i; continuous (not wrapped), so a hinge is
                     never asked to spin a whole turn because an angle wrapped.
+
+    Fins in the order FR, RR, RL, FL. A user's controller with ``output="fins"`` may return one.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> c = ucat_twin.FinCommand([0.5, 0.5, 0.5, 0.5], [0.0, 0.0, 3.14159, 3.14159])
+        >>> c.amplitude.shape, float(c.zero_direction[2])
+        ((4,), 3.14159)
     """
 
     amplitude: np.ndarray
@@ -44,6 +53,15 @@ class Measurement:
     nu:         (6,) [u, v, w, p, q, r], body frame (m/s, rad/s).
     fin_angle:  (4,) rad, measured hinge angles (encoders), continuous (not wrapped).
     position_fresh: True when the position in eta is a new fix taken at this tick.
+
+    A user's controller receives one each control tick (``compute(t, meas, ref)``).
+
+    Example::
+
+        >>> import numpy as np, ucat_twin
+        >>> m = ucat_twin.Measurement(t=0.0, eta=np.zeros(6), nu=np.zeros(6), fin_angle=np.zeros(4))
+        >>> m.eta[2], m.position_fresh
+        (0.0, True)
     """
 
     t: float
@@ -74,6 +92,15 @@ class FaultSpec:
     Built once (from a scenario's [[faults]] entry, a viewer key or user code) and handed,
     unchanged, first to the controller and then to the plant, so both see the same fault.
     Invalid values raise :class:`~ucat_twin.core.errors.ConfigError` naming the field.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> ucat_twin.FaultSpec("RL", "partial", 0.5).switches_allocation
+        False
+        >>> ucat_twin.FaultSpec("XX")
+        Traceback (most recent call last):
+        ucat_twin.core.errors.ConfigError: fault fin='XX' is unknown; allowed: FR, RR, RL, FL
     """
 
     fin: str

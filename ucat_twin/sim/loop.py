@@ -33,7 +33,19 @@ from ucat_twin.sim.runlog import RunLog
 
 @dataclass
 class RunResult:
-    """What a finished (or stopped) run leaves: its log, metrics and, if it failed, the error."""
+    """What a finished (or stopped) run leaves: its log, metrics and, if it failed, the error.
+
+    ``log``: a :class:`~ucat_twin.sim.runlog.RunLog` (columns by name, ``log.columns``);
+    ``metrics``: the dict that ``metrics.json`` holds; ``error``: the PhysicsError of a diverged
+    run (None otherwise); ``complete``: no error.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> r = ucat_twin.run("nominal_pid", duration=1.0, scene=False)
+        >>> r.scenario_name, r.complete, r.log["t"][-1], "rms_position" in r.metrics
+        ('nominal_pid', True, 1.0, True)
+    """
 
     scenario_name: str
     log: RunLog
@@ -52,6 +64,25 @@ class Simulation:
     between events when nothing watches every tick). The twin and the controller are public so
     that a renderer or viewer can read them, and ``fail``/``heal`` are the same calls a
     scenario's fault schedule makes. ``log``: "full" (default), "decimated" or "none" (metrics only).
+
+    Args:
+        scenario: a validated Scenario (``ucat_twin.load_scenario``).
+        scene: False builds the robot alone (faster; the robot's physics is the same).
+        log: "full", "decimated" (every ``decimate``-th tick) or "none".
+
+    Returns:
+        a Simulation at t = 0; ``run()`` returns a :class:`RunResult`.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> sim = ucat_twin.Simulation(ucat_twin.load_scenario("nominal_smc", duration=4.0), scene=False)
+        >>> while sim.t < 1.0:
+        ...     sim.tick()
+        >>> sim.fail(ucat_twin.FaultSpec("RL", "dead"))
+        >>> result = sim.run()
+        >>> result.complete, result.log["fault_RL"][-1], sorted(result.metrics["detected"])
+        (True, 1.0, ['RL'])
     """
 
     def __init__(self, scenario, *, scene: bool = True, twin=None, controller=None, log: str = "full",

@@ -425,7 +425,18 @@ class SceneSection:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One validated scenario. Build it with :func:`load_scenario` or :func:`scenario_from_dict`."""
+    """One validated scenario. Build it with :func:`load_scenario` or :func:`scenario_from_dict`.
+
+    Frozen: ``with_overrides(duration=..., seed=...)`` gives a changed copy; every field, its unit
+    and allowed values are those of the scenario file format.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> s = ucat_twin.load_scenario("rr_pid")
+        >>> s.name, s.controller.type, s.faults[0].spec.fin, s.with_overrides(duration=5.0).duration
+        ('rr_pid', 'pid', 'RR', 5.0)
+    """
 
     name: str = _spec(doc="the scenario's name (never inherited); default: the file's stem", allowed=_NAME_ALLOWED)
     description: str = _spec("", doc="one line shown by ucat-twin list (never inherited)",

@@ -54,7 +54,7 @@ from ucat_twin.core.jit import njit
 from ucat_twin.core.kinematics import jacobian_inverse_kernel, wrap_angle_float
 from ucat_twin.core.layout import Layout, adopt_rows
 from ucat_twin.core.types import Measurement, measurement_row
-from ucat_twin.core.params import DOF_NAMES, NU_NAMES
+from ucat_twin.core.params import DOF_NAMES, FIN_NAMES, NU_NAMES
 from ucat_twin.control.nominal_model import NOMINAL_P_SIZE
 
 DEFAULT_DOFS: tuple[str, ...] = ("x", "z", "psi")
@@ -189,7 +189,22 @@ def check_dt(dt) -> float:
 def pose_error(eta_d, eta) -> np.ndarray:
     """Eq. 40, eta_tilde = eta_d - eta (6,) (or (n, 6) for stacked poses), earth frame; the three
     angle errors wrapped to [-pi, pi), so an unwrapped reference and a wrapped measurement never
-    differ by 2 pi. Through :func:`pose_error_kernel`, row by row."""
+    differ by 2 pi. Through :func:`pose_error_kernel`, row by row.
+
+    Args:
+        eta_d: the desired pose(s) [x, y, z, phi, theta, psi] (m, rad), (6,) or (n, 6).
+        eta: the measured pose(s), same shape (or broadcastable).
+
+    Returns:
+        eta_d - eta as a float array of the broadcast shape, angles wrapped to [-pi, pi).
+
+    Example::
+
+        >>> import numpy as np, ucat_twin
+        >>> e = ucat_twin.pose_error([1.0, 0, 0.5, 0, 0, 3.0], [0.0, 0, 0.25, 0, 0, -3.0])
+        >>> e[:3].tolist(), round(float(e[5]), 4)
+        ([1.0, 0.0, 0.25], -0.2832)
+    """
     a, b = np.broadcast_arrays(np.asarray(eta_d, dtype=float), np.asarray(eta, dtype=float))
     if a.shape[-1:] != (6,):
         raise ConfigError(f"pose_error needs poses of 6 numbers (x, y, z, phi, theta, psi), got shape {a.shape}")
@@ -199,6 +214,76 @@ def pose_error(eta_d, eta) -> np.ndarray:
     for i in range(a2.shape[0]):
         pose_error_kernel(a2[i], b2[i], out[i])
     return out.reshape(a.shape)
+
+
+LAW_OUTPUTS: tuple[str, ...] = ("wrench", "fins")
+"""What a Python law's compute may return (ControlLaw.output)."""
+
+
+class LawOutputError(ConfigError):
+    """A Python law returned something that is not a command: names the law, the time and the value.
+
+    Example::
+
+        >>> import ucat_twin
+        >>> from ucat_twin.control.laws.base import wrench_of
+        >>> wrench_of("mine", 1.0, [0.0, float("nan"), 0, 0, 0, 0])
+        Traceback (most recent call last):
+        ucat_twin.control.laws.base.LawOutputError: controller 'mine' at t = 1 s returned [0.0, nan, 0, 0, 0, 0]; a wrench must be 6 finite numbers [X, Y, Z, K, M, N] (N, N m) (not finite)
+    """
+
+
+def _shown_value(value) -> str:
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _numbers(law: str, t: float, value, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """``value`` as a float array of ``shape`` with finite entries, else a LawOutputError naming it."""
+    bad = f"controller {law!r} at t = {t:.6g} s returned {_shown_value(value)}; {what}"
+    if isinstance(value, (str, bytes)):
+        raise LawOutputError(bad)
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise LawOutputError(bad) from None
+    if arr.dtype.kind not in "iuf":
+        raise LawOutputError(bad)
+    arr = arr.astype(float)
+    if arr.shape != shape:
+        raise LawOutputError(f"{bad} (got shape {arr.shape})")
+    if not np.all(np.isfinite(arr)):
+        raise LawOutputError(f"{bad} (not finite)")
+    return arr
+
+
+def wrench_of(law: str, t: float, value) -> np.ndarray:
+    """A Python law's wrench return checked: (6,) finite floats [X, Y, Z, K, M, N] (N, N m), else
+    a one-line LawOutputError naming the law ``law``, the time ``t`` (s) and the value."""
+    return _numbers(law, t, value, (6,), "a wrench must be 6 finite numbers [X, Y, Z, K, M, N] (N, N m)")
+
+
+def fin_command_of(law: str, t: float, value, a_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """A Python law's fin-command return checked: a FinCommand, or a pair (amplitude (4,),
+    zero_direction (4,)) in fin order FR, RR, RL, FL (rad); amplitudes in [0, a_max], every value
+    finite (a zero-direction may be any finite angle: the command filters take the short way, or
+    the hinge follows it as given). Returns (amplitude, zero_direction) as float arrays, else a
+    one-line LawOutputError naming the law, the time, the fin and the value."""
+    what = ("fin commands must be a FinCommand or a pair (amplitude (4,), zero_direction (4,)) of finite "
+            f"numbers in rad, fins FR, RR, RL, FL, amplitudes in [0, {a_max:g}]")
+    if hasattr(value, "amplitude") and hasattr(value, "zero_direction"):
+        value = (value.amplitude, value.zero_direction)
+    if isinstance(value, (tuple, list)) and len(value) == 2:
+        amp = _numbers(law, t, value[0], (4,), what)
+        zero = _numbers(law, t, value[1], (4,), what)
+    else:
+        both = _numbers(law, t, value, (2, 4), what)
+        amp, zero = both[0], both[1]
+    for i, a in enumerate(amp.tolist()):
+        if not 0.0 <= a <= a_max:
+            raise LawOutputError(f"controller {law!r} at t = {t:.6g} s returned the amplitude {a!r} rad for fin "
+                                 f"{FIN_NAMES[i]}; allowed: [0, {a_max:g}] rad (controller.a_max)")
+    return amp, zero
 
 
 class ControlLaw(ABC):
@@ -211,16 +296,40 @@ class ControlLaw(ABC):
     ``state`` (the engine steps them with :func:`ucat_twin.control.laws.kernels.law_step_kernel`
     over its batch axis). A user law that only overrides :meth:`compute` in Python keeps
     ``compiled = False`` (its ``params`` carry the code LAW_PYTHON): the engine then calls its
-    ``compute`` in Python for that simulation (the slow path).
+    ``compute`` in Python for that simulation (the slow path). Such a law may return fin
+    commands instead of a wrench (``output = "fins"``, see ``output`` and ``fin_filters``); its
+    return is checked each tick (:func:`wrench_of`, :func:`fin_command_of`).
 
     ``params`` (LAW_P_SIZE,) and ``state`` (LAW_S_SIZE,): the packed rows (module docstring);
     ``params`` is never mutated after construction. :meth:`adopt` moves both into views of the
     engine's stacked arrays.
+
+    Args:
+        dofs: the controlled DOFs by name (default the paper's x, z, psi).
+        dt: s, the control period (the scenario's, passed by the controller).
+
+    Example::
+
+        >>> import numpy as np, ucat_twin
+        >>> class Heave(ucat_twin.ControlLaw):
+        ...     def compute(self, t, meas, ref):
+        ...         return self._masked(np.full(6, 4.0 * (ref.eta_d[2] - meas.eta[2])))
+        >>> law = Heave(dofs=("z",))
+        >>> law.dofs, law.output, law.compiled
+        (('z',), 'wrench', False)
     """
 
     name: ClassVar[str] = "base"
     compiled: ClassVar[bool] = False
     law_code: ClassVar[int] = LAW_PYTHON
+    output: ClassVar[str] = "wrench"
+    """What :meth:`compute` returns (a Python law only; LAW_OUTPUTS): "wrench", a body wrench
+    tau (6,) that then goes through the (fault-tolerant) allocation and the command filters; or
+    "fins", fin commands (amplitudes and zero-directions of FR, RR, RL, FL) that bypass the
+    allocation (:func:`fin_command_of`)."""
+    fin_filters: ClassVar[bool] = True
+    """For ``output = "fins"``: True (default) sends the commands through the command filters of
+    Eqs. 33-34, as the allocation's are; False makes them the fins' Eq. 4 parameters as given."""
 
     def __init__(self, *, dofs=DEFAULT_DOFS, dt: float = 0.01):
         mask = parse_dofs(dofs)
@@ -264,7 +373,7 @@ class ControlLaw(ABC):
         return measurement_row(meas), reference_row(ref)
 
 
-__all__ = ["ControlLaw", "DEFAULT_DOFS", "parse_dofs", "gain_vector", "check_dt", "pose_error",
+__all__ = ["ControlLaw", "LAW_OUTPUTS", "LawOutputError", "wrench_of", "fin_command_of", "DEFAULT_DOFS", "parse_dofs", "gain_vector", "check_dt", "pose_error",
            "reference_row", "pose_error_kernel", "pose_error_at_kernel", "wrap_angle_kernel",
            "jacobian_inverse_kernel", "matvec6_kernel", "LAW_P_SIZE", "LAW_S_SIZE", "LAW_OPEN_LOOP",
            "LAW_PID", "LAW_SMC", "LAW_PYTHON", "R_ETA_P", "R_ETA_D", "R_ETA_D_DOT", "R_ETA_D_DDOT", "R_SIZE",
