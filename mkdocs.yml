@@ -71,6 +71,7 @@ nav:
   - The robot: robot.md
   - Fault kinds: faults.md
   - Controller: controller.md
+  - Python API: python-api.md
   - Tuning: tuning.md
   - Results against the paper: results.md
   - Diagnostics: diagnostics.md

@@ -33,6 +33,10 @@ unpinned. Every ratio is measured within this one run and printed beside its tar
    (target <= 8 min), and optionally the whole ten-scenario main job measured;
 5. memory: the peak resident set size of an Engine of 1,000 sims built and stepped a few ticks,
    minus its process's baseline, per 1,000 sims; and the largest measurement process.
+6. start-up (:func:`startup_figure`);
+7. a user's Python controller (:func:`user_controller_figure`): CPU per control tick of a lap
+   with the built-in SMC and with Python laws registered by ``register_controller`` (the same SMC
+   as a Python law, a NumPy PD, constant fin commands), as fractions of the built-in lap's speed.
 
 Figures are ratios measured within one run; absolute times drift from run to run on a shared
 machine. Nothing here is asserted by a test.
@@ -677,8 +681,125 @@ def peak_memory_mib() -> dict:
     return {"self_mib": own, "children_mib": children}
 
 
+USER_CONTROLLER_FILE = "bench_user_controller"
+"""renders/bench_user_controller.md and .json: figure 7 (docs/python-api.md includes the .md)."""
+USER_LAWS = ("python_smc", "python_pd", "python_fins")
+"""The user controllers of figure 7: the built-in SMC as a Python law (the same numbers, the
+hook's cost alone), a small NumPy PD returning a wrench, a constant fin command."""
+
+
+def _register_user_laws() -> None:
+    """Register figure 7's Python laws as a user would (once per process)."""
+    import ucat_twin
+    from ucat_twin.control.laws.base import LAW_PYTHON
+    from ucat_twin.control.laws.smc import SMC
+
+    if "python_smc" in ucat_twin.controllers():
+        return
+
+    class PythonSMC(SMC):
+        """Eq. 44 as a Python law: the built-in SMC's own compute, called from the engine's hook."""
+
+        compiled = False
+        law_code = LAW_PYTHON
+
+    def python_pd(t, meas, ref):
+        e = ucat_twin.pose_error(ref.eta_d, meas.eta)
+        c, s = np.cos(meas.eta[5]), np.sin(meas.eta[5])
+        return np.array([4.0 * (c * e[0] + s * e[1]), 0.0, 20.0 * e[2], 0.0, 0.0, 1.0 * e[5]])
+
+    fins = ucat_twin.FinCommand([0.3, 0.3, 0.3, 0.3], [0.0, 0.0, 0.0, 0.0])
+    ucat_twin.register_controller("python_smc", PythonSMC)
+    ucat_twin.register_controller("python_pd", python_pd)
+    ucat_twin.register_controller("python_fins", lambda t, meas, ref: fins, output="fins")
+
+
+def measure_user_controller(duration: float = 10.0, reps: int = 3) -> dict:
+    """Figure 7: a lap of nominal_smc cut to ``duration`` s with the built-in (compiled) SMC, and
+    with each of USER_LAWS in its place, ``Simulation(...).run()`` with the full log, best of
+    ``reps`` after a warm-up: CPU microseconds per control tick, each user lap's speed as a
+    fraction of the built-in lap's (CPU time: other processes do not slow it) and of the floor
+    measured around the figure; ``same_numbers``: python_smc's log equals the built-in's bit for bit."""
+    from ucat_twin.app.api import scenario_from_dict
+    from ucat_twin.sim.loop import Simulation
+
+    _register_user_laws()
+    base = _scenario("nominal_smc", duration)
+    data = base.to_dict()
+    scs = {"smc": base}
+    for name in USER_LAWS:
+        scs[name] = scenario_from_dict({**data, "name": f"bench_{name}", "controller": {
+            **{k: v for k, v in data["controller"].items() if k not in ("smc", "tau")}, "type": name}})
+    for sc in scs.values():  # kernels loaded and the laws' first calls made before timing
+        Simulation(sc.with_overrides(duration=0.1)).run()
+    before = local_floor()
+    cpu_us, logs = {}, {}
+    for name, sc in scs.items():
+        samples = []
+        for _ in range(reps):
+            gc.collect()
+            sim = Simulation(sc, log="full")
+            t = _clocks()
+            res = sim.run()
+            samples.append(_since(t))
+            logs[name] = res.log.data
+        cpu_us[name] = 1e6 * min(x[1] for x in samples) / sim.tick_count
+    after = local_floor()
+    ticks = int(round(duration / base.sim.control_period))
+    out = {"duration_s": duration, "ticks": ticks, "reps": reps, "tick_cpu_us": cpu_us,
+           "speed_vs_builtin": {n: cpu_us["smc"] / cpu_us[n] for n in USER_LAWS},
+           "hook_cpu_us_per_tick": {n: cpu_us[n] - cpu_us["smc"] for n in USER_LAWS},
+           "same_numbers": bool(np.array_equal(logs["smc"], logs["python_smc"]))}
+    _with_local_floor(out, before, after, float(base.sim.timestep))
+    floor_tick_cpu_us = 1e6 * base.sim.control_period / out["local_floor_sim_s_per_cpu_s"]
+    out["of_floor"] = {n: floor_tick_cpu_us / cpu_us[n] for n in cpu_us}
+    return out
+
+
+def user_controller_lines(r: dict) -> list[str]:
+    """Figure 7's printed lines."""
+    c, v, f = r["tick_cpu_us"], r["speed_vs_builtin"], r["of_floor"]
+    lines = [f"7. user controller: a {r['duration_s']:g} s lap of nominal_smc ({r['ticks']} ticks, full log, best of "
+             f"{r['reps']}, CPU time), the built-in SMC against Python laws registered with register_controller",
+             f"   built-in smc    : {c['smc']:.1f} us per tick = {f['smc']:.2f} of the floor"]
+    what = {"python_smc": "the same SMC as a Python law", "python_pd": "a NumPy PD, wrench",
+            "python_fins": "constant fin commands"}
+    for n in USER_LAWS:
+        lines.append(f"   {n:<16}: {c[n]:.1f} us per tick = {v[n]:.2f} of the built-in lap's speed, {f[n]:.2f} of "
+                     f"the floor ({what[n]}; the hook adds {c[n] - c['smc']:.1f} us per tick)")
+    lines.append(f"   python_smc's log equals the built-in's bit for bit: {'yes' if r['same_numbers'] else 'NO'}")
+    return lines
+
+
+def user_controller_figure(say, quick: bool = False, out_dir: Path = Path("renders")) -> dict:
+    """7. A user's Python controller against the built-in law (:func:`measure_user_controller`, in
+    its own process pinned to one core); without ``quick`` the figure is also written to
+    OUT_DIR/bench_user_controller.md and .json (a folder that cannot be written is said, not fatal)."""
+    from ucat_twin.core.errors import OutputError
+    from ucat_twin.core.io import write_json, write_text
+
+    r = _measure_in_child("user_controller", {"duration": 5.0 if quick else 10.0, "reps": 1 if quick else 3},
+                          pin=True)
+    lines = user_controller_lines(r)
+    for line in lines:
+        say(line)
+    if quick:
+        return r
+    r["machine"] = machine_description()
+    r["measured_at"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    text = (f"<!-- written by `ucat-twin bench` (figure 7); regenerate it rather than edit it -->\n"
+            f"**Measured:** {r['measured_at']} on {r['machine']}.\n\n```text\n" + "\n".join(lines) + "\n```\n")
+    try:
+        write_text(out_dir / f"{USER_CONTROLLER_FILE}.md", text)
+        write_json(out_dir / f"{USER_CONTROLLER_FILE}.json", r)
+        say(f"   wrote {out_dir / USER_CONTROLLER_FILE}.md and .json")
+    except OutputError as err:
+        say(f"   could not write the user-controller figure: {err}")
+    return r
+
+
 MEASUREMENTS = {"floor": measure_floor, "run": measure_run, "lockstep": measure_lockstep, "memory": measure_memory,
-                "render": measure_render, "tune": measure_tune}
+                "render": measure_render, "tune": measure_tune, "user_controller": measure_user_controller}
 """What a measurement process can be asked for (_child_main)."""
 
 
@@ -875,6 +996,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         f"{own['children_mib']:.0f} MiB (largest measurement process)")
 
     startup_figure(say, quick=quick)  # 6. start-up
+    user_controller_figure(say, quick=quick)  # 7. a user's Python controller
     say(f"bench took {time.perf_counter() - t_start:.0f} s")
     return 0
 

@@ -60,7 +60,7 @@ class Measurement:
 
         >>> import numpy as np, ucat_twin
         >>> m = ucat_twin.Measurement(t=0.0, eta=np.zeros(6), nu=np.zeros(6), fin_angle=np.zeros(4))
-        >>> m.eta[2], m.position_fresh
+        >>> float(m.eta[2]), m.position_fresh
         (0.0, True)
     """
 

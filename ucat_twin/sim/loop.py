@@ -43,7 +43,7 @@ class RunResult:
 
         >>> import ucat_twin
         >>> r = ucat_twin.run("nominal_pid", duration=1.0, scene=False)
-        >>> r.scenario_name, r.complete, r.log["t"][-1], "rms_position" in r.metrics
+        >>> r.scenario_name, r.complete, float(r.log["t"][-1]), "rms_position" in r.metrics
         ('nominal_pid', True, 1.0, True)
     """
 
@@ -81,7 +81,7 @@ class Simulation:
         ...     sim.tick()
         >>> sim.fail(ucat_twin.FaultSpec("RL", "dead"))
         >>> result = sim.run()
-        >>> result.complete, result.log["fault_RL"][-1], sorted(result.metrics["detected"])
+        >>> result.complete, float(result.log["fault_RL"][-1]), sorted(result.metrics["detected"])
         (True, 1.0, ['RL'])
     """
 
