@@ -239,21 +239,25 @@ def _shown_value(value) -> str:
 
 
 def _numbers(law: str, t: float, value, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """``value`` as a float array of ``shape`` with finite entries, else a LawOutputError naming it."""
-    bad = f"controller {law!r} at t = {t:.6g} s returned {_shown_value(value)}; {what}"
+    """``value`` as a float array of ``shape`` with finite entries, else a LawOutputError naming it
+    (the message is only built for a bad value: this runs every tick)."""
+
+    def bad(why: str = "") -> LawOutputError:
+        return LawOutputError(f"controller {law!r} at t = {t:.6g} s returned {_shown_value(value)}; {what}{why}")
+
     if isinstance(value, (str, bytes)):
-        raise LawOutputError(bad)
+        raise bad()
     try:
         arr = np.asarray(value)
     except (TypeError, ValueError):
-        raise LawOutputError(bad) from None
+        raise bad() from None
     if arr.dtype.kind not in "iuf":
-        raise LawOutputError(bad)
+        raise bad()
     arr = arr.astype(float)
     if arr.shape != shape:
-        raise LawOutputError(f"{bad} (got shape {arr.shape})")
-    if not np.all(np.isfinite(arr)):
-        raise LawOutputError(f"{bad} (not finite)")
+        raise bad(f" (got shape {arr.shape})")
+    if not np.isfinite(arr).all():
+        raise bad(" (not finite)")
     return arr
 
 
