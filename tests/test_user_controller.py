@@ -194,3 +194,36 @@ def test_register_controller_refuses_what_is_not_a_law(registered):
     with pytest.raises(ucat_twin.ConfigError, match="is built in"):
         ucat_twin.unregister_controller("pid")
     assert "test_x" not in ucat_twin.controllers()
+
+
+def test_the_built_in_smc_as_a_python_law_gives_the_compiled_lap_bit_for_bit(registered):
+    """The hook hands a Python law the same measurement, reference and time as the kernel gets,
+    and its wrench takes the same path after: a mid-run fault included, the logs are equal."""
+    from ucat_twin.control.laws.base import LAW_PYTHON
+    from ucat_twin.control.laws.smc import SMC
+
+    class PythonSMC(SMC):
+        compiled = False
+        law_code = LAW_PYTHON
+
+    ucat_twin.register_controller("test_python_smc", PythonSMC)
+    registered.append("test_python_smc")
+    ref = ucat_twin.load_scenario("fr_fails_mid_smc")
+    data = ref.to_dict()
+    data["faults"] = [{**data["faults"][0], "time": 1.5}]
+    compiled = ucat_twin.scenario_from_dict({**data, "duration": 3.0})
+    python = ucat_twin.scenario_from_dict({**data, "duration": 3.0, "controller": {
+        **{k: v for k, v in data["controller"].items() if k != "smc"}, "type": "test_python_smc"}})
+    a, b = ucat_twin.run(compiled, scene=False), ucat_twin.run(python, scene=False)
+    assert a.complete and b.complete and np.any(a.log["fault_FR"] != 0.0)
+    np.testing.assert_array_equal(a.log.data, b.log.data)
+
+
+def test_run_campaign_refuses_bad_input_before_anything_is_written(tmp_path):
+    with pytest.raises(ucat_twin.ConfigError, match=r"campaign = 42 is invalid"):
+        ucat_twin.run_campaign(42, tmp_path / "out")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\nsamples = 0\n', encoding="utf-8")
+    with pytest.raises(ucat_twin.ConfigError):
+        ucat_twin.run_campaign(bad, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
