@@ -45,7 +45,7 @@ def test_a_controller_registered_after_every_import_runs_with_a_mid_run_fault_an
             e = ucat_twin.pose_error(ref.eta_d, meas.eta)
             c, s = math.cos(meas.eta[5]), math.sin(meas.eta[5])
             tau = np.array([4.0 * (c * e[0] + s * e[1]), 0.0, 20.0 * e[2], 0.0, 0.0, 1.0 * e[5]])
-            calls.append((t, tau))
+            calls.append((t, tau, self.faulty))
             return tau
 
     registered.append(name)
@@ -69,6 +69,8 @@ def test_a_controller_registered_after_every_import_runs_with_a_mid_run_fault_an
     assert np.all(log["fault_RL"][:k] == 0.0) and np.all(log["fault_RL"][k:] == 1.0)
     assert np.all(log["alloc_faulty_RL"][:k] == 0.0) and np.all(log["alloc_faulty_RL"][k:] == 1.0)
     assert result.metrics["detected"] == {"RL": 3.0}
+    # the law is told which fins the controller treats as failed, from the tick of the switch
+    assert [c[2] for c in calls] == [()] * k + [("RL",)] * (600 - k)
     # a dead fin's column is dropped: the allocation asks it for nothing after the switch
     assert np.all(log["force_alloc_RL"][k + 1:] == 0.0) and np.any(log["force_alloc_RL"][:k] != 0.0)
     folder = ucat_twin.write_run(result, tmp_path / "runs" / "mine")

@@ -720,8 +720,8 @@ def measure_user_controller(duration: float = 10.0, reps: int = 3) -> dict:
     ``reps`` after a warm-up: CPU microseconds per control tick, each user lap's speed as a
     fraction of the built-in lap's (CPU time: other processes do not slow it) and of the floor
     measured around the figure; ``same_numbers``: python_smc's log equals the built-in's bit for bit."""
-    from ucat_twin.app.api import scenario_from_dict
     from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.scenario import scenario_from_dict
 
     _register_user_laws()
     base = _scenario("nominal_smc", duration)

@@ -469,6 +469,7 @@ class FaultTolerantController:
         law = self.controller
         meas = measurement_from_row(t, meas_row)
         ref = Reference.from_row(r[I_REF:I_REF + R_SIZE])
+        law.faulty = self.allocation_faulty
         out = law.compute(t, meas, ref)
         if law.output != "fins":
             r[I_TAU:I_TAU + 6] = wrench_of(law.name, t, out)

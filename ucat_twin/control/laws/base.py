@@ -334,6 +334,11 @@ class ControlLaw(ABC):
     fin_filters: ClassVar[bool] = True
     """For ``output = "fins"``: True (default) sends the commands through the command filters of
     Eqs. 33-34, as the allocation's are; False makes them the fins' Eq. 4 parameters as given."""
+    faulty: tuple[str, ...] = ()
+    """A Python law only: the fins the controller treats as failed at this tick (FR, RR, RL, FL
+    order; known mode: the faults it was told, after the detection delay; detector mode: what its
+    detector found), set before each :meth:`compute`. The allocation drops their columns for a
+    wrench; a law returning fin commands decides itself what a failed fin is asked."""
 
     def __init__(self, *, dofs=DEFAULT_DOFS, dt: float = 0.01):
         mask = parse_dofs(dofs)
