@@ -195,7 +195,20 @@ def test_register_controller_refuses_what_is_not_a_law(registered):
         ucat_twin.register_controller("smc", lambda t, m, r: None)
     with pytest.raises(ucat_twin.ConfigError, match="is built in"):
         ucat_twin.unregister_controller("pid")
+    with pytest.raises(ucat_twin.ConfigError, match="is built in"):
+        ucat_twin.register_controller("smc", lambda t, m, r: None, replace=True)
     assert "test_x" not in ucat_twin.controllers()
+
+
+def test_a_script_run_again_replaces_its_controller_only_when_it_says_so(registered):
+    from ucat_twin.control.laws import make_controller
+
+    registered.append("test_again")
+    ucat_twin.register_controller("test_again", lambda t, m, r: [1.0] * 6)
+    with pytest.raises(ucat_twin.ConfigError, match="'test_again' is already registered"):
+        ucat_twin.register_controller("test_again", lambda t, m, r: [2.0] * 6)
+    ucat_twin.register_controller("test_again", lambda t, m, r: [2.0] * 6, replace=True)
+    assert make_controller("test_again").compute(0.0, None, None) == [2.0] * 6
 
 
 def test_the_built_in_smc_as_a_python_law_gives_the_compiled_lap_bit_for_bit(registered):

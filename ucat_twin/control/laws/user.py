@@ -53,7 +53,8 @@ def _check_output(output, fin_filters) -> None:
         raise ConfigError(f"fin_filters = {fin_filters!r} is invalid; allowed: True or False")
 
 
-def register_controller(name: str, law=None, *, output: str | None = None, fin_filters: bool | None = None):
+def register_controller(name: str, law=None, *, output: str | None = None, fin_filters: bool | None = None,
+                        replace: bool = False):
     """Register a user's controller under ``name`` so that scenarios can name it.
 
     Args:
@@ -65,6 +66,8 @@ def register_controller(name: str, law=None, *, output: str | None = None, fin_f
             that bypass it); None keeps the class's ``output`` ("wrench" for a function).
         fin_filters: with ``output="fins"``, whether the commands go through the command
             filters (Eqs. 33-34); None keeps the class's (True for a function).
+        replace: True replaces a user's controller already registered under ``name`` (a script
+            or notebook cell run again); a built-in law is never replaced.
 
     Returns:
         the registered class or function unchanged (so it works as a decorator).
@@ -82,6 +85,8 @@ def register_controller(name: str, law=None, *, output: str | None = None, fin_f
     """
     if not isinstance(name, str) or not name:
         raise ConfigError(f"controller name must be a non-empty string, got {name!r}")
+    if not isinstance(replace, bool):
+        raise ConfigError(f"replace = {replace!r} is invalid; allowed: True or False")
 
     def deco(obj):
         if isinstance(obj, type):
@@ -111,6 +116,8 @@ def register_controller(name: str, law=None, *, output: str | None = None, fin_f
         else:
             raise ConfigError(f"controller {name!r}: expected a ControlLaw subclass or a function (t, meas, ref), "
                               f"got {type(obj).__name__}")
+        if replace and name in REGISTRY and REGISTRY[name] is not cls:
+            unregister_controller(name)  # refuses a built-in name
         register(name)(cls)
         return obj
 
