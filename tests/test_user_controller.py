@@ -242,3 +242,13 @@ def test_run_campaign_refuses_bad_input_before_anything_is_written(tmp_path):
     with pytest.raises(ucat_twin.ConfigError):
         ucat_twin.run_campaign(bad, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_run_campaign_runs_a_campaign_from_python(tmp_path):
+    path = tmp_path / "pair.toml"
+    path.write_text('name = "pair"\nbase = ["nominal_pid"]\nduration = 1.0\n[axes.fault_fin]\nvalues = ["FR", "RL"]\n',
+                    encoding="utf-8")
+    res = ucat_twin.run_campaign(path, tmp_path / "out", workers=1)
+    assert (res.planned, res.done, res.errors) == (2, 2, 0) and res.store.is_file()
+    again = ucat_twin.run_campaign(path, tmp_path / "out", workers=1)  # resumable: nothing left to run
+    assert again.ran == 0 and again.already_done == 2

@@ -193,7 +193,8 @@ def run_campaign(file_or_name, out: str | os.PathLike, *, samples: int | None = 
     """Run a campaign (many varied runs, stored in SQLite, resumable), as ``ucat-twin campaign``.
 
     Args:
-        file_or_name: a campaign TOML file or the name of a shipped one (``scenarios/campaigns``).
+        file_or_name: a campaign TOML file, the name of a shipped one (``scenarios/campaigns``) or
+            a Campaign already loaded (``ucat_twin.campaign.spec.load_campaign``).
         out: the campaign's folder (its store ``campaign.sqlite``); samples it holds are skipped.
         samples: how many samples to run (None: the file's).
         workers: worker processes on this machine (None: one per core).
@@ -210,11 +211,15 @@ def run_campaign(file_or_name, out: str | os.PathLike, *, samples: int | None = 
         print(done.done, "of", done.planned, "samples in", done.store)
     """
     from ucat_twin.campaign.driver import run_campaign as run_it
-    from ucat_twin.campaign.spec import load_campaign, resolve_campaign_path
+    from ucat_twin.campaign.spec import Campaign, load_campaign, resolve_campaign_path
 
-    if not isinstance(file_or_name, (str, os.PathLike)):
-        raise ConfigError(f"campaign = {file_or_name!r} is invalid; allowed: a campaign file or a shipped name")
-    campaign = load_campaign(resolve_campaign_path(file_or_name), samples)
+    if isinstance(file_or_name, Campaign):
+        campaign = file_or_name
+    elif isinstance(file_or_name, (str, os.PathLike)):
+        campaign = load_campaign(resolve_campaign_path(file_or_name), samples)
+    else:
+        raise ConfigError(f"campaign = {file_or_name!r} is invalid; allowed: a campaign file, a shipped name or a "
+                          "Campaign (ucat_twin.campaign.spec.load_campaign)")
     if progress:
         return run_it(campaign, Path(out), samples=samples, workers=workers, progress=True)
     with open(os.devnull, "w") as quiet:
