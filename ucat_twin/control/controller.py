@@ -41,9 +41,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ucat_twin.control.allocation import (AO_AMP, AO_NEED_LP, AO_SIZE, AO_ZERO, PLAN_SET_SIZE, PLAN_SIZE, AllocationResult,
+from ucat_twin.control.allocation import (AO_AMP, AO_FORCE, AO_NEED_LP, AO_SAT, AO_SCALE, AO_SIZE, AO_ZERO, PLAN_SET_SIZE, PLAN_SIZE, AllocationResult,
                                           allocate, allocate_kernel, allocate_lp, plan_offset, plan_set_row,
                                           result_from_out)
+from ucat_twin.control.allocation.layout import P_A_MAX, P_K_THRUST
 from ucat_twin.control.laws import make_controller
 from ucat_twin.control.laws.base import LAW_P_SIZE, LAW_S_SIZE, ControlLaw
 from ucat_twin.control.laws.kernels import law_step_kernel
@@ -53,7 +54,7 @@ from ucat_twin.control.filters import FILTER_P_SIZE, FILTER_S_SIZE, CommandFilte
 from ucat_twin.control.guidance import GUIDANCE_P_SIZE, GUIDANCE_S_SIZE, R_SIZE, Guidance, Reference, guidance_step_kernel
 from ucat_twin.core.constants import FAULT_KINDS, SWITCHING_KINDS
 from ucat_twin.core.jit import njit
-from ucat_twin.core.kinematics import wrap_angle_float
+from ucat_twin.core.kinematics import wrap_angle_float, wrap_pi_float
 from ucat_twin.core.layout import Layout
 from ucat_twin.core.types import M_FIN, FaultSpec, FinCommand, Measurement, measurement_from_row, measurement_row
 from ucat_twin.core.params import FIN_NAMES, AllocationParams, FilterParams, FinParams, WaterParams, fin_index
@@ -106,24 +107,28 @@ def _check_time(name: str, value, *, positive: bool) -> float:
 
 # --- packed rows of the controller kernel (ucat_twin.core.layout) -------------------------------
 CTRL_P = Layout(("omega", 1), ("mode", 1), ("law_compiled", 1), ("guidance", GUIDANCE_P_SIZE), ("law", LAW_P_SIZE),
-                ("filter", FILTER_P_SIZE), ("detector", DET_P_SIZE), ("plans", PLAN_SET_SIZE))
+                ("filter", FILTER_P_SIZE), ("detector", DET_P_SIZE), ("plans", PLAN_SET_SIZE), ("cmd_mode", 1))
 """Controller parameters: omega (rad/s, Eq. 4), fault mode (0 known, 1 detector), whether the law
 is compiled (1) or a Python ControlLaw (0), then the rows of guidance, law, command filters,
-detector and the allocation plans of every fault set (control.allocation.plan_set_row)."""
+detector and the allocation plans of every fault set (control.allocation.plan_set_row), and the
+command mode (CMD_LAW, CMD_WRENCH, CMD_FINS: where the command comes from, see EXTERNAL_INPUT)."""
 CP_OMEGA, CP_MODE, CP_LAW_COMPILED = CTRL_P.offset("omega"), CTRL_P.offset("mode"), CTRL_P.offset("law_compiled")
 CP_G, CP_LAW, CP_F, CP_DET, CP_PLANS = (CTRL_P.offset(n) for n in ("guidance", "law", "filter", "detector", "plans"))
+CP_CMD_MODE = CTRL_P.offset("cmd_mode")
 CP_SIZE = CTRL_P.size
 
 CTRL_S = Layout(("last_amp", 4), ("last_zero", 4), ("prev_zero", 4), ("faulty", 4), ("pending", 4), ("detected", 4),
                 ("fired", 4), ("guidance", GUIDANCE_S_SIZE), ("law", LAW_S_SIZE), ("filter", FILTER_S_SIZE),
-                ("detector", DET_S_SIZE))
+                ("detector", DET_S_SIZE), ("external", 8))
 """Controller state: the last command sent (A_f, phi_f: rad), the last allocation's
 zero-directions (rad), the fins the allocation treats as failed (1/0), the time each pending
 switch is due (s, inf: none), the time each fin's allocation switched (s, nan: none), the
-detector's scratch, then the rows of guidance, law, filters, detector."""
+detector's scratch, then the rows of guidance, law, filters, detector, and the external command
+buffer (EXTERNAL_INPUT)."""
 CS_LAST_AMP, CS_LAST_ZERO, CS_PREV_ZERO, CS_FAULTY, CS_PENDING, CS_DETECTED, CS_FIRED = (
     CTRL_S.offset(n) for n in ("last_amp", "last_zero", "prev_zero", "faulty", "pending", "detected", "fired"))
 CS_G, CS_LAW, CS_F, CS_DET = (CTRL_S.offset(n) for n in ("guidance", "law", "filter", "detector"))
+CS_EXT = CTRL_S.offset("external")
 CS_SIZE = CTRL_S.size
 
 INFO = Layout(("t", 1), ("ref", R_SIZE), ("tau", 6), ("alloc", AO_SIZE), ("amp_cmd", 4), ("zero_cmd", 4),
@@ -146,6 +151,25 @@ _P_G_END, _P_LAW_END, _P_F_END, _P_DET_END = (CP_G + GUIDANCE_P_SIZE, CP_LAW + L
 _S_G_END, _S_LAW_END, _S_F_END, _S_DET_END = (CS_G + GUIDANCE_S_SIZE, CS_LAW + LAW_S_SIZE, CS_F + FILTER_S_SIZE,
                                             CS_DET + DET_S_SIZE)
 _PLAN_SIZE = PLAN_SIZE
+
+CMD_MODES: tuple[str, ...] = ("law", "wrench", "fins")
+"""Where a tick's command comes from (CP_CMD_MODE, EXTERNAL_INPUT)."""
+CMD_LAW, CMD_WRENCH, CMD_FINS = 0, 1, 2
+EXTERNAL_INPUT = """The compiled external-action input: the command mode (params' cmd_mode) and an 8-slot
+buffer (state's external, CS_EXT), written from NumPy for a whole engine at once
+(:meth:`ucat_twin.sim.engine.Engine.set_command_mode`, :meth:`~ucat_twin.sim.engine.Engine.command`).
+
+- ``law`` (0, default): the control law computes tau (Eq. 42 / Eq. 44 / open loop); the buffer
+  is not read.
+- ``wrench`` (1): tau = buffer[0:6] (N, N m, body frame, X Y Z K M N) instead of the law's
+  output; it goes through the allocation of the current fault set (the fault-tolerant one of
+  Table 2 once a fault is known) and the command filters (Eqs. 33-34) as the law's would.
+- ``fins`` (2): the allocation is bypassed: amplitudes A_i = clip(buffer[i], 0, a_max) (rad) and
+  zero-directions phi_i = buffer[4 + i] (rad, wrapped to (-pi, pi] as the allocation's are),
+  then the command filters; the allocation's force slots hold the thrust model of the clipped
+  amplitude (2 k sin^2(A / 2)), its saturation flag says whether an amplitude was clipped.
+
+Guidance (the reference), the residuals and the detector run in every mode."""
 
 
 @njit
@@ -198,6 +222,8 @@ def controller_begin_kernel(cp, cs, t, meas, info):
                 _switch(cs, i, t)
     ref = info[I_REF:I_REF + R_SIZE]
     guidance_step_kernel(cp[CP_G:_P_G_END], cs[CS_G:_S_G_END], t, meas[0:6], ref)
+    if cp[CP_CMD_MODE] != CMD_LAW:
+        return ST_OK  # the command comes from the external buffer (controller_command_kernel)
     if cp[CP_LAW_COMPILED] == 0.0:
         return ST_LAW
     law_step_kernel(cp[CP_LAW:_P_LAW_END], cs[CS_LAW:_S_LAW_END], t, meas, ref, info[I_TAU:I_TAU + 6])
@@ -244,17 +270,57 @@ def controller_finish_kernel(cp, cs, info):
 
 
 @njit
+def controller_fins_kernel(cp, cs, info):
+    """Stage 2 in the ``fins`` command mode (EXTERNAL_INPUT): the buffer's amplitudes (clipped to
+    [0, a_max]) and zero-directions (wrapped) in the allocation's output slots, no allocation."""
+    off = CP_PLANS + plan_offset(0)  # the nominal plan: a_max and the thrust constant
+    plan = cp[off:off + _PLAN_SIZE]
+    a_max, k_thrust = plan[P_A_MAX], plan[P_K_THRUST]
+    out = info[I_ALLOC:I_ALLOC + AO_SIZE]
+    out[:] = 0.0
+    sat = 0.0
+    for i in range(N_FINS):
+        a = cs[CS_EXT + i]
+        if a > a_max:
+            a, sat = a_max, 1.0
+        elif a < 0.0:
+            a = 0.0
+        out[AO_AMP + i] = a
+        out[AO_ZERO + i] = wrap_pi_float(cs[CS_EXT + 4 + i])
+        out[AO_FORCE + i] = 2.0 * k_thrust * math.sin(0.5 * a) ** 2
+    out[AO_SAT] = sat
+    out[AO_SCALE] = 1.0
+    for j in range(6):
+        info[I_TAU + j] = 0.0
+
+
+@njit
+def controller_command_kernel(cp, cs, info):
+    """Stages 2-3 after controller_begin_kernel: the command of the tick's mode (EXTERNAL_INPUT):
+    the law's tau (already in info) or the buffer's wrench through the allocation, or the buffer's
+    fin commands; then the command filters. Returns ST_OK, ST_BAD_TAU or ST_LP."""
+    mode = cp[CP_CMD_MODE]
+    if mode == CMD_FINS:
+        controller_fins_kernel(cp, cs, info)
+    else:
+        if mode == CMD_WRENCH:
+            for j in range(6):
+                info[I_TAU + j] = cs[CS_EXT + j]
+        st = controller_allocate_kernel(cp, cs, info)
+        if st != ST_OK:
+            return st
+    controller_finish_kernel(cp, cs, info)
+    return ST_OK
+
+
+@njit
 def controller_step_kernel(cp, cs, t, meas, info):
     """One control period of the controller (the three stages); returns a status code (ST_*):
     ST_OK when the command is in info, else the stage that needs Python."""
     st = controller_begin_kernel(cp, cs, t, meas, info)
     if st != ST_OK:
         return st
-    st = controller_allocate_kernel(cp, cs, info)
-    if st != ST_OK:
-        return st
-    controller_finish_kernel(cp, cs, info)
-    return ST_OK
+    return controller_command_kernel(cp, cs, info)
 
 
 class FaultTolerantController:
@@ -533,5 +599,6 @@ class FaultTolerantController:
 
 __all__ = ["FaultTolerantController", "controller_step_kernel", "controller_begin_kernel",
            "controller_allocate_kernel", "controller_finish_kernel", "CTRL_P", "CTRL_S", "INFO", "CP_SIZE", "CS_SIZE", "I_SIZE",
-           "ST_OK", "ST_LAW", "ST_LP", "ST_BAD_TAU", "ST_TOO_MANY", "ControllerInfo", "FaultRefused", "FAULT_MODES", "FAULT_KINDS",
+           "controller_command_kernel", "controller_fins_kernel", "CMD_MODES", "CMD_LAW", "CMD_WRENCH", "CMD_FINS",
+           "CP_CMD_MODE", "CS_EXT", "ST_OK", "ST_LAW", "ST_LP", "ST_BAD_TAU", "ST_TOO_MANY", "ControllerInfo", "FaultRefused", "FAULT_MODES", "FAULT_KINDS",
            "SWITCHING_KINDS", "MAX_ALLOCATION_FAULTS"]

@@ -42,6 +42,8 @@ import numpy as np
 
 from ucat_twin.control.controller import (CP_SIZE, CS_FAULTY, CS_SIZE, I_ALLOC, I_AMP_F, I_REF, I_SIZE, I_TAU,
                                           I_ZERO_F, ST_OK, controller_step_kernel)
+from ucat_twin.control.controller import (CMD_MODES, CP_CMD_MODE, CS_EXT, controller_begin_kernel,
+                                          controller_command_kernel)
 from ucat_twin.control.allocation import AO_FORCE, AO_SAT, AO_SCALE
 from ucat_twin.control.guidance import R_ETA_D
 from ucat_twin.core.constants import DEFAULT_DECIMATE, LOG_MODES
@@ -186,6 +188,65 @@ def run_single_kernel(step, mp, dp, nsub, k0, k1, T, MT, SP, SS, ZB, PP, PS, CP,
             out[0], out[1] = k, code
             return
     out[0], out[1] = k, E_OK
+
+
+# ---------------------------------------------------------- split ticks (external-action input)
+# The same tick as _pre_one + _post_one, cut where an external command enters (the Gymnasium
+# environments, ucat_twin.envs): observe (sensors, guidance: the measurement and reference the
+# agent sees), act (the buffer's command, ucat_twin.control.controller.EXTERNAL_INPUT, through the
+# allocation and filters; fin drive), physics, post. Each sim has its own tick K[i] (its episode's).
+@njit
+def observe_one(i, k, T, MT, SP, SS, ZB, PS, CP, CS, MEAS, INFO):
+    """Tick k of sim i up to its command: sensors (once per tick) and controller_begin_kernel."""
+    if MT[i] != k:
+        if SP[i, SP_IDEAL] == 0.0 and SS[i, SS_CURSOR] > ZB.shape[1] - SENS_PER_TICK_MAX:
+            return E_REFILL
+        ps = PS[i]
+        sensors_kernel(SP[i], SS[i], k * T, ps[pk.PS_ETA:pk.PS_ETA + 6], ps[pk.PS_NU:pk.PS_NU + 6],
+                       ps[pk.PS_FIN:pk.PS_FIN + 4], ZB[i], MEAS[i])
+        MT[i] = k
+    st = controller_begin_kernel(CP[i], CS[i], k * T, MEAS[i], INFO[i])
+    if st != ST_OK:
+        return E_HOOK + st
+    return E_OK
+
+
+@njit
+def act_kernel(K, active, status, PP, PS, CP, CS, INFO, act, ctrl, xfrc):
+    """The command stage of tick K[i] for every active sim (its buffer, allocation, filters, fin
+    drive); status[i] = E_HOOK + the controller's status where Python must finish. Returns how many."""
+    n = 0
+    for i in range(active.shape[0]):
+        if active[i]:
+            st = controller_command_kernel(CP[i], CS[i], INFO[i])
+            if st != ST_OK:
+                status[i] = E_HOOK + st
+                n += 1
+                continue
+            pk.plant_pre_kernel(PP[i], PS[i], K[i], INFO[i, I_AMP_F:I_AMP_F + 4], INFO[i, I_ZERO_F:I_ZERO_F + 4],
+                                act[i], ctrl[i], xfrc[i])
+            status[i] = E_OK
+    return n
+
+
+@njit
+def post_observe_kernel(K, T, active, status, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, FC, ACC, LOG, log_every,
+                        qpos, qvel, mocap, warn, warn0, row):
+    """After the physics of tick K[i] for every active sim: the post stage (divergence, state, log
+    row, metrics), K[i] += 1, then the next tick's observe stage. status[i] = E_DIVERGED, E_REFILL,
+    E_HOOK + st or E_OK. Returns how many are not E_OK."""
+    n = 0
+    for i in range(active.shape[0]):
+        if active[i]:
+            code = _post_one(i, K[i], T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0,
+                             row)
+            K[i] += 1
+            if code == E_OK:
+                code = observe_one(i, K[i], T, MT, SP, SS, ZB, PS, CP, CS, MEAS, INFO)
+            status[i] = code
+            if code != E_OK:
+                n += 1
+    return n
 
 
 # ------------------------------------------------------------------------------------ engine
@@ -506,6 +567,27 @@ class Engine:
     def run(self) -> None:
         self.run_until(int(self.n_ticks.max()))
 
+    # -- the external-action input (ucat_twin.control.controller.EXTERNAL_INPUT) ----------------
+    def set_command_mode(self, mode: str, sims=None) -> None:
+        """Where the command of sims ``sims`` (default all) comes from: "law", "wrench" or "fins"."""
+        if mode not in CMD_MODES:
+            raise ConfigError(f"command mode = {mode!r} is invalid; allowed: {', '.join(CMD_MODES)}")
+        self.CP[slice(None) if sims is None else sims, CP_CMD_MODE] = float(CMD_MODES.index(mode))
+
+    def command(self, values, sims=None) -> None:
+        """Write the external command buffer of sims ``sims`` (default all; one row each): (n, 6) body
+        wrenches (N, N m; mode "wrench") or (n, 8) fin amplitudes then zero-directions (rad; mode
+        "fins"). Refused (ConfigError, nothing written) unless finite and of one of these shapes."""
+        v = np.asarray(values, dtype=float)
+        idx = slice(None) if sims is None else sims
+        n = self.CS[idx].shape[0]
+        if v.ndim != 2 or v.shape[0] != n or v.shape[1] not in (6, 8):
+            raise ConfigError(f"command of shape {v.shape} is invalid; allowed: ({n}, 6) wrenches or ({n}, 8) fin commands")
+        if not np.isfinite(v).all():
+            bad = v[~np.isfinite(v)][0]
+            raise ConfigError(f"command value {bad} is invalid; allowed: finite numbers")
+        self.CS[idx, CS_EXT:CS_EXT + v.shape[1]] = v
+
     # -- results -------------------------------------------------------------------------------
     def log(self, i: int) -> "rl.RunLog":
         """Sim i's log (rows so far; decimated or empty per the log mode)."""
@@ -559,4 +641,4 @@ class _Lane:
 
 
 __all__ = ["Engine", "LOG_MODES", "DEFAULT_DECIMATE", "FAULT_CODE", "check_log_mode", "tick_pre_kernel", "tick_post_kernel",
-           "run_single_kernel"]
+           "run_single_kernel", "observe_one", "act_kernel", "post_observe_kernel"]
