@@ -22,7 +22,8 @@ ALLOWED: dict[str, set[str]] = {
     "viz": {"core", "plant", "control", "sim"},
     "report": {"core", "sim"},
     "campaign": {"core", "plant", "control", "sim", "report"},
-    "app": {"core", "plant", "control", "sim", "viz", "report", "campaign"},
+    "envs": {"core", "plant", "control", "sim", "viz", "report"},
+    "app": {"core", "plant", "control", "sim", "viz", "report", "campaign", "envs"},
 }
 
 

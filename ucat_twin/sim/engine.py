@@ -275,6 +275,7 @@ class Engine:
         if n < 1:
             raise ConfigError("an engine needs at least one scenario")
         self.log_mode, self.decimate = check_log_mode(log, decimate)
+        self._scene = scene
         if parameters is None:
             parameters = [None] * n
         parameters = list(parameters)
@@ -567,6 +568,47 @@ class Engine:
     def run(self) -> None:
         self.run_until(int(self.n_ticks.max()))
 
+    def restart(self, i: int, scenario, parameters=None) -> None:
+        """Start sim i afresh at its tick 0 from ``scenario`` (a new twin on the engine's compiled
+        model and a new controller), the other sims untouched: an environment resetting one sim of
+        a batch (ucat_twin.envs). The scenario must share the engine's model and periods; its
+        [[faults]] are not scheduled (the caller fails fins with :meth:`fail`); the command mode
+        is back to "law"."""
+        sc = scenario
+        if sc.sim.control_period != self.scenarios[0].sim.control_period or sc.sim.timestep != self.scenarios[0].sim.timestep:
+            raise ConfigError(f"scenario {sc.name!r}: its control period/time step differ from the engine's")
+        self.twins[i].heal()  # a batch of one: the old twin's faults are in the model's own fields
+        tw0 = self.twins[0]
+        tw = build_twin(sc, scene=self._scene, parameters=parameters, model=tw0.model)
+        if tw.model_key != tw0.model_key:
+            raise ConfigError(f"scenario {sc.name!r}: its plant model differs from the engine's; one engine steps one model")
+        c = build_controller(sc)
+        lane = self._lane_of(i)
+        j = i - lane.a
+        self.scenarios[i], self.twins[i], self.controllers[i] = sc, tw, c
+        if self.batched:
+            tw.capture_state()
+            lane.batch.state[j] = tw.release_state()
+            tw.bind_model_fields(*(f[j] for f in lane.fields))
+        else:
+            self._setup_physics(1)  # the new twin's own MjData
+        tw.adopt(self.PP[i], self.PS[i])
+        tw.sensors.adopt(self.SP[i], self.SS[i], self.ZB[i])
+        c.adopt(self.CP[i], self.CS[i], self.INFO[i])
+        meas = tw.measure()
+        c.reset(meas)
+        self.MEAS[i] = measurement_row(meas)
+        self.MT[i] = tw._tick
+        self._fault_codes(i)
+        metrics_reset_kernel(self.ACC[i])
+        self.n_ticks[i] = int(round(sc.duration / self.T))
+        self.ticks_done[i] = 0
+        self.active[i] = self.n_ticks[i] > 0
+        self.errors[i] = None
+        self.refused[i] = []
+        self.status[i] = E_OK
+        lane.warn0[j] = lane.warn[j]
+
     # -- the external-action input (ucat_twin.control.controller.EXTERNAL_INPUT) ----------------
     def set_command_mode(self, mode: str, sims=None) -> None:
         """Where the command of sims ``sims`` (default all) comes from: "law", "wrench" or "fins"."""
@@ -637,6 +679,7 @@ class _Lane:
             self.qpos, self.qvel, self.act, self.ctrl = (bt.bind(f) for f in ("qpos", "qvel", "act", "ctrl"))
             self.xfrc, self.mocap = bt.bind("xfrc_applied"), bt.bind("mocap_pos")
             self.warn = bt.warning[:, :, 1]  # mjWarningStat = {lastinfo, number}: the counters, a live view
+            self.fields = (gain, bias, wind)  # the per-sim model fields (Engine.restart binds a new twin to them)
         self.warn0 = self.warn.copy()
 
 
