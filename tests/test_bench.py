@@ -42,3 +42,19 @@ def test_lockstep_durations_cover_the_batch_sizes_within_bounds():
             d = bench.lockstep_duration(n, quick)
             assert lo <= d <= hi
             assert d == hi or d == lo or abs(d * n - total) < n * 0.01
+
+
+def test_the_gym_figure_counts_env_steps_over_the_whole_batch():
+    """bench --gym's measurement (one tiny sample, not a timing): its rates are per sub-env step
+    (steps x N env steps timed), and the floor is measured around it."""
+    import pytest
+
+    pytest.importorskip("gymnasium")
+    from ucat_twin.app.bench import measure_gym
+
+    for kind in ("vector", "sync"):
+        r = measure_gym(3, 4, kind=kind, reps=1)
+        assert r["n"] == 3 and r["kind"] == kind and r["steps"] == 4
+        assert r["env_steps_per_wall_s"] == r["sim_s_per_wall_s"] / 0.01 > 0
+        assert r["us_per_env_step"] * r["env_steps_per_wall_s"] == pytest.approx(1e6)
+        assert r["local_floor_sim_s_per_wall_s"] > 0

@@ -677,8 +677,55 @@ def peak_memory_mib() -> dict:
     return {"self_mib": own, "children_mib": children}
 
 
+GYM_N = (1, 64, 256)
+"""Batch sizes of the Gymnasium figures (``bench --gym``)."""
+GYM_STEPS = {False: {1: 3000, 64: 400, 256: 120}, True: {1: 1000, 64: 120, 256: 40}}
+"""Env steps timed per figure (full, quick), vector env; SyncVectorEnv: GYM_SYNC_STEPS."""
+GYM_SYNC_STEPS = {False: {1: 3000, 64: 60, 256: 16}, True: {1: 1000, 64: 20, 256: 6}}
+GYM_TARGETS = {"vector_per_sim": 0.7, "vector_from_n": 64, "vs_sync": 20.0, "vs_sync_n": 64}
+"""The Gymnasium figures' targets: per-sim rate >= 0.7 of the floor at N >= 64 on one core, and
+>= 20x SyncVectorEnv of the single env at N = 64 (printed beside the figures, never asserted)."""
+
+
+def measure_gym(n: int, steps: int, kind: str = "vector", reps: int = 2) -> dict:
+    """Env steps per second of ``ucat_twin/FinTrack-v0`` (wrench actions, nominal lap, fixed
+    random actions drawn before timing) on this core: ``kind`` "vector" (FinTrackVecEnv, one
+    Engine batch of n) or "sync" (gymnasium.vector.SyncVectorEnv of n FinTrackEnv), ``steps``
+    vector steps after a warm-up, best of ``reps``, with the floor measured just before and after."""
+    import gymnasium
+
+    from ucat_twin.envs import FinTrackEnv, FinTrackVecEnv
+
+    if kind == "vector":
+        env = FinTrackVecEnv(n)
+    else:
+        env = gymnasium.vector.SyncVectorEnv([lambda: FinTrackEnv() for _ in range(n)])
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1.0, 1.0, (steps, n, env.single_action_space.shape[0]))
+    samples, floors = [], []
+    for r in range(reps):
+        env.reset(seed=r)
+        for k in range(5):
+            env.step(np.zeros_like(acts[0]))
+        gc.collect()
+        floors.append(local_floor())
+        t = _clocks()
+        for k in range(steps):
+            env.step(acts[k])
+        samples.append(_since(t))
+        floors.append(local_floor())
+    env.close()
+    wall, cpu = _best(samples, float(steps * n))
+    T = 0.01
+    best = min(range(reps), key=lambda k: samples[k][0])
+    return _with_local_floor({"n": n, "kind": kind, "steps": steps, "env_steps_per_wall_s": 1.0 / wall,
+                              "env_steps_per_cpu_s": 1.0 / cpu, "sim_s_per_wall_s": T / wall, "sim_s_per_cpu_s": T / cpu,
+                              "us_per_env_step": 1e6 * wall, "others_cpus": _others(samples)},
+                             floors[2 * best], floors[2 * best + 1], 0.002)
+
+
 MEASUREMENTS = {"floor": measure_floor, "run": measure_run, "lockstep": measure_lockstep, "memory": measure_memory,
-                "render": measure_render, "tune": measure_tune}
+                "render": measure_render, "tune": measure_tune, "gym": measure_gym}
 """What a measurement process can be asked for (_child_main)."""
 
 
@@ -916,6 +963,43 @@ def startup_figure(say, quick: bool = False, out_dir: Path = Path("renders")) ->
     except OutputError as err:
         say(f"   could not write the start-up figures: {err}")
     return r
+
+
+def gym_main(quick: bool = False, out=None) -> int:
+    """``ucat-twin bench --gym``: Gymnasium env steps per second at N = GYM_N, FinTrackVecEnv (one
+    Engine batch) and SyncVectorEnv of the single env, each in its own process pinned to one
+    core, as a ratio to the floor measured around it and to each other, beside GYM_TARGETS."""
+    out = sys.stdout if out is None else out
+
+    def say(text=""):
+        print(text, file=out, flush=True)
+
+    t0 = time.perf_counter()
+    say(f"machine: {machine_description()}")
+    try:
+        say("load   : {:.2f} {:.2f} {:.2f} (1, 5, 15 min) at the start".format(*os.getloadavg()))
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        pass
+    say("gym    : ucat_twin/FinTrack-v0, wrench actions, one nominal lap per episode; env steps (one control "
+        "tick of one sub-env each) per wall second, each figure in its own process pinned to one core; "
+        "'of the floor' = simulated s per wall s per sim / the floor measured just before and after it "
+        "(the compiled C mj_step loop, best of 2)")
+    tg = GYM_TARGETS
+    for n in GYM_N:
+        v = _measure_in_child("gym", {"n": n, "steps": GYM_STEPS[quick][n], "kind": "vector"}, pin=True)
+        s = _measure_in_child("gym", {"n": n, "steps": GYM_SYNC_STEPS[quick][n], "kind": "sync"}, pin=True)
+        rv = v["sim_s_per_wall_s"] / v["local_floor_sim_s_per_wall_s"]
+        rs = s["sim_s_per_wall_s"] / s["local_floor_sim_s_per_wall_s"]
+        speedup = v["env_steps_per_wall_s"] / s["env_steps_per_wall_s"]
+        mark_v = f" [target >= {tg['vector_per_sim']}: {_mark(rv, tg['vector_per_sim'])}]" if n >= tg["vector_from_n"] else ""
+        mark_s = f" [target >= {tg['vs_sync']:.0f}x: {_mark(speedup, tg['vs_sync'])}]" if n == tg["vs_sync_n"] else ""
+        say(f"   N = {n:4d}: vector env {v['env_steps_per_wall_s']:,.0f} env steps/s = {rv:.2f} of the floor per sim"
+            f"{mark_v} ({v['us_per_env_step']:.1f} us per env step; floor here {v['local_floor_sim_s_per_wall_s']:.0f} "
+            f"sim s/wall s; other processes {v['others_cpus']:.2f} CPUs)")
+        say(f"             SyncVectorEnv {s['env_steps_per_wall_s']:,.0f} env steps/s = {rs:.2f} of the floor "
+            f"({s['us_per_env_step']:.1f} us per env step); the vector env {speedup:.1f}x faster{mark_s}")
+    say(f"bench --gym took {time.perf_counter() - t0:.0f} s")
+    return 0
 
 
 def startup_main(quick: bool = False, out=None) -> int:

@@ -347,6 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one-lap runs in the --campaign measurement (default 1000)")
     p.add_argument("--startup", action="store_true",
                    help="only the start-up figures: a CLI lap by phase, cold and warm numba cache (instead)")
+    p.add_argument("--gym", action="store_true",
+                   help="only the Gymnasium figures: env steps/s of the vector env and SyncVectorEnv at N = 1, 64, 256 "
+                        "(instead; needs the [gym] extra)")
     p.add_argument("--markdown", metavar="FILE.md", default=None,
                    help="also write the output to FILE.md as Markdown, with the command and the machine "
                         "(the documentation's benchmark page includes renders/bench.md)")
@@ -610,6 +613,9 @@ def cmd_bench(args) -> int:
     if campaign:
         rc = bench.campaign_main(laps=args.campaign_laps, out=out)
         command = f"ucat-twin bench --campaign --campaign-laps {args.campaign_laps}"
+    elif getattr(args, "gym", False):
+        rc = bench.gym_main(quick=args.quick, out=out)
+        command = "ucat-twin bench --gym" + " --quick" * args.quick
     elif getattr(args, "startup", False):
         rc = bench.startup_main(quick=args.quick, out=out)
         command = "ucat-twin bench --startup" + " --quick" * args.quick
