@@ -55,6 +55,6 @@ def test_the_gym_figure_counts_env_steps_over_the_whole_batch():
     for kind in ("vector", "sync"):
         r = measure_gym(3, 4, kind=kind, reps=1)
         assert r["n"] == 3 and r["kind"] == kind and r["steps"] == 4
-        assert r["env_steps_per_wall_s"] == r["sim_s_per_wall_s"] / 0.01 > 0
+        assert r["env_steps_per_wall_s"] == pytest.approx(r["sim_s_per_wall_s"] / 0.01) and r["env_steps_per_wall_s"] > 0
         assert r["us_per_env_step"] * r["env_steps_per_wall_s"] == pytest.approx(1e6)
         assert r["local_floor_sim_s_per_wall_s"] > 0
