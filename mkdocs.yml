@@ -79,6 +79,7 @@ nav:
   - Engine: engine.md
   - Start-up: startup.md
   - Benchmark: benchmark.md
+  - Gymnasium environments: gym.md
   - Architecture:
       - architecture/index.md
       - core: architecture/core.md
@@ -88,6 +89,7 @@ nav:
       - viz: architecture/viz.md
       - report: architecture/report.md
       - campaign: architecture/campaign.md
+      - envs: architecture/envs.md
       - app: architecture/app.md
   - Paper to code: paper-map.md
   - API reference:
@@ -99,4 +101,5 @@ nav:
       - viz: api/viz.md
       - report: api/report.md
       - campaign: api/campaign.md
+      - envs: api/envs.md
       - app: api/app.md

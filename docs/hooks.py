@@ -41,7 +41,7 @@ PKG = ROOT / "ucat_twin"
 RENDERS = ROOT / "renders"
 log = logging.getLogger("mkdocs.hooks.ucat_twin")
 
-LAYERS = ("core", "plant", "control", "sim", "viz", "report", "campaign", "app")
+LAYERS = ("core", "plant", "control", "sim", "viz", "report", "campaign", "envs", "app")
 """The package's layers, bottom up (tests/test_layers.py holds the import rules)."""
 
 LAYER_ROLE = {
@@ -52,6 +52,7 @@ LAYER_ROLE = {
     "viz": "renders, the viewer and their overlays: they consume a simulation, never change its numbers",
     "report": "figures, tables and the paper's findings, read from finished run folders only",
     "campaign": "many varied runs: design, Dask driver, SQLite store, robustness maps",
+    "envs": "the Gymnasium environments: the tracking task for an agent, single and vectorised on the engine",
     "app": "the command line, the benchmark, identification and sensitivity studies",
 }
 

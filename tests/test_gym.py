@@ -179,3 +179,18 @@ def test_rgb_array_renders_the_chase_camera():
     frame = env.render()
     assert frame.shape == (96, 160, 3) and frame.dtype == np.uint8 and frame.std() > 1.0
     env.close()
+
+
+def test_the_docs_ten_lines_step_the_env():
+    """docs/gym.md's ten lines, run as written (the code block under "Ten lines")."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "gym.md").read_text()
+    section = text.split("## Ten lines", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    assert len([ln for ln in code.splitlines() if ln.strip()]) <= 10
+    scope: dict = {}
+    exec(compile(code, "docs/gym.md", "exec"), scope)
+    env = scope["env"]
+    assert env.unwrapped.core.K[0] > 0 and np.isfinite(scope["obs"]).all()
