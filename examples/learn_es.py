@@ -133,7 +133,7 @@ def evaluate(theta: np.ndarray) -> dict:
             m = env.metrics(int(i))
             out[CASES[i] or "nominal"] = {"rms": m["rms"], "rms_position": m["rms_position"],
                                           "saturation_fraction": m["saturation_fraction"],
-                                          "complete": bool(trunc[i]), "duration_s": env.core.K[i] * 0.01}
+                                          "complete": bool(trunc[i]), "duration_s": float(env.core.K[i] * env.core.T)}
         done |= term | trunc
     return out
 
