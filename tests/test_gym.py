@@ -194,3 +194,26 @@ def test_the_docs_ten_lines_step_the_env():
     exec(compile(code, "docs/gym.md", "exec"), scope)
     env = scope["env"]
     assert env.unwrapped.core.K[0] > 0 and np.isfinite(scope["obs"]).all()
+
+
+def test_a_saturating_wrench_with_the_constrained_allocation_goes_through_its_lp():
+    """The "constrained" allocation solves a saturated demand in Python (its LP): the env's
+    command stage hands such a sim back and finishes it, and the run goes on with the LP's answer."""
+    from ucat_twin.control.allocation import allocate
+    from ucat_twin.control.controller import CS_PREV_ZERO
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
+
+    d = load_scenario(SCENARIO_DIR / "nominal_pid.toml").to_dict()
+    d["controller"]["allocation"] = "constrained"
+    sc = scenario_from_dict(d, source="constrained", base_dir=SCENARIO_DIR)
+    env = FinTrackEnv(sc, episode_s=0.2)
+    env.reset(seed=0)
+    ctrl = env.core.engine.controllers[0]
+    for _ in range(20):
+        prev = env.core.engine.CS[0, CS_PREV_ZERO:CS_PREV_ZERO + 4].copy()
+        obs, r, te, tr, _ = env.step(np.ones(3))  # beyond what the fins give along surge, heave and yaw at once
+        got = ctrl.info
+        want = allocate(got.tau, None, method="constrained", previous_zero_direction=prev)
+        assert got.allocation.saturated and want.saturated
+        np.testing.assert_allclose(got.amplitude_cmd, want.amplitude, rtol=0, atol=1e-9)
+    assert tr and np.isfinite(obs).all()
