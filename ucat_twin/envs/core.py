@@ -1,6 +1,6 @@
 """The batch behind both Gymnasium environments: N sims of one lockstep Engine, each with its own
 episode tick, seed and faults, stepped by the split-tick kernels (ucat_twin.sim.engine:
-observe_one, act_kernel, post_observe...) with the command written into the compiled
+observe_one, act_kernel, _post_one) with the command written into the compiled
 external-action input (ucat_twin.control.controller.EXTERNAL_INPUT). Per env step the Python
 here is NumPy over the whole batch and a few compiled calls; nothing runs per sim unless a sim
 needs it (a reset, a fault due, a noise refill).

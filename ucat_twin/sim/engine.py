@@ -229,26 +229,6 @@ def act_kernel(K, active, status, PP, PS, CP, CS, INFO, act, ctrl, xfrc):
     return n
 
 
-@njit
-def post_observe_kernel(K, T, active, status, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, FC, ACC, LOG, log_every,
-                        qpos, qvel, mocap, warn, warn0, row):
-    """After the physics of tick K[i] for every active sim: the post stage (divergence, state, log
-    row, metrics), K[i] += 1, then the next tick's observe stage. status[i] = E_DIVERGED, E_REFILL,
-    E_HOOK + st or E_OK. Returns how many are not E_OK."""
-    n = 0
-    for i in range(active.shape[0]):
-        if active[i]:
-            code = _post_one(i, K[i], T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0,
-                             row)
-            K[i] += 1
-            if code == E_OK:
-                code = observe_one(i, K[i], T, MT, SP, SS, ZB, PS, CP, CS, MEAS, INFO)
-            status[i] = code
-            if code != E_OK:
-                n += 1
-    return n
-
-
 # ------------------------------------------------------------------------------------ engine
 def _due_tick(time: float, T: float) -> int:
     """The first tick k whose start time k T is >= time - 1e-9 (a fault at time acts from it)."""
@@ -684,4 +664,4 @@ class _Lane:
 
 
 __all__ = ["Engine", "LOG_MODES", "DEFAULT_DECIMATE", "FAULT_CODE", "check_log_mode", "tick_pre_kernel", "tick_post_kernel",
-           "run_single_kernel", "observe_one", "act_kernel", "post_observe_kernel"]
+           "run_single_kernel", "observe_one", "act_kernel"]
