@@ -80,6 +80,7 @@ nav:
   - Engine: engine.md
   - Start-up: startup.md
   - Benchmark: benchmark.md
+  - Gymnasium environments: gym.md
   - Architecture:
       - architecture/index.md
       - core: architecture/core.md
@@ -89,6 +90,7 @@ nav:
       - viz: architecture/viz.md
       - report: architecture/report.md
       - campaign: architecture/campaign.md
+      - envs: architecture/envs.md
       - app: architecture/app.md
   - Paper to code: paper-map.md
   - API reference:
@@ -100,4 +102,5 @@ nav:
       - viz: api/viz.md
       - report: api/report.md
       - campaign: api/campaign.md
+      - envs: api/envs.md
       - app: api/app.md
