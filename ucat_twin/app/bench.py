@@ -28,7 +28,7 @@ unpinned. Every ratio is measured within this one run and printed beside its tar
    simulated seconds per wall second as a fraction of the floor measured around it;
 4. render throughput through EGL at 640 x 360 and 960 x 540 (frames per second, render only and
    render + H.264 encode; the simulation advanced by ``Simulation.tick`` between frames, as
-   ``render`` does), today's renderer against the earlier one (RENDER_VARIANTS), the CPU
+   ``render`` does), today's renderer against the one before the frame-cost work (RENDER_VARIANTS), the CPU
    per frame of physics, rendering and encoding, the main job's wall time estimated from it
    (target <= 8 min), and optionally the whole ten-scenario main job measured;
 5. memory: the peak resident set size of an Engine of 1,000 sims built and stepped a few ticks,
@@ -523,12 +523,13 @@ def measure_memory(n: int = 1000, ticks: int = MEMORY_TICKS, pool: list[str] | N
 
 
 RENDER_VARIANTS = {
-    # the earlier renderer: skybox and translucent slab drawn, the model's
-    # 1920 x 1080 offscreen buffer, x264 "veryfast", llvmpipe with its default threads
-    "before": {"options": {"skybox": True, "water_slab": True, "offscreen": "model", "preset": "veryfast"},
-               "env": {"LP_NUM_THREADS": None}},
+    # the renderer before the frame-cost work: MuJoCo's trilinear texture filter, the decorations
+    # made by two MuJoCo calls per geom, RGB frames converted to yuv420p by ffmpeg, x264's own
+    # thread count (llvmpipe with one thread, as a render worker runs it)
+    "before": {"options": {"texture_filter": "linear_mip", "yuv": "ffmpeg", "encoder_threads": 0},
+               "block_copy": False, "env": {"LP_NUM_THREADS": "1"}},
     # today's defaults, as a render worker runs them (LP_NUM_THREADS=1, see viz.pool)
-    "after": {"options": {}, "env": {"LP_NUM_THREADS": "1"}},
+    "after": {"options": {}, "block_copy": True, "env": {"LP_NUM_THREADS": "1"}},
 }
 """The render set-ups bench compares, each measured in its own process."""
 
@@ -537,7 +538,7 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
     """Frames per second of the renderer (EGL) on a nominal run: render only, and render +
     H.264 encode, the simulation advanced one frame period between frames (timed apart), with
     the CPU seconds per frame of each part (this process for physics and rendering, its ffmpeg
-    child for the encoding). Call it in a fresh process: the GL backend and LP_NUM_THREADS are
+    child plus the writer's conversion to yuv420p in this process for the encoding). Call it in a fresh process: the GL backend and LP_NUM_THREADS are
     fixed when MuJoCo and Mesa load."""
     from ucat_twin.sim.loop import Simulation
     from ucat_twin.viz.frames import FrameRenderer
@@ -550,9 +551,10 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
     sim = Simulation(_scenario("nominal_smc", duration=frames / 30.0 + 1.0))
     opts = RenderOptions(width=width, height=height, fps=30, **RENDER_VARIANTS[variant]["options"])
     fr = FrameRenderer(sim, opts)
+    fr.block_copy = fr.block_copy and RENDER_VARIANTS[variant]["block_copy"]
     ticks_per_frame = max(1, int(round(1.0 / (30 * sim.control_period))))
     render_t = encode_t = physics_t = 0.0
-    render_cpu = physics_cpu = 0.0
+    render_cpu = physics_cpu = convert_cpu = 0.0
     children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with tempfile.TemporaryDirectory() as tmp:
         writer = open_writer(Path(tmp) / "bench.mp4", fr.options)
@@ -566,6 +568,7 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
                 frame = fr.render(sim)
                 c2, t2 = time.process_time(), time.perf_counter()
                 writer.append_data(frame)
+                convert_cpu += time.process_time() - c2  # the writer's part in this process (yuv)
                 encode_t += time.perf_counter() - t2
                 render_t += t2 - t1
                 physics_t += t1 - t0
@@ -578,7 +581,8 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
             writer.abort()
             fr.close()
     children1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    encode_cpu = (children1.ru_utime + children1.ru_stime) - (children0.ru_utime + children0.ru_stime)
+    ffmpeg_cpu = (children1.ru_utime + children1.ru_stime) - (children0.ru_utime + children0.ru_stime)
+    encode_cpu = ffmpeg_cpu + convert_cpu
     try:
         cpus = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # pragma: no cover - not Linux
@@ -594,6 +598,8 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
         "physics_cpu_ms_per_frame": 1e3 * physics_cpu / frames,
         "render_cpu_ms_per_frame": 1e3 * render_cpu / frames,
         "encode_cpu_ms_per_frame": 1e3 * encode_cpu / frames,
+        "convert_cpu_ms_per_frame": 1e3 * convert_cpu / frames,
+        "ffmpeg_cpu_ms_per_frame": 1e3 * ffmpeg_cpu / frames,
     }
 
 
@@ -834,26 +840,39 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
                     f"frames/s with H.264 encoding (GL: {rr['gl_renderer']})")
             if "before" in got:
                 b = got["before"]
-                line += (f"; the earlier renderer: {b['render_fps']:.0f} and {b['render_encode_fps']:.0f} "
+                line += (f"; before: {b['render_fps']:.0f} and {b['render_encode_fps']:.0f} "
                          f"= {rr['render_fps'] / b['render_fps']:.2f}x and "
                          f"{rr['render_encode_fps'] / b['render_encode_fps']:.2f}x")
             say(line + (" [target >= 60 at 640x360]" if w == 640 else ""))
             say(f"   render process  : on {rr['cpus']} of {cores} CPUs (not pinned), LP_NUM_THREADS="
                 f"{RENDER_VARIANTS['after']['env']['LP_NUM_THREADS']} as in a render worker")
-            cpu = " + ".join(f"{k} {rr[f'{k}_cpu_ms_per_frame']:.1f}" for k in ("physics", "render", "encode"))
-            say(f"   CPU per frame   : {cpu} ms" + (
-                "; before: " + " + ".join(f"{k} {got['before'][f'{k}_cpu_ms_per_frame']:.1f}"
-                                         for k in ("physics", "render", "encode")) + " ms"
-                if "before" in got else ""))
+            def split(r):
+                parts = " + ".join(f"{k} {r[f'{k}_cpu_ms_per_frame']:.1f}" for k in ("physics", "render", "encode"))
+                total = sum(r[f"{k}_cpu_ms_per_frame"] for k in ("physics", "render", "encode"))
+                return (f"{parts} = {total:.1f} ms (encode: ffmpeg {r['ffmpeg_cpu_ms_per_frame']:.1f} + yuv in the "
+                        f"render process {r['convert_cpu_ms_per_frame']:.1f})")
+
+            say(f"   CPU per frame   : {split(rr)}" + (f"; before: {split(got['before'])}" if "before" in got else ""))
+            if "before" in got:
+                tot = {v: sum(got[v][f"{k}_cpu_ms_per_frame"] for k in ("physics", "render", "encode"))
+                       for v in ("before", "after")}
+                say(f"   frame CPU ratio : {tot['after'] / tot['before']:.2f} of before (render "
+                    f"{rr['render_cpu_ms_per_frame'] / got['before']['render_cpu_ms_per_frame']:.2f}, encode "
+                    f"{rr['encode_cpu_ms_per_frame'] / got['before']['encode_cpu_ms_per_frame']:.2f})")
     if (960, 540) in measured:
         est = estimate_main_job(measured[(960, 540)], cores)
         parts = ", ".join(f"{k} {v / 60:.1f}" for k, v in est["cpu_s"].items())
         before = ""
+        # the issue's measure: the wall time times the floor measured in this run (simulated s the
+        # bare mj_step would have done meanwhile on one core), comparable between machines
+        floor_x = f"; wall x the floor = {est['wall_s'] * F / 1e3:,.0f}k simulated s"
         if (960, 540, "before") in measured:
-            before = f"; the earlier renderer: {estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s'] / 60:.1f} min"
+            b_wall = estimate_main_job(measured[(960, 540, 'before')], cores)['wall_s']
+            before = f"; before: {b_wall / 60:.1f} min"
+            floor_x += f" against {b_wall * F / 1e3:,.0f}k before = {est['wall_s'] / b_wall:.2f} of before"
         m = est["wall_s"] / 60
         say(f"   main job (est.) : {m:.1f} min wall for `render --all` ({est['scenarios']} scenarios, "
-            f"{est['frames']:,} frames at 960x540 on {cores} cores; CPU min: {parts}; report not included{before}) "
+            f"{est['frames']:,} frames at 960x540 on {cores} cores; CPU min: {parts}; report not included{before}{floor_x}) "
             f"[target <= {TARGETS['main_job_min']:g} min: {'met' if m <= TARGETS['main_job_min'] else 'NOT met'}]")
     if main_job and not quick:
         mj = measure_main_job()

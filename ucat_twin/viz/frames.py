@@ -19,6 +19,10 @@ offscreen buffer has the frame's size (not the model's 1920 x 1080, so no larger
 cleared per frame); inside the pool the chase camera sees neither the skybox (hidden by the walls
 and the opaque underside of the water surface) nor needs the translucent slab, so neither is
 drawn; see :class:`~ucat_twin.viz.options.RenderOptions` ``skybox``, ``water_slab``, ``offscreen``.
+The floor's texture is minified within the nearest mipmap level rather than blended between two
+(``texture_filter``), and the decorations (the ellipse's and the trail's some 220 segments) are
+kept as raw geoms and copied into the scene as one block (:mod:`ucat_twin.viz.geomblock`) rather
+than made by two MuJoCo calls each per frame.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ from ucat_twin.viz.overlays import (
 )
 from ucat_twin.core.frames import vec_to_mj
 from ucat_twin.plant.scene import UNDERSIDE_GROUP, configure_scene
+from ucat_twin.viz.geomblock import GeomBlock, geom_rows
 from ucat_twin.viz.text import TextPainter, darken
 
 __all__ = ["FrameRenderer", "WATER_SLAB_GEOM", "WATER_UNDERSIDE_GEOM", "gl_renderer_name", "is_software"]
@@ -122,6 +127,7 @@ class FrameRenderer:
             self._renderer.close()
             vm.vis.quality.offsamples = 0
             self._renderer = mujoco.Renderer(vm, height=o.height, width=o.width)
+        self.texture_filter = self._set_texture_filter(o.texture_filter)
         self._option = mujoco.MjvOption()
         # the surface's underside, seen from below, stands in for the slab (and the sky behind it)
         self.underside = enclosed and not self.water_slab
@@ -141,7 +147,41 @@ class FrameRenderer:
         self._free = mujoco.MjvCamera()
         self._text = TextPainter(max(9, int(round(o.height * 0.034)))) if o.caption else None
         self._buffer = np.empty((o.height, o.width, 3), dtype=np.uint8)
+        # decorations as kept raw geoms copied in one block (viz.geomblock), where the layout checks
+        self._line_width = max(1.5, o.height / 300.0)
+        rows = geom_rows(self._renderer.scene)
+        self._block = GeomBlock(self._renderer.scene, rows) if rows is not None else None
+        self.block_copy = self._block is not None
+        """whether decorations are copied as kept geoms (False: one MuJoCo call per geom; the same frame)"""
+        self._trail_rows: collections.deque[np.ndarray] = collections.deque(maxlen=max(maxlen - 1, 1))
+        self._trail_stack: np.ndarray | None = None
+        if self._block is not None:
+            pts = self._ellipse
+            self._ellipse_rows = np.stack([self._block.segment(pts[i], pts[i + 1], REFERENCE_RGBA, self._line_width)
+                                           for i in range(len(pts) - 1)]) if len(pts) > 1 else None
         self.observe(sim)
+
+    def _set_texture_filter(self, name: str) -> str:
+        """Set the minification filter of the model's 2D textures in this renderer's GL context
+        (current: the renderer was just made); returns the filter in use ("linear_mip", MuJoCo's,
+        when the GL calls are unavailable)."""
+        if name == "linear_mip":
+            return name
+        vm = self._vis_model
+        ids = [i for i in range(vm.ntex) if int(vm.tex_type[i]) == int(mujoco.mjtTexture.mjTEXTURE_2D)]
+        if not ids:
+            return name
+        try:
+            from OpenGL import GL
+
+            ctx = self._renderer._mjr_context
+            for i in ids:
+                GL.glBindTexture(GL.GL_TEXTURE_2D, int(ctx.texture[i]))
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_NEAREST)
+            GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+        except Exception:  # noqa: BLE001 - a look setting only: MuJoCo's filter stays
+            return "linear_mip"
+        return name
 
     # -- per tick ---------------------------------------------------------------------------
     def observe(self, sim) -> None:
@@ -149,7 +189,11 @@ class FrameRenderer:
         t = float(sim.t)
         self.clock.observe(t, dict(getattr(sim.twin, "faults", {}) or {}))
         if t + 1e-9 >= self._next_trail_t:
-            self._trail.append(np.array(sim.twin.data.xpos[self._hull], dtype=float))
+            p = np.array(sim.twin.data.xpos[self._hull], dtype=float)
+            if self._block is not None and self._trail:
+                self._trail_rows.append(self._block.segment(self._trail[-1], p, TRAIL_RGBA, self._line_width * 1.3))
+                self._trail_stack = None
+            self._trail.append(p)
             self._next_trail_t = t + TRAIL_SAMPLE_PERIOD
 
     # -- camera -----------------------------------------------------------------------------
@@ -177,7 +221,10 @@ class FrameRenderer:
                     fin = self._geom_fin.get(int(g.objid))
                     if fin is not None and fin in faults:
                         g.rgba[:] = FAULT_RGBA.get(faults[fin], FAULT_RGBA["dead"])
-        width = max(1.5, self.options.height / 300.0)
+        if self.block_copy and self._block is not None:
+            self._decorate_block(sim)
+            return
+        width = self._line_width
         pts = self._ellipse
         for i in range(len(pts) - 1):
             add_line(scn, pts[i], pts[i + 1], REFERENCE_RGBA, width)
@@ -192,6 +239,32 @@ class FrameRenderer:
         eta_d = eta_d_of(sim)
         if eta_d is not None:
             add_sphere(scn, vec_to_mj(eta_d[:3]), REFERENCE_MARKER_RADIUS, REFERENCE_RGBA)
+
+    def _trail_colours(self, n: int) -> np.ndarray:
+        """(n - 1, 4) float32 colours of the trail's n - 1 segments, oldest first: the per-call
+        path's ``fade + w * (base - fade)`` with the same weights, in the same float32 arithmetic."""
+        base = np.asarray(TRAIL_RGBA, dtype=np.float32)
+        fade = np.asarray(TRAIL_FADE_RGB + (1.0,), dtype=np.float32)
+        w = TRAIL_FADE_MIN + (1.0 - TRAIL_FADE_MIN) * (np.arange(n - 1) + 1.0) / max(n - 1, 1)
+        return fade + w.astype(np.float32)[:, None] * (base - fade)
+
+    def _decorate_block(self, sim) -> None:
+        """The decorations of _decorate as kept rows (viz.geomblock): the same geoms in the same order."""
+        block = self._block
+        if self._ellipse_rows is not None:
+            block.append(self._ellipse_rows)
+        if self._trail:
+            n = len(self._trail) + 1  # the kept points and the robot's current position
+            if self._trail_stack is None and self._trail_rows:
+                self._trail_stack = np.stack(list(self._trail_rows))
+            colours = self._trail_colours(n)
+            if self._trail_stack is not None:
+                block.append(self._trail_stack, colours[:-1])
+            now = np.array(sim.twin.data.xpos[self._hull], dtype=float)
+            block.append(block.segment(self._trail[-1], now, colours[-1], self._line_width * 1.3)[None])
+        eta_d = eta_d_of(sim)
+        if eta_d is not None:
+            add_sphere(self._renderer.scene, vec_to_mj(eta_d[:3]), REFERENCE_MARKER_RADIUS, REFERENCE_RGBA)
 
     def _caption(self, frame: np.ndarray, sim) -> None:
         tp = self._text

@@ -25,7 +25,8 @@ from ucat_twin.core.constants import (
 )
 from ucat_twin.core.errors import ConfigError
 
-__all__ = ["RenderOptions", "frame_count", "PRESETS", "OFFSCREEN_CHOICES"]
+__all__ = ["RenderOptions", "frame_count", "PRESETS", "OFFSCREEN_CHOICES", "YUV_CHOICES", "ENCODER_THREADS_MAX",
+           "TEXTURE_FILTERS"]
 
 PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
 """x264 presets, fastest first."""
@@ -34,6 +35,23 @@ OFFSCREEN_CHOICES = ("frame", "model")
 """Offscreen framebuffer size: "frame" = exactly the frame's size (the default: nothing larger is
 cleared per frame); "model" = the model's ``<visual><global offwidth offheight>`` (1920 x 1080 for
 the pool scene, the earlier renderer's look; kept for the benchmark's comparison)."""
+
+YUV_CHOICES = ("render", "ffmpeg")
+"""Where RGB frames become the yuv420p that libx264 encodes: "render" = in the render process
+(:func:`ucat_twin.viz.yuv.rgb_to_i420`; the default: about half the CPU of ffmpeg's conversion and
+half the bytes through the pipe); "ffmpeg" = ffmpeg's scaler, as the earlier writer did (kept for
+the benchmark's comparison)."""
+
+TEXTURE_FILTERS = ("nearest_mip", "linear_mip")
+"""How the scene's 2D textures (the marker floor, the seabed) are minified: "nearest_mip" =
+bilinear in the nearest mipmap level (GL_LINEAR_MIPMAP_NEAREST; the default: measured 1.4 ms less
+of a 13.6 ms chase frame at 960 x 540 on Mesa llvmpipe, frames alternated in one process); the
+floor's look is the same but for where one mipmap level meets the next far away, where the
+markers' sharpness steps instead of blending); "linear_mip" = MuJoCo's trilinear filter
+(GL_LINEAR_MIPMAP_LINEAR, the earlier look)."""
+
+ENCODER_THREADS_MAX = 64
+"""Largest ``encoder_threads`` accepted."""
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_FPS = 960, 540, 30
 
@@ -77,6 +95,12 @@ class RenderOptions:
                    scene's opaque underside of the surface instead, without a sorted blending pass.
     offscreen:     "frame" (an offscreen buffer of the frame's size) | "model" (the model's size);
                    see OFFSCREEN_CHOICES.
+    texture_filter: "nearest_mip" | "linear_mip": the textures' minification; see TEXTURE_FILTERS.
+    yuv:           "render" | "ffmpeg": where the frames are converted to yuv420p; see YUV_CHOICES.
+    encoder_threads: libx264's threads, 1 by default (a render worker has one core; measured on
+                   120 chase frames at 960 x 540 on a 2-core machine: 4.8 ms of encoder CPU a frame
+                   against 5.2 with x264's automatic count, the same file); 0 = x264's own choice
+                   (1.5 x the cores); at most ENCODER_THREADS_MAX.
     """
 
     width: int | None = None
@@ -91,6 +115,9 @@ class RenderOptions:
     skybox: bool | None = None
     water_slab: bool | None = None
     offscreen: str = "frame"
+    texture_filter: str = "nearest_mip"
+    yuv: str = "render"
+    encoder_threads: int = 1
 
     _PRESETS = PRESETS
 
@@ -148,6 +175,12 @@ class RenderOptions:
         if out.offscreen not in OFFSCREEN_CHOICES:
             raise ConfigError(f"offscreen = {out.offscreen!r} is not allowed; it must be one of "
                               f"{', '.join(OFFSCREEN_CHOICES)}")
+        if out.texture_filter not in TEXTURE_FILTERS:
+            raise ConfigError(f"texture_filter = {out.texture_filter!r} is not allowed; it must be one of "
+                              f"{', '.join(TEXTURE_FILTERS)}")
+        if out.yuv not in YUV_CHOICES:
+            raise ConfigError(f"yuv = {out.yuv!r} is not allowed; it must be one of {', '.join(YUV_CHOICES)}")
+        _check_int("encoder_threads", out.encoder_threads, 0, ENCODER_THREADS_MAX)
         return out
 
 

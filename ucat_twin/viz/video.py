@@ -9,7 +9,14 @@ dies with the render process instead of finishing the file under a name nobody r
 it runs in its own process group (a Ctrl-C at the terminal reaches the render process, which stops
 ffmpeg itself); and on any exception :meth:`FFmpegWriter.abort` kills it and *waits* for it before
 the temporary file is deleted, so no ffmpeg can write the file after its owner cleaned up.
-The command line is the one imageio-ffmpeg used (rawvideo rgb24 in, libx264 yuv420p out).
+The command line is the one imageio-ffmpeg used (rawvideo in, libx264 yuv420p out), with two
+changes measured on 120 chase frames at 960 x 540 (Mesa llvmpipe machine, 2 cores): the frames
+reach ffmpeg already in yuv420p (``RenderOptions.yuv = "render"``, converted by
+:func:`ucat_twin.viz.yuv.rgb_to_i420`: 1.0 ms of the render process's CPU a frame where ffmpeg's
+scaler took 2.0, and half the bytes through the pipe), and x264 runs one thread
+(``RenderOptions.encoder_threads``; a render worker has one core, and x264's frame threads cost
+CPU to coordinate). The options ``yuv = "ffmpeg"`` and ``encoder_threads = 0`` give the earlier
+command line back (rgb24 in, x264's own thread count).
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from ucat_twin.core.errors import ConfigError, OutputError
 from ucat_twin.core.io import atomic_path
 from ucat_twin.viz.lifetime import _prctl, critical_section, disown_process, own_process, set_parent_death_signal
 from ucat_twin.viz.options import RenderOptions, frame_count
+from ucat_twin.viz.yuv import i420_size, rgb_to_i420
 
 __all__ = ["FFmpegWriter", "open_writer", "VideoRecorder", "RenderResult", "render_scenario"]
 
@@ -48,12 +56,16 @@ class FFmpegWriter:
         o = options
         self.path = Path(path)
         self.size = (int(o.height), int(o.width))
+        # frames converted here (I420 into this buffer) or by ffmpeg (RGB as they are)
+        self._yuv = np.empty(i420_size(*self.size), dtype=np.uint8) if o.yuv == "render" else None
+        threads = [] if int(o.encoder_threads) == 0 else ["-threads", str(int(o.encoder_threads))]
         self.cmd = [
             imageio_ffmpeg.get_ffmpeg_exe(), "-y",
-            "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{o.width}x{o.height}", "-pix_fmt", "rgb24",
+            "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{o.width}x{o.height}",
+            "-pix_fmt", "rgb24" if self._yuv is None else "yuv420p",
             "-r", str(int(o.fps)), "-i", "-", "-an",
             "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", "error",
-            "-preset", str(o.preset), "-crf", str(int(o.crf)), "-movflags", "+faststart",
+            "-preset", str(o.preset), "-crf", str(int(o.crf)), *threads, "-movflags", "+faststart",
             str(self.path),
         ]
         self.frames = 0
@@ -73,8 +85,9 @@ class FFmpegWriter:
         frame = np.ascontiguousarray(frame, dtype=np.uint8)
         if frame.shape != self.size + (3,):
             raise ValueError(f"frame shape {frame.shape} differs from the writer's {self.size + (3,)}")
+        data = frame if self._yuv is None else rgb_to_i420(frame, self._yuv)
         try:
-            self._p.stdin.write(memoryview(frame).cast("B"))
+            self._p.stdin.write(memoryview(data).cast("B"))
         except (BrokenPipeError, OSError) as err:
             msg = self._finish_error()
             raise OSError(f"ffmpeg stopped writing {self.path} ({msg or err})") from None

@@ -1,0 +1,126 @@
+"""What makes a frame cheaper must not change what it shows: the decorations copied as kept raw
+geoms (viz.geomblock) give the frame of the per-call path pixel for pixel, the raw view of the
+scene's geoms is checked against the bindings, and the floor's texture filter is the one asked for
+and leaves the picture all but unchanged.
+
+Rendering in this process needs MUJOCO_GL=egl before MuJoCo was imported (the test command sets
+it); otherwise these tests skip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import bundled_scenario
+
+
+def _egl_in_process() -> tuple[bool, str]:
+    try:
+        import mujoco
+        from mujoco.rendering.classic import gl_context
+    except Exception as err:  # noqa: BLE001
+        return False, f"MuJoCo's renderer is unavailable ({err})"
+    if not getattr(gl_context.GLContext, "__module__", "").startswith("mujoco.egl"):
+        return False, "MuJoCo was imported in this process without MUJOCO_GL=egl"
+    try:
+        m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
+        r = mujoco.Renderer(m, 16, 16)
+        r.close()
+    except Exception as err:  # noqa: BLE001
+        return False, f"offscreen EGL rendering unavailable ({err})"
+    return True, ""
+
+
+_EGL = _egl_in_process()
+needs_egl = pytest.mark.skipif(not _EGL[0], reason=_EGL[1] or "EGL unavailable")
+
+
+def _run_to(sim, frames, t):
+    while sim.t + 1e-9 < t:
+        sim.tick()
+        frames.observe(sim)
+
+
+@needs_egl
+def test_block_copied_decorations_give_the_per_call_frame_pixel_for_pixel():
+    """fr_fails_mid_smc (a fault at mid-run: red fin, ellipse, a full fading trail and eta_d):
+    frames with the kept-geom copy and with one MuJoCo call per geom are the same image, and the
+    scenes hold the same decorations."""
+    import mujoco
+
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.viz.frames import FrameRenderer
+    from ucat_twin.viz.options import RenderOptions
+
+    sc = bundled_scenario("fr_fails_mid_smc")
+    sim = Simulation(sc)
+    with FrameRenderer(sim, RenderOptions(width=320, height=180, trail_seconds=8.0)) as fr:
+        assert fr.block_copy
+        checked = 0
+        for t in (0.0, 0.3, 5.0, 11.0, float(sc.faults[0].time) + 1.0):
+            _run_to(sim, fr, t)
+            images, decor = {}, {}
+            for mode in (True, False):
+                fr.block_copy = mode
+                images[mode] = fr.render(sim).copy()
+                scn = fr._renderer.scene
+                decor[mode] = [(int(g.type), g.size.copy(), g.pos.copy(), g.mat.copy(), g.rgba.copy())
+                               for g in (scn.geoms[i] for i in range(scn.ngeom))
+                               if g.objtype != mujoco.mjtObj.mjOBJ_GEOM]
+            assert np.array_equal(images[True], images[False]), t
+            assert len(decor[True]) == len(decor[False]) > 96  # the ellipse's 96 segments and more
+            for a, b in zip(decor[True], decor[False]):
+                assert a[0] == b[0] and all(np.array_equal(x, y) for x, y in zip(a[1:], b[1:]))
+            checked += 1
+        assert checked == 5
+        assert sim.twin.faults  # the last frame shows the fault
+
+
+@needs_egl
+def test_the_raw_geom_view_is_the_bindings_memory():
+    import mujoco
+
+    from ucat_twin.viz.geomblock import RGBA_OFFSET, SIZE_OFFSET, geom_rows
+
+    m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
+    scn = mujoco.MjvScene(m, 50)
+    rows = geom_rows(scn)
+    assert rows is not None and rows.shape[0] == 50
+    g = scn.geoms[7]
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.5, 0, 0]), np.array([1.0, 2.0, 3.0]),
+                        np.eye(3).ravel(), np.array([0.1, 0.2, 0.3, 1.0], np.float32))
+    assert rows[7, :4].view(np.int32)[0] == int(mujoco.mjtGeom.mjGEOM_SPHERE)
+    assert rows[7, SIZE_OFFSET + 12 : SIZE_OFFSET + 24].view(np.float32).tolist() == [1.0, 2.0, 3.0]
+    assert np.array_equal(rows[7, RGBA_OFFSET : RGBA_OFFSET + 16].view(np.float32), g.rgba)
+    # writing a row writes the geom the bindings see
+    rows[8] = rows[7]
+    assert scn.geoms[8].type == int(mujoco.mjtGeom.mjGEOM_SPHERE) and scn.geoms[8].pos.tolist() == [1.0, 2.0, 3.0]
+
+
+@needs_egl
+def test_texture_filter_is_set_and_changes_the_picture_only_slightly():
+    import mujoco
+    from OpenGL import GL
+
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.viz.frames import FrameRenderer
+    from ucat_twin.viz.options import RenderOptions
+
+    sc = bundled_scenario("nominal_smc", 3.0)
+    images = {}
+    for name, gl_filter in (("nearest_mip", GL.GL_LINEAR_MIPMAP_NEAREST), ("linear_mip", GL.GL_LINEAR_MIPMAP_LINEAR)):
+        sim = Simulation(sc)
+        with FrameRenderer(sim, RenderOptions(width=480, height=270, texture_filter=name)) as fr:
+            assert fr.texture_filter == name
+            vm = fr._vis_model
+            tex = mujoco.mj_name2id(vm, mujoco.mjtObj.mjOBJ_TEXTURE, "pool_markers")
+            fr._renderer._gl_context.make_current()
+            GL.glBindTexture(GL.GL_TEXTURE_2D, int(fr._renderer._mjr_context.texture[tex]))
+            assert int(GL.glGetTexParameteriv(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER)) == int(gl_filter)
+            _run_to(sim, fr, 2.0)
+            images[name] = fr.render(sim).astype(int)
+    diff = np.abs(images["nearest_mip"] - images["linear_mip"])
+    # the same scene: a fraction of a grey level on average; the floor's far markers differ a little
+    assert 0.0 < diff.mean() < 2.0
+    assert (diff.max(axis=2) > 32).mean() < 0.02
