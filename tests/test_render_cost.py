@@ -124,3 +124,57 @@ def test_texture_filter_is_set_and_changes_the_picture_only_slightly():
     # the same scene: a fraction of a grey level on average; the floor's far markers differ a little
     assert 0.0 < diff.mean() < 2.0
     assert (diff.max(axis=2) > 32).mean() < 0.02
+
+
+@needs_egl
+def test_the_deck_left_out_of_the_chase_view_could_not_be_seen_there():
+    """The chase frames without the deck are those with it, pixel for pixel; the top view keeps it."""
+    import mujoco
+
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.viz.frames import DECK_GEOM_PREFIX, FrameRenderer
+    from ucat_twin.viz.options import RenderOptions
+
+    sc = bundled_scenario("fr_smc", 6.0)
+    sim = Simulation(sc)
+    m = sim.twin.model
+    decks = [g for g in range(m.ngeom)
+             if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(DECK_GEOM_PREFIX)]
+    assert len(decks) == 4
+    with FrameRenderer(sim, RenderOptions(width=320, height=180)) as fr:
+        assert not fr.deck and (fr._vis_model.geom_rgba[decks, 3] == 0).all()
+        for t in (0.0, 2.0, 5.5):
+            _run_to(sim, fr, t)
+            without = fr.render(sim).copy()
+            fr._vis_model.geom_rgba[decks, 3] = m.geom_rgba[decks, 3]
+            with_deck = fr.render(sim).copy()
+            ids = {int(fr._renderer.scene.geoms[i].objid) for i in range(fr._renderer.scene.ngeom)
+                   if fr._renderer.scene.geoms[i].objtype == mujoco.mjtObj.mjOBJ_GEOM}
+            assert set(decks) <= ids  # drawn this time
+            fr._vis_model.geom_rgba[decks, 3] = 0.0
+            assert np.array_equal(without, with_deck), t
+    with FrameRenderer(Simulation(sc), RenderOptions(width=64, height=36, camera="top")) as fr:
+        assert fr.deck and (fr._vis_model.geom_rgba[decks, 3] > 0).all()
+
+
+def test_caption_text_is_blended_as_the_numpy_expression_did():
+    from ucat_twin.viz.text import TextPainter
+
+    tp = TextPainter(14)
+    rng = np.random.default_rng(5)
+    frame = rng.integers(0, 256, size=(120, 300, 3), dtype=np.uint8)
+    fast, slow = frame.copy(), frame.copy()
+    for k, (text, rgb) in enumerate([("nominal_smc  |  SMC (Eq. 44)", (255, 255, 255)),
+                                     ("fault: FR dead since 30.0 s", (255, 90, 80)),
+                                     ("edge clipped at the right border of the frame", (255, 210, 90))]):
+        x, baseline = 6 + 120 * (k == 2), 20 + 30 * k
+        tp.draw(fast, text, x, baseline, rgb)
+        alpha, descent = tp._mask(text)
+        h, w = alpha.shape
+        top = baseline + descent - h
+        w = min(w, slow.shape[1] - x)
+        region = slow[top : top + h, x : x + w].astype(np.float32)
+        region += alpha[:, :w, None] * (np.asarray(rgb, dtype=np.float32) - region)
+        slow[top : top + h, x : x + w] = region.astype(np.uint8)
+    assert (fast != frame).any(axis=2).sum() > 500
+    assert np.array_equal(fast, slow)

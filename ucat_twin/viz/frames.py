@@ -58,13 +58,18 @@ from ucat_twin.plant.scene import UNDERSIDE_GROUP, configure_scene
 from ucat_twin.viz.geomblock import GeomBlock, geom_rows
 from ucat_twin.viz.text import TextPainter, darken
 
-__all__ = ["FrameRenderer", "WATER_SLAB_GEOM", "WATER_UNDERSIDE_GEOM", "gl_renderer_name", "is_software"]
+__all__ = ["FrameRenderer", "DECK_GEOM_PREFIX", "WATER_SLAB_GEOM", "WATER_UNDERSIDE_GEOM", "gl_renderer_name", "is_software"]
 
 WATER_SLAB_GEOM = "water_surface"
 """the scene's translucent water-surface slab (plant/scene.py)."""
 WATER_UNDERSIDE_GEOM = "water_surface_underside"
 """the scene's opaque, downward-facing water surface (plant/scene.py, geom group UNDERSIDE_GROUP),
 shown by the chase view inside the pool only."""
+
+DECK_GEOM_PREFIX = "pool_deck_"
+"""the scene's deck around the pool (plant/scene.py: visual only, at rim height outside the walls),
+which frames the top view; from the chase camera inside the pool, under water, the walls and the
+surface's underside hide it, so that view leaves it out (0.4 ms of a 960 x 540 frame on llvmpipe)."""
 
 _SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "swiftshader", "software")
 
@@ -121,6 +126,13 @@ class FrameRenderer:
         slab = mujoco.mj_name2id(src, mujoco.mjtObj.mjOBJ_GEOM, WATER_SLAB_GEOM)
         if slab >= 0 and not self.water_slab:
             vm.geom_rgba[slab, 3] = 0.0  # a geom of alpha 0 is not added to the scene
+        # above the opaque underside (drawn when the chase camera is inside the pool and the slab
+        # is not) nothing can be seen: the deck is left out there (see DECK_GEOM_PREFIX)
+        self.deck = not (enclosed and not self.water_slab)
+        if not self.deck:
+            for g in range(vm.ngeom):
+                if (mujoco.mj_id2name(vm, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(DECK_GEOM_PREFIX):
+                    vm.geom_rgba[g, 3] = 0.0
         self._renderer = mujoco.Renderer(vm, height=o.height, width=o.width)
         self.gl_renderer = gl_renderer_name()
         if o.antialias is None and is_software(self.gl_renderer) and vm.vis.quality.offsamples:

@@ -8,7 +8,24 @@ import math
 
 import numpy as np
 
+from ucat_twin.core.jit import njit
+
 __all__ = ["TextPainter", "darken"]
+
+
+@njit
+def _blend(frame, y0, x0, alpha, ay0, ax0, h, w, r, g, b):
+    """frame[y0 + i, x0 + j] += alpha[ay0 + i, ax0 + j] x (rgb - frame), in float32 and truncated
+    to uint8: the arithmetic of the NumPy expression it replaced, element by element (the same
+    bytes), without its temporary arrays (a caption's four lines cost 0.6 ms a frame that way)."""
+    c = (np.float32(r), np.float32(g), np.float32(b))
+    for i in range(h):
+        for j in range(w):
+            a = alpha[ay0 + i, ax0 + j]
+            for k in range(3):
+                v = np.float32(frame[y0 + i, x0 + j, k])
+                v += a * (c[k] - v)
+                frame[y0 + i, x0 + j, k] = np.uint8(v)
 
 
 class TextPainter:
@@ -57,6 +74,10 @@ class TextPainter:
         y0, x0 = max(top, 0), max(x, 0)
         y1, x1 = min(top + h, frame.shape[0]), min(x + w, frame.shape[1])
         if y1 <= y0 or x1 <= x0:
+            return
+        if frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3:
+            r, g, b = (float(np.float32(v)) for v in rgb)
+            _blend(frame, y0, x0, alpha, y0 - top, x0 - x, y1 - y0, x1 - x0, r, g, b)
             return
         a = alpha[y0 - top : y1 - top, x0 - x : x1 - x, None]
         region = frame[y0:y1, x0:x1].astype(np.float32)
