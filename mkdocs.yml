@@ -79,6 +79,7 @@ nav:
   - Engine: engine.md
   - Start-up: startup.md
   - Benchmark: benchmark.md
+  - Render cost: render-cost.md
   - Architecture:
       - architecture/index.md
       - core: architecture/core.md

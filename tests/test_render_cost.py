@@ -178,3 +178,21 @@ def test_caption_text_is_blended_as_the_numpy_expression_did():
         slow[top : top + h, x : x + w] = region.astype(np.uint8)
     assert (fast != frame).any(axis=2).sum() > 500
     assert np.array_equal(fast, slow)
+
+
+def test_each_undone_step_is_an_option_that_differs_from_todays_default():
+    """bench --render-cost's steps (app.bench.RENDER_STEPS) each set something back; together with
+    the decorations' per-call path they make the 'before' variant."""
+    from ucat_twin.app.bench import RENDER_STEP_LABELS, RENDER_STEPS, RENDER_VARIANTS
+    from ucat_twin.viz.options import RenderOptions
+
+    today = RenderOptions().resolve(None)
+    before = RenderOptions(**RENDER_VARIANTS["before"]["options"]).resolve(None)
+    assert set(RENDER_STEPS) == set(RENDER_STEP_LABELS)
+    merged = {}
+    for step, opts in RENDER_STEPS.items():
+        undone = RenderOptions(**opts).resolve(None)
+        assert (undone != today) == bool(opts), step  # block_copy is no option: the renderer's attribute
+        merged.update(opts)
+    assert RenderOptions(**merged).resolve(None) == before
+    assert RENDER_VARIANTS["before"]["block_copy"] is False and RENDER_VARIANTS["after"]["block_copy"] is True

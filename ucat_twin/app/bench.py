@@ -523,23 +523,44 @@ def measure_memory(n: int = 1000, ticks: int = MEMORY_TICKS, pool: list[str] | N
 
 
 RENDER_VARIANTS = {
-    # the renderer before the frame-cost work: MuJoCo's trilinear texture filter, the decorations
-    # made by two MuJoCo calls per geom, RGB frames converted to yuv420p by ffmpeg, x264's own
-    # thread count (llvmpipe with one thread, as a render worker runs it)
-    "before": {"options": {"texture_filter": "linear_mip", "yuv": "ffmpeg", "encoder_threads": 0},
+    # the renderer before the frame-cost work: MuJoCo's trilinear texture filter, the deck drawn,
+    # the decorations made by two MuJoCo calls per geom, RGB frames converted to yuv420p by ffmpeg,
+    # x264's own thread count (llvmpipe with one thread, as a render worker runs it); only the
+    # caption's compiled blend (the same bytes) is today's
+    "before": {"options": {"texture_filter": "linear_mip", "deck": True, "yuv": "ffmpeg", "encoder_threads": 0},
                "block_copy": False, "env": {"LP_NUM_THREADS": "1"}},
     # today's defaults, as a render worker runs them (LP_NUM_THREADS=1, see viz.pool)
     "after": {"options": {}, "block_copy": True, "env": {"LP_NUM_THREADS": "1"}},
 }
 """The render set-ups bench compares, each measured in its own process."""
 
+RENDER_STEPS = {
+    "texture_filter": {"texture_filter": "linear_mip"},
+    "deck": {"deck": True},
+    "block_copy": {},
+    "yuv": {"yuv": "ffmpeg"},
+    "encoder_threads": {"encoder_threads": 0},
+}
+"""The frame-cost changes one by one: the options that set each back to before (block_copy: the
+decorations made by MuJoCo calls, viz.geomblock); ``bench --render-cost`` measures today's renderer
+with each undone."""
+RENDER_STEP_LABELS = {
+    "texture_filter": "floor texture in the nearest mipmap level (not trilinear)",
+    "deck": "deck left out of the chase view",
+    "block_copy": "decorations copied as kept geoms",
+    "yuv": "yuv420p made in the render process (not by ffmpeg)",
+    "encoder_threads": "x264 with one thread (not its own count)",
+}
 
-def measure_render(width: int, height: int, frames: int = 120, variant: str = "after") -> dict:
+
+def measure_render(width: int, height: int, frames: int = 120, variant: str = "after",
+                   undo: str | None = None) -> dict:
     """Frames per second of the renderer (EGL) on a nominal run: render only, and render +
     H.264 encode, the simulation advanced one frame period between frames (timed apart), with
     the CPU seconds per frame of each part (this process for physics and rendering, its ffmpeg
     child plus the writer's conversion to yuv420p in this process for the encoding). Call it in a fresh process: the GL backend and LP_NUM_THREADS are
-    fixed when MuJoCo and Mesa load."""
+    fixed when MuJoCo and Mesa load. ``undo``: one of RENDER_STEPS, today's renderer with that one
+    change set back to before."""
     from ucat_twin.sim.loop import Simulation
     from ucat_twin.viz.frames import FrameRenderer
     from ucat_twin.viz.options import RenderOptions
@@ -549,9 +570,10 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
     while not warm.done:                                       # render worker after its first scenario
         warm.tick()
     sim = Simulation(_scenario("nominal_smc", duration=frames / 30.0 + 1.0))
-    opts = RenderOptions(width=width, height=height, fps=30, **RENDER_VARIANTS[variant]["options"])
+    options, block_copy = _variant_setup(variant, undo)
+    opts = RenderOptions(width=width, height=height, fps=30, **options)
     fr = FrameRenderer(sim, opts)
-    fr.block_copy = fr.block_copy and RENDER_VARIANTS[variant]["block_copy"]
+    fr.block_copy = fr.block_copy and block_copy
     ticks_per_frame = max(1, int(round(1.0 / (30 * sim.control_period))))
     render_t = encode_t = physics_t = 0.0
     render_cpu = physics_cpu = convert_cpu = 0.0
@@ -601,6 +623,79 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
         "convert_cpu_ms_per_frame": 1e3 * convert_cpu / frames,
         "ffmpeg_cpu_ms_per_frame": 1e3 * ffmpeg_cpu / frames,
     }
+
+
+def _variant_setup(variant: str, undo: str | None) -> tuple[dict, bool]:
+    options = dict(RENDER_VARIANTS[variant]["options"])
+    block_copy = RENDER_VARIANTS[variant]["block_copy"]
+    if undo == "block_copy":
+        block_copy = False
+    elif undo is not None:
+        options.update(RENDER_STEPS[undo])
+    return options, block_copy
+
+
+def measure_render_paired(width: int = 960, height: int = 540, frames: int = 150) -> dict:
+    """The render set-ups of ``bench --render-cost`` measured side by side in this one process, on
+    the same frames: "before", "after" and "after" with each of RENDER_STEPS undone, each with its
+    own renderer (GL context) and its own ffmpeg; at every frame each set-up renders and encodes
+    the same state (in an order rotated frame by frame), so load drifts hit all alike. CPU ms per
+    frame of each: rendering (this process around ``render``), the writer's part here (yuv and the
+    pipe) and its ffmpeg (reaped with its own CPU time); physics once (shared)."""
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.viz.frames import FrameRenderer
+    from ucat_twin.viz.options import RenderOptions
+    from ucat_twin.viz.video import open_writer
+
+    warm = Simulation(_scenario("nominal_smc", duration=0.1))
+    while not warm.done:
+        warm.tick()
+    sim = Simulation(_scenario("nominal_smc", duration=frames / 30.0 + 1.0))
+    names = ["before", "after"] + [f"undo:{k}" for k in RENDER_STEPS]
+    setups = {}
+    for name in names:
+        options, block = _variant_setup("after" if name.startswith("undo:") else name,
+                                        name[5:] if name.startswith("undo:") else None)
+        fr = FrameRenderer(sim, RenderOptions(width=width, height=height, fps=30, **options))
+        fr.block_copy = fr.block_copy and block
+        setups[name] = fr
+    ticks_per_frame = max(1, int(round(1.0 / (30 * sim.control_period))))
+    cpu = {n: {"render": 0.0, "convert": 0.0} for n in names}
+    physics = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        writers = {n: open_writer(Path(tmp) / f"{i}.mp4", setups[n].options) for i, n in enumerate(names)}
+        try:
+            for k in range(frames):
+                c0 = time.process_time()
+                for _ in range(ticks_per_frame):
+                    sim.tick()
+                    for fr in setups.values():
+                        fr.observe(sim)
+                physics += time.process_time() - c0
+                for j in range(len(names)):
+                    n = names[(j + k) % len(names)]
+                    c1 = time.process_time()
+                    frame = setups[n].render(sim)
+                    c2 = time.process_time()
+                    writers[n].append_data(frame)
+                    c3 = time.process_time()
+                    cpu[n]["render"] += c2 - c1
+                    cpu[n]["convert"] += c3 - c2
+            for n, w in writers.items():
+                w.close()
+                cpu[n]["ffmpeg"] = w.cpu_seconds if w.cpu_seconds is not None else float("nan")
+        finally:
+            for w in writers.values():
+                w.abort()
+            for fr in setups.values():
+                fr.close()
+    # physics: the ticks once per frame, shared by the set-ups (all their observe() calls included)
+    out = {"frames": frames, "ticks_per_frame": ticks_per_frame, "gl_renderer": setups["after"].gl_renderer,
+           "physics_cpu_ms_per_frame": 1e3 * physics / frames}
+    out["setups"] = {n: {f"{k}_cpu_ms_per_frame": 1e3 * v / frames for k, v in c.items()} for n, c in cpu.items()}
+    for c in out["setups"].values():
+        c["encode_cpu_ms_per_frame"] = c["convert_cpu_ms_per_frame"] + c["ffmpeg_cpu_ms_per_frame"]
+    return out
 
 
 def main_job_frames() -> tuple[int, int, int]:
@@ -684,7 +779,7 @@ def peak_memory_mib() -> dict:
 
 
 MEASUREMENTS = {"floor": measure_floor, "run": measure_run, "lockstep": measure_lockstep, "memory": measure_memory,
-                "render": measure_render, "tune": measure_tune}
+                "render": measure_render, "tune": measure_tune, "render_paired": measure_render_paired}
 """What a measurement process can be asked for (_child_main)."""
 
 
@@ -1008,4 +1103,125 @@ def campaign_main(laps: int = 1000, workers: int | None = None, out=None) -> int
         f"the floor's {fc:.0f} per CPU-s = {r['batch_sim_s_per_cpu_s'] / fc:.3f} (lockstep batches of at most "
         f"{BATCH_MAX}, twins built and stepped; per CPU-s is what other jobs on the cores do not change; the "
         "driver's wall beyond the batches: cluster start-up, Dask, the last chunks' tail)")
+    return 0
+
+
+# ---------------------------------------------------------------------------- render cost
+RENDER_COST_STILLS = (("nominal_smc", 45.0, "chase"), ("fr_fails_mid_smc", 75.0, "chase"),
+                      ("nominal_smc", 45.0, "top"), ("open_loop_surge_open_water", 30.0, "chase"))
+"""(scenario, t s, camera) of the stills ``bench --render-cost`` draws before and after, at the
+gallery's size (480 x 270)."""
+RENDER_COST_PNG = "render_cost_before_after.png"
+
+
+def render_cost_stills(out_dir: Path = Path("renders"), size: tuple[int, int] = (480, 270)) -> list[dict]:
+    """Each of RENDER_COST_STILLS rendered with the renderer before the frame-cost work and with
+    today's, side by side (before left, after right, one scene a row) in OUT_DIR/RENDER_COST_PNG;
+    returns per still the mean absolute difference (grey levels) and the share of pixels off by
+    more than 8 levels in a channel. Runs in this process (MUJOCO_GL chosen by the caller)."""
+    import imageio.v2 as imageio
+
+    from ucat_twin.core.io import atomic_path
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+    from ucat_twin.viz.render import render_still
+    from ucat_twin.viz.options import RenderOptions
+
+    rows, stats = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, t, camera in RENDER_COST_STILLS:
+            sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+            pics = {}
+            for variant in ("before", "after"):
+                opts = RenderOptions(width=size[0], height=size[1], camera=camera, **RENDER_VARIANTS[variant]["options"])
+                path = Path(tmp) / f"{name}_{camera}_{variant}.png"
+                render_still(sc, t, path, opts)
+                pics[variant] = imageio.imread(path)[:, :, :3]
+            d = np.abs(pics["before"].astype(int) - pics["after"].astype(int))
+            stats.append({"scenario": name, "t": t, "camera": camera, "mean_abs": float(d.mean()),
+                          "share_over_8": float((d.max(axis=2) > 8).mean())})
+            gap = np.full((size[1], 6, 3), 255, np.uint8)
+            rows.append(np.concatenate([pics["before"], gap, pics["after"]], axis=1))
+    sep = np.full((6, rows[0].shape[1], 3), 255, np.uint8)
+    image = np.concatenate([x for r in rows for x in (r, sep)][:-1], axis=0)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out_dir / RENDER_COST_PNG) as tmp_png:
+        imageio.imwrite(tmp_png, image, format="png")
+    return stats
+
+
+def render_cost_main(out=sys.stdout, frames: int = 150, reps: int = 3, stills: bool = True,
+                     out_dir: Path = Path("renders")) -> int:
+    """``bench --render-cost``: a 960 x 540 video frame's CPU by part, before the frame-cost work
+    and today, and today's with each change undone alone, all measured side by side on the same
+    frames in one process (:func:`measure_render_paired`), ``reps`` fresh processes (medians); the
+    main job's estimate before and today and its wall time times the floor measured between them;
+    and (``stills``) the side-by-side stills of :func:`render_cost_stills`."""
+    import statistics
+
+    from ucat_twin.viz.gl import use_offscreen
+    from ucat_twin.viz.pool import worker_environment
+
+    def say(text=""):
+        print(text, file=out, flush=True)
+
+    use_offscreen()
+    cores = _cpus()
+    t_start = time.perf_counter()
+    say(f"machine: {machine_description()}")
+    try:
+        load = os.getloadavg()
+        say(f"load   : {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (1, 5, 15 min) at the start on {cores} CPUs")
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        pass
+    gl_env = {"MUJOCO_GL": worker_environment()["MUJOCO_GL"], "LP_NUM_THREADS": "1"}
+    floors, runs = [], []
+    for _ in range(reps):
+        floors.append(_measure_in_child("floor", {"seconds": 1.0, "reps": 1}, pin=True)["floor_sim_s_per_wall_s"])
+        runs.append(_measure_in_child("render_paired", {"width": 960, "height": 540, "frames": frames}, env=gl_env))
+    floors.append(_measure_in_child("floor", {"seconds": 1.0, "reps": 1}, pin=True)["floor_sim_s_per_wall_s"])
+    F = statistics.median(floors)
+    parts = ("render", "ffmpeg", "convert", "encode")
+    physics = statistics.median(r["physics_cpu_ms_per_frame"] for r in runs)
+
+    def med(name: str) -> dict:
+        m = {k: statistics.median(r["setups"][name][f"{k}_cpu_ms_per_frame"] for r in runs) for k in parts}
+        m["physics"] = physics
+        return m
+
+    def total(m: dict) -> float:
+        return m["physics"] + m["render"] + m["encode"]
+
+    b, a = med("before"), med("after")
+    say(f"floor  : {F:.0f} simulated s per wall s (one core; median of {len(floors)}, measured before, between and "
+        f"after the renders: {', '.join(f'{x:.0f}' for x in floors)})")
+    say(f"frame  : 960x540 chase frame of nominal_smc, CPU ms per frame, medians of {reps} processes; in each, "
+        f"every set-up renders and encodes the same {frames} frames side by side (GL: {runs[0]['gl_renderer']}, "
+        "LP_NUM_THREADS=1 as a render worker)")
+    say(f"{'':4}{'part':40}{'before':>8}{'after':>8}")
+    for k, label in (("physics", "physics (control ticks, shared)"), ("render", "rendering (scene, GL, caption)"),
+                     ("ffmpeg", "encoding: ffmpeg (x264, its conversion)"),
+                     ("convert", "encoding: the writer here (yuv, pipe)")):
+        say(f"{'':4}{label:40}{b[k]:8.1f}{a[k]:8.1f}")
+    say(f"{'':4}{'total':40}{total(b):8.1f}{total(a):8.1f}   = {total(a) / total(b):.2f} of before")
+    say("each change undone alone (today's frame with it set back; + = what the change saves):")
+    for step in RENDER_STEPS:
+        u = med(f"undo:{step}")
+        say(f"{'':4}{RENDER_STEP_LABELS[step]:58} {total(u) - total(a):+5.1f} ms "
+            f"(render {u['render'] - a['render']:+.1f}, encode {u['encode'] - a['encode']:+.1f})")
+    r_b = {f"{k}_cpu_ms_per_frame": v for k, v in b.items()}
+    r_a = {f"{k}_cpu_ms_per_frame": v for k, v in a.items()}
+    r_b["ticks_per_frame"] = r_a["ticks_per_frame"] = runs[0]["ticks_per_frame"]
+    eb, ea = estimate_main_job(r_b, cores), estimate_main_job(r_a, cores)
+    say(f"main job (est.): `render --all`, {ea['scenarios']} scenarios, {ea['frames']:,} frames on {cores} cores, "
+        f"report not included: {eb['wall_s'] / 60:.1f} min before, {ea['wall_s'] / 60:.1f} min after; wall x the floor "
+        f"= {eb['wall_s'] * F / 1e3:,.0f}k and {ea['wall_s'] * F / 1e3:,.0f}k simulated s = "
+        f"{ea['wall_s'] / eb['wall_s']:.2f} of before [target <= 0.5: "
+        f"{'met' if ea['wall_s'] <= 0.5 * eb['wall_s'] else 'NOT met'}]")
+    if stills:
+        st = render_cost_stills(out_dir)
+        say(f"stills : {out_dir.as_posix()}/{RENDER_COST_PNG} (before left, after right, 480x270):")
+        for s_ in st:
+            say(f"{'':4}{s_['scenario']} at {s_['t']:g} s, {s_['camera']}: mean difference {s_['mean_abs']:.2f} grey levels, "
+                f"{100 * s_['share_over_8']:.1f}% of pixels off by more than 8")
+    say(f"bench --render-cost took {time.perf_counter() - t_start:.0f} s")
     return 0

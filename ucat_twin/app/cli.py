@@ -347,6 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one-lap runs in the --campaign measurement (default 1000)")
     p.add_argument("--startup", action="store_true",
                    help="only the start-up figures: a CLI lap by phase, cold and warm numba cache (instead)")
+    p.add_argument("--render-cost", action="store_true",
+                   help="only a video frame's CPU by part before and after the frame-cost work, the main job's "
+                        "estimate, and the stills before/after (renders/render_cost_before_after.png) (instead)")
     p.add_argument("--markdown", metavar="FILE.md", default=None,
                    help="also write the output to FILE.md as Markdown, with the command and the machine "
                         "(the documentation's benchmark page includes renders/bench.md)")
@@ -610,6 +613,9 @@ def cmd_bench(args) -> int:
     if campaign:
         rc = bench.campaign_main(laps=args.campaign_laps, out=out)
         command = f"ucat-twin bench --campaign --campaign-laps {args.campaign_laps}"
+    elif getattr(args, "render_cost", False):
+        rc = bench.render_cost_main(out=out)
+        command = "ucat-twin bench --render-cost"
     elif getattr(args, "startup", False):
         rc = bench.startup_main(quick=args.quick, out=out)
         command = "ucat-twin bench --startup" + " --quick" * args.quick
@@ -617,7 +623,10 @@ def cmd_bench(args) -> int:
         rc = bench.main(quick=args.quick, main_job=args.main_job, out=out)
         command = "ucat-twin bench" + " --quick" * args.quick + " --main-job" * args.main_job
     if md is not None:
-        write_text(md, bench.markdown(out.getvalue(), f"{command} --markdown {md.as_posix()}"))
+        text = bench.markdown(out.getvalue(), f"{command} --markdown {md.as_posix()}")
+        if getattr(args, "render_cost", False):  # the stills it drew, beside the file
+            text += f"\n![stills before (left) and after (right)]({bench.RENDER_COST_PNG})\n"
+        write_text(md, text)
     return rc
 
 

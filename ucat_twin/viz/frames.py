@@ -128,7 +128,7 @@ class FrameRenderer:
             vm.geom_rgba[slab, 3] = 0.0  # a geom of alpha 0 is not added to the scene
         # above the opaque underside (drawn when the chase camera is inside the pool and the slab
         # is not) nothing can be seen: the deck is left out there (see DECK_GEOM_PREFIX)
-        self.deck = not (enclosed and not self.water_slab)
+        self.deck = (not (enclosed and not self.water_slab)) if o.deck is None else bool(o.deck)
         if not self.deck:
             for g in range(vm.ngeom):
                 if (mujoco.mj_id2name(vm, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(DECK_GEOM_PREFIX):

@@ -95,6 +95,8 @@ class RenderOptions:
                    scene's opaque underside of the surface instead, without a sorted blending pass.
     offscreen:     "frame" (an offscreen buffer of the frame's size) | "model" (the model's size);
                    see OFFSCREEN_CHOICES.
+    deck:          draw the deck around the pool; None = auto: not where the opaque underside of the
+                   water surface hides it (the chase camera inside the pool), see viz.frames.
     texture_filter: "nearest_mip" | "linear_mip": the textures' minification; see TEXTURE_FILTERS.
     yuv:           "render" | "ffmpeg": where the frames are converted to yuv420p; see YUV_CHOICES.
     encoder_threads: libx264's threads, 1 by default (a render worker has one core; measured on
@@ -115,6 +117,7 @@ class RenderOptions:
     skybox: bool | None = None
     water_slab: bool | None = None
     offscreen: str = "frame"
+    deck: bool | None = None
     texture_filter: str = "nearest_mip"
     yuv: str = "render"
     encoder_threads: int = 1
@@ -172,6 +175,7 @@ class RenderOptions:
             raise ConfigError(f"preset = {out.preset!r} is not allowed; it must be one of {', '.join(PRESETS)}")
         _check_bool_or_none("skybox", out.skybox)
         _check_bool_or_none("water_slab", out.water_slab)
+        _check_bool_or_none("deck", out.deck)
         if out.offscreen not in OFFSCREEN_CHOICES:
             raise ConfigError(f"offscreen = {out.offscreen!r} is not allowed; it must be one of "
                               f"{', '.join(OFFSCREEN_CHOICES)}")

@@ -69,6 +69,8 @@ class FFmpegWriter:
             str(self.path),
         ]
         self.frames = 0
+        self.cpu_seconds: float | None = None
+        """CPU seconds ffmpeg used (user + system), known once :meth:`close` has reaped it (Unix)."""
         self._p: subprocess.Popen | None = None
         self._err = tempfile.TemporaryFile()  # ffmpeg's messages (a file: a full pipe cannot block it)
         _prctl()  # load the C library now, not in the forked child
@@ -126,7 +128,12 @@ class FFmpegWriter:
                 p.stdin.close()  # end of stream: ffmpeg finishes the file
             except (BrokenPipeError, OSError):
                 pass
-            p.wait()
+            if hasattr(os, "wait4"):  # reaped here, with its own CPU time
+                _, status, usage = os.wait4(p.pid, 0)
+                p.returncode = os.waitstatus_to_exitcode(status)
+                self.cpu_seconds = usage.ru_utime + usage.ru_stime
+            else:  # pragma: no cover - not Unix
+                p.wait()
         except BaseException:
             p.kill()
             p.wait()
