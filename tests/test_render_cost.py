@@ -196,3 +196,32 @@ def test_each_undone_step_is_an_option_that_differs_from_todays_default():
         merged.update(opts)
     assert RenderOptions(**merged).resolve(None) == before
     assert RENDER_VARIANTS["before"]["block_copy"] is False and RENDER_VARIANTS["after"]["block_copy"] is True
+
+
+@needs_egl
+def test_paired_render_measurement_times_every_setup_on_the_same_frames():
+    from ucat_twin.app.bench import RENDER_STEPS, measure_render_paired
+
+    r = measure_render_paired(64, 36, frames=3)
+    assert set(r["setups"]) == {"before", "after"} | {f"undo:{k}" for k in RENDER_STEPS}
+    assert r["physics_cpu_ms_per_frame"] > 0 and r["ticks_per_frame"] == 3
+    for name, c in r["setups"].items():
+        assert c["render_cpu_ms_per_frame"] > 0 and c["ffmpeg_cpu_ms_per_frame"] > 0, name
+        assert c["encode_cpu_ms_per_frame"] == pytest.approx(c["convert_cpu_ms_per_frame"] + c["ffmpeg_cpu_ms_per_frame"])
+
+
+@needs_egl
+def test_render_cost_stills_put_before_and_after_side_by_side(tmp_path, monkeypatch):
+    import imageio.v2 as imageio
+
+    from ucat_twin.app import bench
+
+    monkeypatch.setattr(bench, "RENDER_COST_STILLS", (("nominal_smc", 0.3, "chase"), ("nominal_smc", 0.3, "top")))
+    stats = bench.render_cost_stills(tmp_path, size=(96, 54))
+    image = imageio.imread(tmp_path / bench.RENDER_COST_PNG)
+    assert image.shape[:2] == (2 * 54 + 6, 2 * 96 + 6)
+    assert [s["camera"] for s in stats] == ["chase", "top"]
+    for s in stats:  # the same scene both ways: a small difference, not none at all and not another picture
+        assert 0.0 <= s["mean_abs"] < 3.0 and s["share_over_8"] < 0.1
+    left, right = image[:54, :96, :3].astype(int), image[:54, 102:, :3].astype(int)
+    assert left.std() > 5.0 and np.abs(left - right).mean() < 3.0
