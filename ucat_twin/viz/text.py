@@ -17,7 +17,7 @@ __all__ = ["TextPainter", "darken"]
 def _blend(frame, y0, x0, alpha, ay0, ax0, h, w, r, g, b):
     """frame[y0 + i, x0 + j] += alpha[ay0 + i, ax0 + j] x (rgb - frame), in float32 and truncated
     to uint8: the arithmetic of the NumPy expression it replaced, element by element (the same
-    bytes), without its temporary arrays (a caption's four lines cost 0.6 ms a frame that way)."""
+    bytes), without its temporary arrays (with them the whole caption cost 0.6 ms a frame)."""
     c = (np.float32(r), np.float32(g), np.float32(b))
     for i in range(h):
         for j in range(w):
