@@ -81,6 +81,7 @@ nav:
   - Start-up: startup.md
   - Benchmark: benchmark.md
   - Gymnasium environments: gym.md
+  - Render cost: render-cost.md
   - Architecture:
       - architecture/index.md
       - core: architecture/core.md
