@@ -22,9 +22,9 @@ import json
 import os
 import signal
 import tempfile
-import threading
 from pathlib import Path
 
+from ucat_twin.core import signals
 from ucat_twin.core.errors import OutputError
 
 _HELD_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -42,26 +42,15 @@ class signals_held:
     this is a no-op (no handler can interrupt that thread anyway)."""
 
     def __enter__(self) -> None:
-        self._saved: dict = {}
         self._pending: list[int] = []
-        if threading.current_thread() is not threading.main_thread():
-            return
-        try:
-            for sig in _HELD_SIGNALS:
-                self._saved[sig] = signal.signal(sig, self._record)
-        except BaseException:  # a signal while the handlers are swapped: put them back first
-            self._restore()
-            raise
+        # (main thread only; an ignored signal is recorded too, and dropped at the end)
+        self._saved: dict = signals.install({sig: self._record for sig in _HELD_SIGNALS}, keep_ignored=False)
 
     def _record(self, signum, frame) -> None:
         self._pending.append(signum)
 
-    def _restore(self) -> None:
-        for sig, handler in self._saved.items():
-            signal.signal(sig, handler)
-
     def __exit__(self, *exc) -> bool:
-        self._restore()
+        signals.restore(self._saved)
         for sig in dict.fromkeys(self._pending):
             handler = self._saved.get(sig)
             if callable(handler):

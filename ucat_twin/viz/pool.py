@@ -31,6 +31,7 @@ import threading
 from pathlib import Path
 from typing import Any, Sequence
 
+from ucat_twin.core import signals
 from ucat_twin.core.errors import ConfigError, UcatError
 from ucat_twin.viz.gl import OFFSCREEN_BACKEND
 from ucat_twin.viz.lifetime import critical_section, die_with_parent, disown_file, own_file, stop_handler
@@ -96,8 +97,8 @@ def _child(index: int, parent_pid: int, env: dict, scenario, video: str, options
            runs_dir: str | None, conn) -> None:  # pragma: no cover - runs in the worker (tested end to end)
     """One render in a worker process; sends ("temp", index, path) when its temporary MP4 exists
     and ("done", index, dict) at the end, on its own pipe ``conn``."""
-    for sig in _STOP_SIGNALS:
-        signal.signal(sig, stop_handler)  # leave at once: lifetime.exit_now
+    # leave at once (lifetime.exit_now) on every stop signal, even one the parent ignored
+    signals.install({sig: stop_handler for sig in _STOP_SIGNALS}, keep_ignored=False)
     die_with_parent(parent_pid, signal.SIGTERM)
     parent = mp.parent_process()
     if parent is not None:
@@ -201,7 +202,7 @@ class _RenderJob:
         # be lost (a signal inside a finaliser prints "Exception ignored" and goes on), the loop
         # raises it again at its next turn.
         self.stopped: list[int] = []
-        self.previous: dict[int, Any] = {}
+        self.previous: dict[int, Any] = {}  # signal -> the handler in force before (signals.install)
 
     # -- messages from the workers -------------------------------------------------------------
     def handle(self, msg) -> None:
@@ -252,14 +253,8 @@ class _RenderJob:
         raise KeyboardInterrupt(f"signal {signum}")
 
     def install_signals(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return
-        for sig in _STOP_SIGNALS:
-            prev = signal.getsignal(sig)
-            if prev is signal.SIG_IGN or prev is None:
-                continue
-            self.previous[sig] = prev if callable(prev) else None
-            signal.signal(sig, self.on_signal)
+        # (main thread only; a signal ignored on purpose, or handled outside Python, is left alone)
+        self.previous = signals.install({sig: self.on_signal for sig in _STOP_SIGNALS})
 
     # -- the workers ---------------------------------------------------------------------------
     def start(self, i: int) -> None:
@@ -296,8 +291,8 @@ class _RenderJob:
 
     def stop_all(self) -> None:
         """Stop every running worker (SIGTERM, then SIGKILL) and delete what they left."""
-        for sig in self.previous:  # a second signal must not cut the clean-up short
-            signal.signal(sig, lambda signum, frame: self.stopped.append(signum))
+        # a second signal must not cut the clean-up short (run() restores self.previous after)
+        signals.install({sig: lambda signum, frame: self.stopped.append(signum) for sig in self.previous})
         for p in self.running.values():
             if p.is_alive():
                 p.terminate()  # SIGTERM: the worker leaves at once, its ffmpeg and temporary MP4 gone
@@ -330,10 +325,11 @@ class _RenderJob:
             self.stop_all()
             raise
         finally:
-            for sig, prev in self.previous.items():
-                signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
-            self.bar.close()
-            for c in self.conns.values():
-                c.close()
+            try:
+                signals.restore(self.previous)
+            finally:
+                self.bar.close()
+                for c in self.conns.values():
+                    c.close()
         return [r if r is not None else {"ok": False, "video": str(t), "metrics": {}, "error": "not rendered"}
                 for r, t in zip(self.results, self.targets)]
