@@ -35,3 +35,17 @@ def scenario_file(folder: Path, name: str, body: str = "", duration: float = 0.1
     f = Path(folder) / f"{name}.toml"
     f.write_text(f'name = "{name}"\nduration = {duration}\n{body}')
     return f
+
+
+#: The test files whose few tests take longest (a wheel built and installed into a fresh virtual
+#: environment, numba's kernels compiled into an empty cache, the benchmark run end to end, the
+#: report's figures drawn), in that order. They are collected first, so that under pytest-xdist
+#: (the README's test command: ``-n auto --dist loadfile --no-loadscope-reorder``) a worker starts
+#: each of them at once, while the other workers share the many short files, instead of one worker
+#: finishing alone on a long file handed out last. In a serial run only the order changes.
+LONG_FILES = ("test_wheel.py", "test_startup.py", "test_render.py", "test_bench.py", "test_report.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONG_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(LONG_FILES)))  # stable: each file keeps its order

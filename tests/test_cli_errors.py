@@ -86,7 +86,7 @@ def test_mujoco_warnings_are_kept_in_the_process_record():
 
 
 def test_a_glfw_warning_does_not_reach_stderr(tmp_path):
-    env = dict(ENV, DISPLAY=":99")
+    env = dict(ENV, DISPLAY=":65000")  # no X server: above the numbers Xvfb -displayfd chooses from
     env.pop("MUJOCO_GL", None)
     p = subprocess.run([sys.executable, "-m", "ucat_twin", "view", "nominal_smc", "--max-time", "0.1"], cwd=tmp_path,
                        capture_output=True, text=True, env=env, timeout=300)

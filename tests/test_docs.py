@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-TEST_COMMAND = "MUJOCO_GL=egl .venv/bin/python -m pytest -q"
+TEST_COMMAND = "MUJOCO_GL=egl .venv/bin/python -m pytest -q -n auto --dist loadfile --no-loadscope-reorder"
 
 
 def _hooks():

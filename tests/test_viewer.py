@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import shutil
 import subprocess
 import sys
@@ -46,11 +47,27 @@ def test_view_without_display_is_a_clear_error(monkeypatch):
         viewer.view(sc, max_time=1.0)
 
 
-def _free_display() -> int:
-    for n in range(90, 200):
-        if not Path(f"/tmp/.X11-unix/X{n}").exists() and not Path(f"/tmp/.X{n}-lock").exists():
-            return n
-    raise RuntimeError("no free X display number in 90..199")
+def _start_xvfb() -> tuple[subprocess.Popen, int | None, str]:
+    """Xvfb on a display number it chooses itself (``-displayfd``: no race with another X server
+    starting at the same time, e.g. a parallel test run); (process, number or None, why not)."""
+    r, w = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, pass_fds=(w,))
+    os.close(w)
+    buf, deadline = b"", time.monotonic() + 20
+    try:
+        while not buf.endswith(b"\n"):
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([r], [], [], left)[0]:
+                return proc, None, "timeout"
+            chunk = os.read(r, 16)
+            if not chunk:  # Xvfb ended without a display
+                proc.wait(timeout=5)
+                return proc, None, proc.stderr.read().decode(errors="replace")
+            buf += chunk
+    finally:
+        os.close(r)
+    return proc, int(buf), ""
 
 
 @pytest.fixture(scope="module")
@@ -62,16 +79,11 @@ def display():
         return
     if shutil.which("Xvfb") is None:
         pytest.skip("Xvfb is not installed (apt-get install xvfb)")
-    n = _free_display()
-    proc = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 20
-    while not Path(f"/tmp/.X11-unix/X{n}").exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            err = proc.stderr.read().decode(errors="replace") if proc.poll() is not None else "timeout"
-            proc.kill()
-            pytest.skip(f"Xvfb :{n} did not start: {err.strip()[-200:]}")
-        time.sleep(0.05)
+    proc, n, err = _start_xvfb()
+    if n is None:
+        proc.kill()
+        proc.wait(timeout=10)
+        pytest.skip(f"Xvfb did not start: {err.strip()[-200:]}")
     try:
         yield f":{n}"
     finally:

@@ -309,11 +309,13 @@ def test_a_duration_shorter_than_one_control_tick_is_refused(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("command", ["run", "render"])
-def test_two_scenarios_with_one_name_are_refused(tmp_path, capsys, command):
+def test_two_scenarios_with_one_name_are_refused(tmp_path, capsys, command, monkeypatch):
     a = tmp_path / "a"
     a.mkdir()
-    one = _scenario(tmp_path, "same")
-    two = _scenario(a, "same")
+    # paths relative to the working directory: short enough to be shown whole, however long tmp_path is
+    monkeypatch.chdir(tmp_path)
+    one = _scenario(tmp_path, "same").relative_to(tmp_path)
+    two = _scenario(a, "same").relative_to(tmp_path)
     assert main([command, str(one), str(two), "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
     line = _one_error_line(capsys.readouterr().err)
     assert "both have the name 'same'" in line and str(two) in line, line
