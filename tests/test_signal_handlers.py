@@ -30,7 +30,10 @@ def _sets_a_handler(node: ast.AST) -> bool:
 def test_only_core_signals_calls_signal_signal():
     where = []
     for path in sorted(PACKAGE.rglob("*.py")):
-        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        text = path.read_text(encoding="utf-8")
+        if "signal" not in text:  # (no call to look for: skip the parse)
+            continue
+        tree = ast.parse(text, filename=str(path))
         imports_bare = any(isinstance(n, ast.ImportFrom) and n.module == "signal"
                            and any(a.name == "signal" for a in n.names) for n in ast.walk(tree))
         for n in ast.walk(tree):
