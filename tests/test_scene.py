@@ -1,4 +1,4 @@
-"""Tests of the scenes (ucat_twin/plant/scene.py): the marker floor texture read back from its pixels,
+"""Tests of the scenes (ucat_twin/plant/scene.py): the marker floor texture,
 the pool geometry in the compiled model, the cameras, and that the pool leaves the robot's mass
 and fluid forces alone; open water (nothing to touch, the same cameras, a free 60 s surge run) and
 the scenario's [scene] kind. Two tests render (EGL, in a subprocess) and skip when EGL is missing."""
@@ -20,6 +20,7 @@ from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.frames import pose_to_mj
 from ucat_twin.core.params import GuidanceParams, PoolParams, WaterParams
 from ucat_twin.plant.scene import (
+    FLOOR_PX_PER_M,
     CHASE_OFFSET_MJ,
     OPEN_WATER_SEABED_DEPTH,
     OPEN_WATER_SPAN,
@@ -30,12 +31,11 @@ from ucat_twin.plant.scene import (
     add_scene,
     seabed_texture,
     configure_scene,
-    marker_codes,
     marker_floor_texture,
     marker_layout,
 )
 
-PPM = 480  # default px_per_m of marker_floor_texture
+PPM = FLOOR_PX_PER_M  # default px_per_m of marker_floor_texture
 HULL_HALF = (0.28, 0.165, 0.10)  # m, semi-axes of the test hull (MuJoCo body frame)
 
 
@@ -78,136 +78,29 @@ def _place(model: mujoco.MjModel, data: mujoco.MjData, eta_ned) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# The texture, read back from its pixels
+# The texture (its markers, layout and OpenCV's reading of it: tests/test_camera.py)
 # --------------------------------------------------------------------------------------------
 
 
-def detect_markers(img: np.ndarray, bits: int = 4) -> list[dict]:
-    """Find dark bordered squares: connected dark components whose bounding box is a square with an
-    all-dark one-cell ring; decode their inner bits (each cell must be uniform)."""
-    dark = img.mean(axis=2) < 128
-    labels, _ = ndimage.label(dark)
-    cells = bits + 2
-    found = []
-    for k, sl in enumerate(ndimage.find_objects(labels), start=1):
-        h, w = sl[0].stop - sl[0].start, sl[1].stop - sl[1].start
-        if h != w or h % cells or h < 2 * cells:
-            continue
-        c = h // cells
-        block = dark[sl]
-        ring = np.ones((h, w), bool)
-        ring[c:-c, c:-c] = False
-        if not block[ring].all():
-            continue
-        inner = block[c:-c, c:-c].reshape(bits, c, bits, c)
-        means = inner.mean(axis=(1, 3))
-        assert np.all((means == 0) | (means == 1)), "a marker cell is not uniform"
-        found.append(
-            dict(
-                side_px=h,
-                row=sl[0].start + h / 2,
-                col=sl[1].start + w / 2,
-                bits=means.astype(int),
-            )
-        )
-    return found
-
-
 def test_texture_is_deterministic_grey_uint8(texture):
-    assert texture.shape == (1440, 1920, 3)
+    assert texture.shape == (840, 1120, 3)
     assert texture.dtype == np.uint8
     assert np.array_equal(texture, marker_floor_texture())
     assert np.array_equal(texture[..., 0], texture[..., 1]) and np.array_equal(texture[..., 0], texture[..., 2])
     assert set(np.unique(texture)) == {16, 240}
 
 
-def test_texture_has_72_big_and_216_small_distinct_markers(texture):
-    found = detect_markers(texture)
-    sizes = sorted({m["side_px"] for m in found})
-    assert sizes == [48, 120]  # 0.1 m and 0.25 m at 480 px/m
-    big = [m for m in found if m["side_px"] == 120]
-    small = [m for m in found if m["side_px"] == 48]
-    assert len(big) == 72 and len(small) == 216
-    # 288 distinct patterns, also under rotation (ArUco-like: identity and orientation readable)
-    keys = []
-    for m in found:
-        rots = {np.rot90(m["bits"], k).tobytes() for k in range(4)}
-        assert len(rots) == 4, "a marker looks the same after a rotation"
-        keys.append(rots)
-    for i in range(len(keys)):
-        for j in range(i + 1, len(keys)):
-            assert not (keys[i] & keys[j]), f"markers {i} and {j} share a pattern up to rotation"
-
-
-def test_texture_marker_positions_cover_the_4_by_3_grid(texture):
-    found = detect_markers(texture)
-    x = np.array([m["col"] for m in found]) / PPM - 2.0  # NED x, m
-    y = np.array([m["row"] for m in found]) / PPM - 1.5  # NED y, m
-    half = np.array([m["side_px"] for m in found]) / PPM / 2
-    assert np.all(x - half >= -2.0) and np.all(x + half <= 2.0)
-    assert np.all(y - half >= -1.5) and np.all(y + half <= 1.5)
-    # the markers span the grid: within 0.1 m of every edge
-    assert (x - half).min() < -1.9 and (x + half).max() > 1.9
-    assert (y - half).min() < -1.4 and (y + half).max() > 1.4
-    # regular layout: large markers on a 9 x 8 lattice, small ones in 9 columns of 24
-    big = np.array([(xi, yi) for xi, yi, m in zip(x, y, found) if m["side_px"] == 120])
-    small = np.array([(xi, yi) for xi, yi, m in zip(x, y, found) if m["side_px"] == 48])
+def test_layout_is_a_regular_lattice():
+    layout = marker_layout()
+    big = np.array([m.center for m in layout if m.size == 0.25])
+    small = np.array([m.center for m in layout if m.size == 0.10])
     bx, by = np.unique(np.round(big[:, 0], 3)), np.unique(np.round(big[:, 1], 3))
     sx, sy = np.unique(np.round(small[:, 0], 3)), np.unique(np.round(small[:, 1], 3))
     assert (len(bx), len(by), len(sx), len(sy)) == (9, 8, 9, 24)
-    np.testing.assert_allclose(np.diff(bx), 4.0 / 9, atol=1.5 / PPM)
-    np.testing.assert_allclose(np.diff(by), 3.0 / 8, atol=1.5 / PPM)
-    np.testing.assert_allclose(np.diff(sy), 3.0 / 24, atol=1.5 / PPM)
-    # white quiet zone: neighbouring markers are at least one small-marker cell (1/60 m) apart
-    boxes = np.column_stack([x - half, x + half, y - half, y + half])
-    for i, b in enumerate(boxes):
-        gx = np.maximum(boxes[:, 0] - b[1], b[0] - boxes[:, 1])
-        gy = np.maximum(boxes[:, 2] - b[3], b[2] - boxes[:, 3])
-        gap = np.delete(np.maximum(gx, gy), i)
-        assert gap.min() >= 0.1 / 6 - 1.0 / PPM
-
-
-def test_texture_matches_the_layout(texture):
-    """The image draws marker_layout()'s markers at their documented pixel places and codes."""
-    found = detect_markers(texture)
-    by_place = {(round(m["col"]), round(m["row"])): m for m in found}
-    layout = marker_layout()
-    assert len(layout) == 288
-    for mk in layout:
-        col = round((mk.center[0] + 2.0) * PPM)
-        row = round((mk.center[1] + 1.5) * PPM)
-        hit = [by_place[(c, r)] for c in (col - 1, col, col + 1) for r in (row - 1, row, row + 1) if (c, r) in by_place]
-        assert len(hit) == 1, f"marker {mk.index} not found at pixel ({col}, {row})"
-        assert hit[0]["side_px"] == round(mk.size * PPM)
-        code = int(sum(int(b) << k for k, b in enumerate(hit[0]["bits"].ravel())))
-        assert code == mk.code
-
-
-def test_texture_other_resolution_scales():
-    img = marker_floor_texture(240)
-    assert img.shape == (720, 960, 3)
-    sizes = sorted(m["side_px"] for m in detect_markers(img))
-    assert sizes.count(24) == 216 and sizes.count(60) == 72
-
-
-@pytest.mark.parametrize("bad", [500, 0, 2048, 480.0, "480"])
-def test_texture_rejects_bad_px_per_m(bad):
-    with pytest.raises(ConfigError, match=r"px_per_m = .* is not allowed.*multiple of 120"):
-        marker_floor_texture(bad)
-
-
-def test_marker_codes_distance_and_seed():
-    codes = marker_codes(50, bits=4, seed=7)
-    assert codes == marker_codes(50, bits=4, seed=7)
-    assert codes != marker_codes(50, bits=4, seed=8)
-    grids = [((c >> np.arange(16)) & 1).reshape(4, 4) for c in codes]
-    for i, g in enumerate(grids):
-        for k in (1, 2, 3):
-            assert np.sum(np.rot90(g, k) != g) >= 3
-        for h in grids[i + 1 :]:
-            assert min(np.sum(np.rot90(h, k) != g) for k in range(4)) >= 3
-    with pytest.raises(ConfigError, match=r"n = 100 codes of 2x2 bits"):
-        marker_codes(100, bits=2)
+    snap = 1.0 / PPM  # centres snapped to the layout grid
+    np.testing.assert_allclose(np.diff(bx), 4.0 / 9, atol=snap)
+    np.testing.assert_allclose(np.diff(by), 3.0 / 8, atol=snap)
+    np.testing.assert_allclose(np.diff(sy), 3.0 / 24, atol=snap)
 
 
 # --------------------------------------------------------------------------------------------

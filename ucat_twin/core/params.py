@@ -63,11 +63,10 @@ class PoolParams:
     """-, marker tiles along earth x and y; each tile holds one large marker and a column of three
     small ones, so 9 x 8 tiles give the paper's 72 + 216 markers (Twin layout; the paper's Fig. 5b
     layout is not specified, and it counts 328 markers in all, which 72 + 216 do not add up to)."""
-    marker_bits: int = 4
-    """-, inner bit grid of a marker (marker_bits x marker_bits) inside a one-cell black border,
-    like ArUco's DICT_4X4 (Twin)."""
-    marker_seed: int = 2023
-    """-, seed of the procedural marker codes (Twin)."""
+    marker_dictionary: str = "DICT_ARUCO_ORIGINAL"
+    """-, the OpenCV predefined ArUco dictionary whose markers the floor carries: the original
+    ArUco dictionary of the paper's cited marker work (Garrido-Jurado et al. 2014), 1024 markers
+    of 5 x 5 inner bits inside a one-cell black border (Twin choice of the paper's reference)."""
     wall_margin: float = 0.25
     """m, horizontal distance from the grid's edge to the inner face of each wall (Twin)."""
     wall_thickness: float = 0.05

@@ -424,12 +424,40 @@ def build_model(
         from ucat_twin.plant.scene import add_scene  # the scene (True = the pool); imported only when used
 
         add_scene(spec, water, scene)
+        add_hull_camera(spec)
     try:
         model = spec.compile()
     except Exception as e:
         raise ConfigError(f"the robot model does not compile: {e}") from None
     apply_model_overrides(model, hull, water)
     return model
+
+
+HULL_CAMERA = "hull_camera"
+"""The robot's onboard camera (a fixed camera of the ``hull`` body, added with a scene), looking down."""
+
+
+def hull_camera_pose_mj(position_body_ned=(0.0, 0.0, 0.11)) -> tuple[np.ndarray, np.ndarray]:
+    """(pos, quat) of the onboard camera in the hull's MuJoCo body frame for an optical centre at
+    ``position_body_ned`` (m, Fossen body frame: x forward, y starboard, z down). The camera's
+    axes are the body's: it looks along body +z (down), its image right is body +x (forward) and
+    its image down body +y (starboard). In OpenCV's camera convention (x right, y down, z along
+    the view) that is the Fossen body frame itself; a MuJoCo camera looks along its own -z with
+    its y up, i.e. its axes are the MuJoCo body frame's (x forward, y port, z up): the
+    quaternion is the identity and only the position converts (S = diag(1, -1, -1))."""
+    return np.asarray(vec_to_mj(np.asarray(position_body_ned, float)), float), np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def add_hull_camera(spec: mujoco.MjSpec, position_body_ned=(0.0, 0.0, 0.11), fovy: float = 60.0) -> None:
+    """Add :data:`HULL_CAMERA` to the spec's ``hull`` body (pose of :func:`hull_camera_pose_mj`,
+    vertical field of view ``fovy`` in degrees). The defaults are :class:`ucat_twin.plant.camera.CameraParams`'s;
+    a camera sensor moves its own copy of the model's camera to its parameters. Visual only: a
+    camera adds nothing to the dynamics."""
+    hull = spec.body(HULL_BODY)
+    if hull is None:
+        raise ConfigError(f'spec has no body named "{HULL_BODY}"; the onboard camera needs the robot body')
+    pos, quat = hull_camera_pose_mj(position_body_ned)
+    hull.add_camera(name=HULL_CAMERA, pos=pos, quat=quat, fovy=float(fovy))
 
 
 _MODEL_CACHE: "OrderedDict[str, mujoco.MjModel]" = OrderedDict()
@@ -469,6 +497,9 @@ def compiled_model(**kwargs) -> mujoco.MjModel:
 
 
 __all__ = [
+    "HULL_CAMERA",
+    "hull_camera_pose_mj",
+    "add_hull_camera",
     "model_key",
     "compiled_model",
     "MODEL_CACHE_SIZE",

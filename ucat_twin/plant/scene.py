@@ -7,9 +7,11 @@ ArUco markers, 72 of 0.25 m and 216 of 0.1 m, seen by the robot's camera for pos
 What the twin builds (everything belongs to the world body, so it adds no mass and no fluid
 force to the robot):
 
-* ``pool_floor``: a plane at the pool floor (MuJoCo z = -depth) carrying ONE procedurally
-  generated texture (:func:`marker_floor_texture`) that covers exactly the pool_x x pool_y grid,
-  plus a plain floor around it out to the walls (visual only);
+* ``pool_floor``: a plane at the pool floor (MuJoCo z = -depth) carrying ONE texture
+  (:func:`marker_floor_texture`) that covers exactly the pool_x x pool_y grid with real ArUco
+  markers of OpenCV's :data:`MARKER_DICTIONARY` laid out by :func:`marker_layout` (the one
+  definition of the layout, from which :mod:`ucat_twin.plant.camera` also builds its OpenCV
+  board), plus a plain floor around it out to the walls (visual only);
 * four thin ``pool_wall_*`` boxes ``PoolParams.wall_margin`` outside the grid, from the floor up
   to the rim; they collide, so the robot cannot leave the pool;
 * ``water_surface``: a translucent visual-only slab at z = 0 (contype = conaffinity = 0, group 1),
@@ -45,7 +47,6 @@ L_x = 1.2 m, L_y = 0.75 m) is centred on the pool's centre and starts along its 
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
@@ -64,8 +65,10 @@ __all__ = [
     "OFFSCREEN_SAMPLES",
     "CHASE_OFFSET_MJ",
     "Marker",
-    "marker_codes",
-    "code_bits",
+    "MARKER_DICTIONARY",
+    "MARKER_BITS",
+    "FLOOR_PX_PER_M",
+    "marker_dictionary_bits",
     "marker_layout",
     "marker_floor_texture",
     "SCENE_ARTEFACTS",
@@ -119,28 +122,56 @@ _TOP_FOVY_MARGIN = 0.12  # m added around the outer wall faces in the top camera
 # --- deterministic artefacts, drawn once and shipped ----------------------------------------
 SCENE_ARTEFACTS = "scene_textures.npz"
 """File in ``models/`` (:func:`ucat_twin.core.resources.data_dir`) holding what the scenes draw
-from their parameters alone, for the default parameters: the floor's marker codes
-(:func:`marker_codes`), its grey-level image (:func:`marker_floor_texture`) and the open-water
-seabed tile (:func:`seabed_texture`). Drawing them costs about a tenth of a second per process
-(the codes alone took 0.8-1.3 s before their draw was made incremental); reading them, a few
-milliseconds. Each array is stored with a key naming every parameter it was drawn from, and is
+from their parameters alone, for the default parameters: the floor's grey-level image
+(:func:`marker_floor_texture`, drawn from the marker bits of :data:`MARKER_BITS_FILE`) and the
+open-water seabed tile (:func:`seabed_texture`). Drawing them costs about a tenth of a second per
+process; reading them, a few milliseconds. Each array is stored with a key naming every parameter it was drawn from, and is
 used only when the key of the request is equal (any other parameters are drawn as before), so a
 model compiles to the same bytes from the file or from the drawing (tested), and a missing,
 unreadable or stale file only costs the drawing. Written by :func:`write_scene_artefacts`."""
 
-_ARTEFACT_FORMAT = 1
-"""Version of the drawing code in every key: a change of any drawing function raises it."""
+_ARTEFACT_FORMAT = 2
+"""Version of the drawing code in every key: a change of any drawing function raises it
+(2: the floor carries real ArUco markers of :data:`MARKER_DICTIONARY`)."""
 
 _SHIPPED: dict | None = None
 
+MARKER_DICTIONARY = "DICT_ARUCO_ORIGINAL"
+"""The OpenCV predefined dictionary of the floor markers (``PoolParams.marker_dictionary``): the
+original ArUco dictionary of Garrido-Jurado et al. 2014, the marker work the paper cites, so the
+floor carries the kind of markers the paper's robot read. 1024 markers of 5 x 5 inner bits."""
 
-def _codes_key(n: int, bits: int, seed: int, min_distance: int) -> str:
-    return repr((_ARTEFACT_FORMAT, "codes", n, bits, seed, min_distance))
+MARKER_BITS = 5
+"""Inner bits per side of a :data:`MARKER_DICTIONARY` marker (a one-cell black border around them,
+so a marker is MARKER_BITS + 2 = 7 cells wide)."""
+
+MARKER_DICTIONARY_SIZE = 1024
+"""Markers in :data:`MARKER_DICTIONARY` (ids 0..1023)."""
+
+MARKER_BITS_FILE = "marker_dictionary.npz"
+"""File in ``models/`` with the bit patterns of every marker of :data:`MARKER_DICTIONARY`
+(``bits``: (1024, 7, 7) uint8, one value per cell, border included, 1 = white, row 0 the marker
+image's top), as OpenCV's ``cv2.aruco.generateImageMarker(dictionary, id, 7)`` draws them; with
+it, drawing the floor needs no OpenCV (tests/test_camera.py checks it against OpenCV's dictionary).
+Written by :func:`write_marker_dictionary` (needs OpenCV)."""
+
+FLOOR_PX_PER_M = 280
+"""px/m, the default resolution of the floor texture (:func:`marker_floor_texture`), by the rule
+"4 texels per bit of the smallest marker": a 0.1 m marker of 7 cells gets 28 px, 4 px per cell
+(and a 0.25 m marker 10 px per cell), the fewest that leave a cell's middle flat under the
+renderer's bilinear filtering (one texel of blur on each edge). 280 px/m also equals the ``top``
+view's scale at 1080 p (3.84 m over 1080 px) and is finer than the hull camera's default pixel
+footprint on the floor (see :mod:`ucat_twin.plant.camera`). The texture is 1120 x 840 px."""
+
+LAYOUT_GRID = 1.0 / FLOOR_PX_PER_M
+"""m, every marker's corners lie on multiples of this grid (the layout snaps to it), so a texture
+of a multiple of FLOOR_PX_PER_M px/m draws each marker exactly where the layout (and the board
+the camera matches against) puts it."""
 
 
 def _floor_key(px_per_m: int, water: WaterParams, pool: PoolParams) -> str:
     return repr((_ARTEFACT_FORMAT, "floor", int(px_per_m), water.pool_x, water.pool_y, pool.big_marker,
-                 pool.small_marker, pool.tiles, pool.marker_bits, pool.marker_seed, _INK, _PAPER))
+                 pool.small_marker, pool.tiles, pool.marker_dictionary, _INK, _PAPER))
 
 
 def _seabed_key(px: int, seed: int) -> str:
@@ -158,7 +189,7 @@ def _load_artefacts(path=None) -> dict:
     out = {}
     try:
         with np.load(data_dir("models") / SCENE_ARTEFACTS if path is None else path, allow_pickle=False) as z:
-            for name in ("codes", "floor", "seabed"):
+            for name in ("floor", "seabed"):
                 if f"{name}_key" in z.files and name in z.files:
                     out[name] = (str(z[f"{name}_key"]), z[name])
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error):
@@ -176,14 +207,6 @@ def _shipped(name: str, key: str) -> np.ndarray | None:
     return got[1] if got is not None and got[0] == key else None
 
 
-def _floor_codes(n: int, bits: int, seed: int, min_distance: int = 3) -> list[int]:
-    """:func:`marker_codes`, from :data:`SCENE_ARTEFACTS` when these are the shipped ones."""
-    codes = _shipped("codes", _codes_key(n, bits, seed, min_distance))
-    if codes is not None and codes.shape == (n,) and codes.dtype == np.int64:
-        return [int(c) for c in codes]
-    return marker_codes(n, bits, seed, min_distance)
-
-
 def write_scene_artefacts(path=None) -> "Path":
     """Draw the default parameters' artefacts and write :data:`SCENE_ARTEFACTS` (``path``: another
     file), atomically; returns the path. Run after changing a drawing function or a default
@@ -194,12 +217,9 @@ def write_scene_artefacts(path=None) -> "Path":
     from ucat_twin.core.resources import data_dir
 
     water, pool = WaterParams(), PoolParams()
-    n = 4 * pool.tiles[0] * pool.tiles[1]
     arrays = {
-        "codes_key": np.array(_codes_key(n, pool.marker_bits, pool.marker_seed, 3)),
-        "codes": np.array(marker_codes(n, pool.marker_bits, pool.marker_seed, 3), dtype=np.int64),
-        "floor_key": np.array(_floor_key(480, water, pool)),
-        "floor": _draw_floor(480, water, pool),
+        "floor_key": np.array(_floor_key(FLOOR_PX_PER_M, water, pool)),
+        "floor": _draw_floor(FLOOR_PX_PER_M, water, pool),
         "seabed_key": np.array(_seabed_key(256, 7)),
         "seabed": _draw_seabed(256, 7),
     }
@@ -212,18 +232,90 @@ def write_scene_artefacts(path=None) -> "Path":
     return path
 
 
+# --- the markers ----------------------------------------------------------------------------
+_DICT_BITS: np.ndarray | None = None
+
+
+def opencv_dictionary_bits(name: str = MARKER_DICTIONARY) -> np.ndarray:
+    """(n, 7, 7) uint8 cells (1 = white) of every marker of OpenCV's predefined dictionary
+    ``name``, drawn by OpenCV (``cv2.aruco.generateImageMarker`` at one pixel per cell). Needs
+    OpenCV (the ``camera`` extra); raises ConfigError in one line without it."""
+    from ucat_twin.plant.opencv import require_cv2
+
+    cv2 = require_cv2("drawing the floor markers")
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+    cells = d.markerSize + 2
+    n = d.bytesList.shape[0]
+    return np.stack([(cv2.aruco.generateImageMarker(d, i, cells) > 127).astype(np.uint8) for i in range(n)])
+
+
+def write_marker_dictionary(path=None) -> "Path":
+    """Write :data:`MARKER_BITS_FILE` (``path``: another file) from OpenCV's dictionary,
+    atomically; returns the path. Needs OpenCV."""
+    from pathlib import Path
+
+    from ucat_twin.core.io import atomic_path
+    from ucat_twin.core.resources import data_dir
+
+    bits = opencv_dictionary_bits(MARKER_DICTIONARY)
+    path = Path(path) if path is not None else data_dir("models") / MARKER_BITS_FILE
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, name=np.array(MARKER_DICTIONARY), bits=bits)
+    global _DICT_BITS
+    _DICT_BITS = None
+    return path
+
+
+def marker_dictionary_bits(name: str = MARKER_DICTIONARY) -> np.ndarray:
+    """(1024, 7, 7) uint8 cells (1 = white, border included) of every marker of ``name`` (only
+    :data:`MARKER_DICTIONARY`), read from :data:`MARKER_BITS_FILE` (once per process); drawn by
+    OpenCV when the file is missing or damaged. A read-only array."""
+    global _DICT_BITS
+    if name != MARKER_DICTIONARY:
+        raise ConfigError(f"PoolParams.marker_dictionary = {name!r} is not allowed; allowed: {MARKER_DICTIONARY}")
+    if _DICT_BITS is None:
+        import zipfile
+        import zlib
+
+        from ucat_twin.core.resources import data_dir
+
+        bits = None
+        try:
+            with np.load(data_dir("models") / MARKER_BITS_FILE, allow_pickle=False) as z:
+                if str(z["name"]) == name:
+                    bits = z["bits"]
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error):
+            bits = None
+        cells = MARKER_BITS + 2
+        if bits is None or bits.shape != (MARKER_DICTIONARY_SIZE, cells, cells):
+            bits = opencv_dictionary_bits(name)
+        bits = np.ascontiguousarray(bits, dtype=np.uint8)
+        bits.flags.writeable = False
+        _DICT_BITS = bits
+    return _DICT_BITS
+
+
 @dataclass(frozen=True)
 class Marker:
-    """One floor marker: its code and where it lies on the grid."""
+    """One floor marker: its dictionary id and where it lies on the grid."""
 
-    index: int
-    """0..n-1, row-major over tiles (x fastest), the large marker of a tile before its small ones."""
-    code: int
-    """marker_bits**2-bit code; bit k is inner cell (k // bits, k % bits), 1 = black."""
+    id: int
+    """the marker's id in :data:`MARKER_DICTIONARY`: 0..n-1, row-major over tiles (x fastest), the
+    large marker of a tile before its small ones."""
     size: float
     """m, side length, black border included."""
     center: tuple[float, float]
     """m, (x, y) of the marker's centre in the earth frame (NED), the grid centred on the origin."""
+
+    def corners(self, depth: float) -> np.ndarray:
+        """(4, 3) corners (m, earth NED, on the floor z = ``depth``) in OpenCV's ArUco order: the
+        marker image's top-left, top-right, bottom-right, bottom-left. The image lies on the floor
+        with its rows along +y (east) and its columns along +x (north), as the floor texture and
+        a camera looking down with image right = north show it."""
+        x, y, h = self.center[0], self.center[1], self.size / 2
+        return np.array([[x - h, y - h, depth], [x + h, y - h, depth], [x + h, y + h, depth],
+                         [x - h, y + h, depth]])
 
 
 def _check_pool(water: WaterParams, pool: PoolParams) -> None:
@@ -242,16 +334,25 @@ def _check_pool(water: WaterParams, pool: PoolParams) -> None:
     nx, ny = pool.tiles
     if not (isinstance(nx, int) and isinstance(ny, int) and nx >= 1 and ny >= 1):
         raise ConfigError(f"PoolParams.tiles = {pool.tiles!r} is not allowed; it must be two integers >= 1")
-    if not (isinstance(pool.marker_bits, int) and 2 <= pool.marker_bits <= 6):
-        raise ConfigError(f"PoolParams.marker_bits = {pool.marker_bits!r} is not allowed; it must be an integer in 2..6")
+    if pool.marker_dictionary != MARKER_DICTIONARY:
+        raise ConfigError(f"PoolParams.marker_dictionary = {pool.marker_dictionary!r} is not allowed; "
+                          f"allowed: {MARKER_DICTIONARY}")
+    if 4 * nx * ny > MARKER_DICTIONARY_SIZE:
+        raise ConfigError(f"PoolParams.tiles = {pool.tiles!r} needs {4 * nx * ny} markers; allowed: at most "
+                          f"{MARKER_DICTIONARY_SIZE} (the markers of {MARKER_DICTIONARY})")
     if pool.small_marker >= pool.big_marker:
         raise ConfigError(
             f"PoolParams.small_marker = {pool.small_marker} m is not allowed; it must be smaller than "
             f"PoolParams.big_marker = {pool.big_marker} m"
         )
+    for name, size in (("PoolParams.small_marker", pool.small_marker), ("PoolParams.big_marker", pool.big_marker)):
+        cells = size / LAYOUT_GRID / (MARKER_BITS + 2)
+        if abs(cells - round(cells)) > 1e-6:
+            raise ConfigError(f"{name} = {size} m is not allowed; it must be a whole number of cells of "
+                              f"{MARKER_BITS + 2} x {LAYOUT_GRID * 1000:.4g} mm (a multiple of 0.025 m)")
     # A tile holds the large marker and, beside it, a column of three small markers, each with a
     # quiet zone of at least one cell of a small marker (the ArUco rule of a white margin).
-    cell = pool.small_marker / (pool.marker_bits + 2)
+    cell = pool.small_marker / (MARKER_BITS + 2)
     px, py = water.pool_x / nx, water.pool_y / ny
     need_x = pool.big_marker + pool.small_marker + 2 * cell
     need_y = max(pool.big_marker, 3 * pool.small_marker + 2 * cell) + cell
@@ -263,92 +364,28 @@ def _check_pool(water: WaterParams, pool: PoolParams) -> None:
         )
 
 
-def _rotation_perms(bits: int) -> np.ndarray:
-    """(4, bits * bits) indices: a grid's rotation k (``np.rot90(grid, k)``), raveled, is
-    ``grid.ravel()[perms[k]]``."""
-    return np.stack([np.rot90(np.arange(bits * bits).reshape(bits, bits), k).ravel() for k in range(4)])
-
-
-_TABLE_MAX_BITS = 20
-"""Codes of at most this many bits are checked against a table of every code (2**bits flags)."""
-
-
-def marker_codes(n: int, bits: int = 4, seed: int = 2023, min_distance: int = 3) -> list[int]:
-    """``n`` distinct ArUco-like codes of ``bits x bits`` cells, drawn with a seeded generator.
-
-    Like an ArUco dictionary (Garrido-Jurado et al. 2014, the paper's markers), every pair of codes,
-    under every one of the four rotations, and every code against its own rotations differ in at
-    least ``min_distance`` cells, so a marker's identity and orientation can be read back.
-    Deterministic: the same arguments give the same list. Raises ConfigError when the codes run out.
-
-    The draw: grids of ``bits x bits`` fair bits from ``numpy.random.default_rng(seed)``, one
-    ``integers(0, 2, (bits, bits))`` call each, in turn; a grid is kept when it is at least
-    ``min_distance`` cells from its own rotations and from every rotation of every kept grid.
-    (A kept grid's rotations block every code within ``min_distance - 1`` cells of them in a
-    table of all codes, so a draw costs the same however many are kept; grids of more than
-    _TABLE_MAX_BITS bits are compared with the kept rotations one by one. The same draws, the
-    same choices.)
-    """
-    if not (isinstance(n, int) and n >= 0):
-        raise ConfigError(f"n = {n!r} is not allowed; it must be an integer >= 0")
-    nbits = bits * bits
-    weights = 1 << np.arange(nbits, dtype=np.int64)
-    rng = np.random.default_rng(seed)
-    perms = _rotation_perms(bits)
-    table = nbits <= _TABLE_MAX_BITS
-    if table:
-        near = [0]  # every mask of fewer than min_distance set bits: c, t are too close iff c ^ t is one
-        for k in range(1, min(min_distance, nbits + 1)):
-            near += [sum(1 << i for i in comb) for comb in itertools.combinations(range(nbits), k)]
-        masks = np.array(near, dtype=np.int64)
-        blocked = np.zeros(1 << nbits, dtype=bool)
-    else:
-        taken = np.empty((4 * n, nbits), dtype=np.int64)  # every rotation of every accepted code
-    accepted: list[int] = []
-    budget = 50 * max(n, 1) + 5_000
-    for _ in range(budget):
-        if len(accepted) == n:
-            return accepted
-        flat = rng.integers(0, 2, size=(bits, bits), dtype=np.int64).ravel()
-        rots = flat[perms]
-        if int(np.count_nonzero(rots[1:] != flat, axis=1).min()) < min_distance:
-            continue
-        if table:
-            codes = rots @ weights
-            if blocked[codes[0]]:
-                continue
-            blocked[(codes[:, None] ^ masks[None, :]).ravel()] = True
-        else:
-            m = 4 * len(accepted)
-            if m and int(np.count_nonzero(taken[:m] != flat, axis=1).min()) < min_distance:
-                continue
-            taken[m:m + 4] = rots
-        accepted.append(int(flat @ weights))
-    raise ConfigError(
-        f"n = {n} codes of {bits}x{bits} bits at min_distance = {min_distance} could not be drawn "
-        f"(got {len(accepted)}); allowed: fewer codes, more bits or a smaller distance"
-    )
-
-
-def code_bits(code: int, bits: int = 4) -> np.ndarray:
-    """(bits, bits) array of 0/1 of a code from :func:`marker_codes`; 1 = black cell."""
-    return ((code >> np.arange(bits * bits)) & 1).reshape(bits, bits)
+def _snap(corner: float) -> float:
+    """A marker's low corner (m) moved to the nearest multiple of :data:`LAYOUT_GRID`."""
+    return round(corner / LAYOUT_GRID) * LAYOUT_GRID
 
 
 def marker_layout(water: WaterParams = WaterParams(), pool: PoolParams = PoolParams()) -> list[Marker]:
-    """The floor markers: ``tiles[0] x tiles[1]`` tiles over the pool_x x pool_y grid, each with one
-    large marker and a column of three small markers (72 + 216 with the defaults, Sec. 4.1).
+    """The floor markers, the one definition of the layout (the texture and the camera's board are
+    both built from it): ``tiles[0] x tiles[1]`` tiles over the pool_x x pool_y grid, each with
+    one large marker and a column of three small markers (72 + 216 = 288 with the defaults,
+    Sec. 4.1; the paper's total of 328 is not their sum). Marker ids 0..287 of
+    :data:`MARKER_DICTIONARY`, in order.
 
     In a tile (pitch p_x = pool_x / tiles[0] along x, p_y = pool_y / tiles[1] along y) the large
     marker and the small column are spread along x with equal gaps g = (p_x - big - small) / 2
     (g/2 at the tile's edges, g between them), both centred in y; the small markers are spaced
-    p_y / 3 apart, so every column of small markers is evenly spaced over the whole grid.
+    p_y / 3 apart, so every column of small markers is evenly spaced over the whole grid. Each
+    marker's low corner is then snapped to :data:`LAYOUT_GRID` (at most 1.8 mm).
     """
     _check_pool(water, pool)
     nx, ny = pool.tiles
     px, py = water.pool_x / nx, water.pool_y / ny
     gap = (px - pool.big_marker - pool.small_marker) / 2.0
-    codes = _floor_codes(4 * nx * ny, pool.marker_bits, pool.marker_seed)
     markers: list[Marker] = []
     for j in range(ny):
         for i in range(nx):
@@ -358,39 +395,36 @@ def marker_layout(water: WaterParams = WaterParams(), pool: PoolParams = PoolPar
             xs = x0 + gap / 2 + pool.big_marker + gap + pool.small_marker / 2
             places = [(pool.big_marker, xb, yc)] + [(pool.small_marker, xs, yc + k * py / 3) for k in (-1, 0, 1)]
             for size, x, y in places:
-                k = len(markers)
-                markers.append(Marker(index=k, code=codes[k], size=size, center=(x, y)))
+                cx = _snap(x - size / 2) + size / 2
+                cy = _snap(y - size / 2) + size / 2
+                markers.append(Marker(id=len(markers), size=size, center=(cx, cy)))
     return markers
 
 
 def _check_px_per_m(px_per_m: int, pool: PoolParams) -> None:
-    cells = pool.marker_bits + 2
-    ok = isinstance(px_per_m, (int, np.integer)) and 1 <= px_per_m <= 1024
-    if ok:
-        for size in (pool.small_marker, pool.big_marker):
-            cell_px = px_per_m * size / cells
-            ok = ok and abs(cell_px - round(cell_px)) < 1e-6 and round(cell_px) >= 2
+    ok = isinstance(px_per_m, (int, np.integer)) and 1 <= px_per_m <= 1024 and px_per_m % FLOOR_PX_PER_M == 0
     if not ok:
         raise ConfigError(
-            f"px_per_m = {px_per_m!r} is not allowed; it must be an integer <= 1024 that makes every marker "
-            f"cell ({pool.small_marker} m / {cells} and {pool.big_marker} m / {cells}) a whole number of at "
-            f"least 2 pixels (with the defaults: a multiple of 120)"
+            f"px_per_m = {px_per_m!r} is not allowed; it must be a multiple of {FLOOR_PX_PER_M} in "
+            f"[{FLOOR_PX_PER_M}, 1024] (every marker corner on the layout grid of 1/{FLOOR_PX_PER_M} m)"
         )
 
 
 def marker_floor_texture(
-    px_per_m: int = 480, *, water: WaterParams = WaterParams(), pool: PoolParams = PoolParams()
+    px_per_m: int = FLOOR_PX_PER_M, *, water: WaterParams = WaterParams(), pool: PoolParams = PoolParams()
 ) -> np.ndarray:
     """The floor grid as one RGB image, shape (round(pool_y px_per_m), round(pool_x px_per_m), 3),
     uint8; deterministic.
 
     Pixel (row r, column c) covers earth x = -pool_x/2 + (c + 0.5) / px_per_m and
     y = -pool_y/2 + (r + 0.5) / px_per_m (NED): the image is the grid seen from above with north to
-    the right and east down, as the ``top`` camera shows it. Markers are near-black (16) on
-    near-white (240) and grey-level (the three channels equal). With the default 480 px/m the image
-    is 1920 x 1440 and the cells are 8 px (0.1 m markers, 48 px) and 20 px (0.25 m markers, 120 px).
-    The image of the default parameters is read from :data:`SCENE_ARTEFACTS` (drawn once and
-    shipped, see :func:`write_scene_artefacts`); any other is drawn here.
+    the right and east down, as the ``top`` camera shows it. Each marker of
+    :func:`marker_layout` is its :data:`MARKER_DICTIONARY` image, upright (its top row towards
+    -y), near-black (16) on near-white (240), grey-level (the three channels equal). With the
+    default 280 px/m the image is 1120 x 840 and the cells are 4 px (0.1 m markers, 28 px) and
+    10 px (0.25 m markers, 70 px). The image of the default parameters is read from
+    :data:`SCENE_ARTEFACTS` (drawn once and shipped, see :func:`write_scene_artefacts`); any other
+    is drawn here.
     """
     _check_px_per_m(px_per_m, pool)
     grey = _shipped("floor", _floor_key(px_per_m, water, pool))
@@ -402,19 +436,17 @@ def marker_floor_texture(
 def _draw_floor(px_per_m: int, water: WaterParams, pool: PoolParams) -> np.ndarray:
     """The grey-level floor image of :func:`marker_floor_texture`, drawn (one channel)."""
     markers = marker_layout(water, pool)
+    bits = marker_dictionary_bits(pool.marker_dictionary)
     width, height = round(water.pool_x * px_per_m), round(water.pool_y * px_per_m)
     img = np.full((height, width), _PAPER, dtype=np.uint8)
-    bits = pool.marker_bits
-    cells = bits + 2
+    cells = MARKER_BITS + 2
     for m in markers:
         cell_px = round(px_per_m * m.size / cells)
         side = cells * cell_px
-        c0 = round((m.center[0] + water.pool_x / 2) * px_per_m - side / 2)
-        r0 = round((m.center[1] + water.pool_y / 2) * px_per_m - side / 2)
-        pattern = np.ones((cells, cells), dtype=bool)
-        pattern[1:-1, 1:-1] = code_bits(m.code, bits).astype(bool)
-        block = np.where(np.kron(pattern, np.ones((cell_px, cell_px), dtype=bool)), _INK, _PAPER)
-        img[r0 : r0 + side, c0 : c0 + side] = block
+        c0 = round((m.center[0] - m.size / 2 + water.pool_x / 2) * px_per_m)
+        r0 = round((m.center[1] - m.size / 2 + water.pool_y / 2) * px_per_m)
+        white = np.kron(bits[m.id], np.ones((cell_px, cell_px), dtype=np.uint8)).astype(bool)
+        img[r0 : r0 + side, c0 : c0 + side] = np.where(white, _PAPER, _INK)
     return img
 
 

@@ -1,0 +1,262 @@
+"""Tests of the floor's ArUco markers and the onboard camera (ucat_twin/plant/camera.py,
+ucat_twin/plant/scene.py): the shipped marker bits are OpenCV's dictionary, the texture carries
+the layout's markers where the board says, OpenCV reads all 288 from the texture, and the round
+trip (frames rendered at known poses -> detected ids, corners and the robot's pose) within stated
+errors; the camera's bad input. Rendering runs in a subprocess (EGL) and skips where EGL is missing;
+tests that need OpenCV skip where it is not installed (the ``camera`` extra)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from ucat_twin.core.errors import ConfigError
+from ucat_twin.core.params import PoolParams, WaterParams
+from ucat_twin.plant import scene
+from ucat_twin.plant.camera import CameraParams, camera_matrix, inside_hull
+
+PPM = scene.FLOOR_PX_PER_M
+
+CORNER_TOL_PX = 1.5
+"""px, detected corner against the true corner projected by the true camera (the renderer's
+bilinear texture filter and the sub-pixel refinement; measured at most 1.2 px)."""
+POS_TOL_M = (0.005, 0.020)
+"""m, horizontal position of a fix against the truth: with at least 10 markers, and with fewer (few
+markers close together leave the tilt, and so the position, less determined: measured at most
+1.4 mm with 11 to 48 markers, 12.6 mm with 5 markers 0.49 m away)."""
+DEPTH_TOL_M = 0.003
+"""m, depth of a fix against the truth (measured at most 1.5 mm)."""
+PSI_TOL_DEG = 0.3
+"""deg, heading of a fix against the truth (measured at most 0.17 deg)."""
+MIN_CELL_PX = 3.0
+"""px, a marker fully in the image whose cells are at least this wide is expected to be detected
+(OpenCV found every marker of 2.7 px cells and more, and missed some of 2.4-2.6 px)."""
+
+
+# --------------------------------------------------------------------------------------------
+# Markers and texture (no rendering)
+# --------------------------------------------------------------------------------------------
+
+
+def test_shipped_marker_bits_are_opencvs_dictionary():
+    cv2 = pytest.importorskip("cv2")
+    bits = scene.marker_dictionary_bits()
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_ARUCO_ORIGINAL)
+    assert bits.shape == (1024, 7, 7) and d.bytesList.shape[0] == 1024 and d.markerSize == 5
+    for i in range(1024):
+        assert np.array_equal(bits[i], (cv2.aruco.generateImageMarker(d, i, 7) > 127).astype(np.uint8)), i
+    # the border is black, and every marker is distinct up to rotation
+    assert not bits[:, 0, :].any() and not bits[:, -1, :].any() and not bits[:, :, 0].any() and not bits[:, :, -1].any()
+    assert np.array_equal(scene.opencv_dictionary_bits(), bits)
+
+
+def test_layout_is_the_papers_grid_inside_the_pool():
+    layout = scene.marker_layout()
+    assert [m.id for m in layout] == list(range(288))
+    sizes = [m.size for m in layout]
+    assert sizes.count(0.25) == 72 and sizes.count(0.10) == 216
+    c = np.array([m.corners(1.3) for m in layout])  # (288, 4, 3)
+    assert c[..., 0].min() >= -2.0 and c[..., 0].max() <= 2.0 and c[..., 1].min() >= -1.5 and c[..., 1].max() <= 1.5
+    assert np.all(c[..., 2] == 1.3)
+    # corners on the layout grid (so the texture draws them exactly where the board puts them)
+    g = c[..., :2] / scene.LAYOUT_GRID
+    assert np.abs(g - np.round(g)).max() < 1e-6
+    # ArUco corner order seen from above (x right, y down): TL, TR, BR, BL, i.e. clockwise on screen
+    for q in c[:, :, :2]:
+        assert q[1, 0] > q[0, 0] and q[2, 1] > q[1, 1] and q[3, 0] < q[2, 0] and q[0, 1] < q[3, 1]
+    # quiet zone: neighbouring markers at least one small-marker cell apart
+    lo, hi = c[:, 0, :2], c[:, 2, :2]
+    for i in range(len(layout)):
+        gap = np.maximum(np.maximum(lo[:, 0] - hi[i, 0], lo[i, 0] - hi[:, 0]),
+                         np.maximum(lo[:, 1] - hi[i, 1], lo[i, 1] - hi[:, 1]))
+        assert np.delete(gap, i).min() >= 0.1 / 7 - 1e-9
+
+
+def test_texture_draws_each_marker_from_the_dictionary_at_its_layout_place():
+    tex = scene.marker_floor_texture()
+    assert tex.shape == (840, 1120, 3) and tex.dtype == np.uint8
+    grey = tex[..., 0]
+    assert set(np.unique(grey)) == {16, 240}
+    bits = scene.marker_dictionary_bits()
+    covered = np.zeros(grey.shape, bool)
+    for m in scene.marker_layout():
+        c0 = round((m.center[0] - m.size / 2 + 2.0) * PPM)
+        r0 = round((m.center[1] - m.size / 2 + 1.5) * PPM)
+        side = round(m.size * PPM)
+        cell = side // 7
+        block = grey[r0:r0 + side, c0:c0 + side]
+        cells = block.reshape(7, cell, 7, cell)
+        assert (cells == cells[:, :1, :, :1]).all(), f"marker {m.id}: a cell is not uniform"
+        assert np.array_equal((cells[:, 0, :, 0] > 128).astype(np.uint8), bits[m.id]), m.id
+        covered[r0:r0 + side, c0:c0 + side] = True
+    assert (grey[~covered] == 240).all()  # nothing else is drawn
+    assert scene.marker_floor_texture(560).shape == (1680, 2240, 3)
+
+
+@pytest.mark.parametrize("bad", [0, 140, 500, 1120, 280.0, "280"])
+def test_texture_rejects_bad_px_per_m(bad):
+    with pytest.raises(ConfigError, match=r"px_per_m = .* is not allowed.*multiple of 280"):
+        scene.marker_floor_texture(bad)
+
+
+def test_pool_rejects_other_dictionaries_and_too_many_markers():
+    with pytest.raises(ConfigError, match=r"PoolParams.marker_dictionary = 'DICT_4X4_50' is not allowed"):
+        scene.marker_layout(pool=PoolParams(marker_dictionary="DICT_4X4_50"))
+    with pytest.raises(ConfigError, match=r"PoolParams.small_marker = 0.11 m is not allowed"):
+        scene.marker_layout(pool=PoolParams(small_marker=0.11))
+    with pytest.raises(ConfigError, match=r"tiles = \(20, 16\) needs 1280 markers"):
+        scene.marker_layout(WaterParams(pool_x=40.0, pool_y=30.0), PoolParams(tiles=(20, 16)))
+
+
+def test_opencv_reads_every_marker_of_the_texture_where_the_board_puts_it():
+    cv2 = pytest.importorskip("cv2")
+    from ucat_twin.plant.camera import floor_board
+
+    grey = np.ascontiguousarray(scene.marker_floor_texture()[..., 0])
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_ARUCO_ORIGINAL),
+                                  cv2.aruco.DetectorParameters())
+    corners, ids, _ = det.detectMarkers(grey)
+    assert ids is not None and sorted(ids.ravel().tolist()) == list(range(288))
+    board = floor_board()
+    obj = dict(zip(board.getIds().ravel().tolist(), board.getObjPoints()))
+    for c, i in zip(corners, ids.ravel()):
+        # texture pixel (col, row) centre <-> NED (x, y): x = -2 + (col + 0.5) / PPM; corners are pixel edges
+        xy = (c.reshape(4, 2) + 0.5) / PPM - np.array([2.0, 1.5])
+        np.testing.assert_allclose(xy, obj[int(i)][:, :2], atol=1.0 / PPM)
+        assert np.all(obj[int(i)][:, 2] == np.float32(1.3))
+
+
+# --------------------------------------------------------------------------------------------
+# The camera's parameters
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("field, value, allowed", [
+    ("fovy", 0.0, r"\(0, 170\]"), ("fovy", 171.0, r"\(0, 170\]"), ("fovy", float("nan"), r"\(0, 170\]"),
+    ("width", 31, r"\[32, 4096\]"), ("height", 4097, r"\[32, 4096\]"), ("width", 320.0, r"\[32, 4096\]"),
+    ("latency", -0.01, r"\[0, 1\]"), ("min_markers", 0, r"\[1, 288\]"), ("blur", -1.0, r"\[0, 10\]"),
+    ("noise", 101.0, r"\[0, 100\]"), ("position", (0.0, 0.0), "3 finite numbers"),
+])
+def test_camera_params_reject_bad_values_in_one_line(field, value, allowed):
+    with pytest.raises(ConfigError, match=rf"sensors\.camera\.{field} = .* is not allowed; allowed: .*{allowed}") as e:
+        CameraParams(**{field: value})
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("pos", [(0.0, 0.0, 0.0), (0.2, 0.0, 0.05), (0.0, 0.1, 0.07)])
+def test_camera_inside_the_hull_is_refused(pos):
+    assert inside_hull(pos)
+    with pytest.raises(ConfigError, match=r"sensors\.camera\.position = .* is inside the hull"):
+        CameraParams(position=pos)
+
+
+def test_camera_defaults_and_intrinsics():
+    p = CameraParams()
+    assert not inside_hull(p.position) and p.position[2] > 0  # under the hull, looking down
+    k = camera_matrix(CameraParams(width=640, height=480, fovy=90.0))
+    np.testing.assert_allclose(k, [[240.0, 0, 319.5], [0, 240.0, 239.5], [0, 0, 1]])
+
+
+# --------------------------------------------------------------------------------------------
+# Round trip: rendered frames at known poses (EGL in a subprocess)
+# --------------------------------------------------------------------------------------------
+
+POSES = [  # NED [x, y, z, phi, theta, psi]: depths 0.05..0.9 m, headings all round, offsets, small tilts
+    (0.0, 0.0, 0.3, 0.0, 0.0, 0.0),
+    (0.7, -0.4, 0.3, 0.05, -0.04, 0.7),
+    (-1.3, 0.9, 0.3, -0.03, 0.06, 2.5),
+    (1.5, 1.1, 0.3, 0.0, 0.1, -1.9),
+    (-0.4, -0.9, 0.05, 0.0, 0.0, math.pi),
+    (1.2, 0.3, 0.6, 0.02, 0.0, -0.3),
+    (-1.6, -1.2, 0.6, 0.0, -0.05, 1.2),
+    (0.2, 0.1, 0.85, 0.0, 0.0, 0.4),
+]
+
+_ROUND_TRIP = textwrap.dedent(
+    """
+    import json, os, sys
+    os.environ["MUJOCO_GL"] = "egl"
+    import mujoco, numpy as np
+    from ucat_twin.plant import scene
+    from ucat_twin.plant.mjcf import build_model
+    from ucat_twin.plant.camera import CameraSensor, CameraParams, place_robot
+    m = build_model(scene="pool"); d = mujoco.MjData(m)
+    try:
+        cam = CameraSensor(m, CameraParams())
+    except Exception as e:
+        print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+    layout = scene.marker_layout()
+    out = []
+    for eta in {poses!r}:
+        place_robot(m, d, eta)
+        qpos = d.qpos.copy()
+        corners, ids = cam.detect(cam.render(d))
+        fix = cam.solve(corners, ids, 1.25)
+        assert np.array_equal(qpos, d.qpos)  # the caller's data is only read
+        truth = {{mk.id: cam.project(d, mk.corners(1.3)).tolist() for mk in layout}}
+        out.append(dict(eta=eta, truth=truth, ids=[] if ids is None else ids.ravel().tolist(),
+                        corners=[c.reshape(4, 2).tolist() for c in corners],
+                        fix=None if fix is None else fix.__dict__))
+    cam.close()
+    print(json.dumps(out))
+    """
+)
+
+
+@pytest.fixture(scope="module")
+def round_trip():
+    pytest.importorskip("cv2")
+    env = dict(os.environ, MUJOCO_GL="egl")
+    res = subprocess.run([sys.executable, "-c", _ROUND_TRIP.format(poses=POSES)], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if isinstance(out, dict) and "skip" in out:
+        pytest.skip(f"EGL unavailable: {out['skip']}")
+    return out
+
+
+def test_round_trip_finds_every_marker_in_view_with_its_corners(round_trip):
+    w, h = CameraParams().width, CameraParams().height
+    for frame in round_trip:
+        expected = set()
+        for i, uv in frame["truth"].items():
+            uv = np.array(uv)
+            inside = (uv[:, 0] >= 2).all() and (uv[:, 0] <= w - 3).all() and (uv[:, 1] >= 2).all() \
+                and (uv[:, 1] <= h - 3).all()
+            if inside and min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) / 7 >= MIN_CELL_PX:
+                expected.add(int(i))
+        found = set(frame["ids"])
+        assert expected, frame["eta"]
+        assert expected <= found, (frame["eta"], sorted(expected - found))
+        for i, c in zip(frame["ids"], frame["corners"]):
+            err = np.abs(np.array(c) - np.array(frame["truth"][str(i)])).max()
+            assert err <= CORNER_TOL_PX, (frame["eta"], i, err)
+
+
+def test_round_trip_pose_within_the_stated_errors(round_trip):
+    deep = 0
+    for frame in round_trip:
+        x, y, z, _, _, psi = frame["eta"]
+        f = frame["fix"]
+        if len(frame["ids"]) < CameraParams().min_markers:
+            assert f is None
+            deep += 1
+            continue
+        assert f is not None, frame["eta"]
+        assert f["t_image"] == 1.25 and f["t_ready"] == pytest.approx(1.25 + CameraParams().latency)
+        assert f["n_markers"] == len(frame["ids"])
+        tol = POS_TOL_M[0] if f["n_markers"] >= 10 else POS_TOL_M[1]
+        assert math.hypot(f["x"] - x, f["y"] - y) <= tol, frame["eta"]
+        assert abs(f["z"] - z) <= DEPTH_TOL_M, frame["eta"]
+        dpsi = math.degrees(math.remainder(f["psi"] - psi, 2 * math.pi))
+        assert abs(dpsi) <= PSI_TOL_DEG, frame["eta"]
+        assert 0 < f["reproj_px"] < 1.0
+    assert deep <= 1  # only the deepest pose (0.25 m above the floor) may see too few markers
