@@ -260,3 +260,67 @@ def test_round_trip_pose_within_the_stated_errors(round_trip):
         assert abs(dpsi) <= PSI_TOL_DEG, frame["eta"]
         assert 0 < f["reproj_px"] < 1.0
     assert deep <= 1  # only the deepest pose (0.25 m above the floor) may see too few markers
+
+
+# --------------------------------------------------------------------------------------------
+# [sensors.camera] and the camera's other bad input
+# --------------------------------------------------------------------------------------------
+
+
+def test_scenario_camera_table_round_trips():
+    from ucat_twin.sim.scenario import scenario_from_dict
+
+    sc = scenario_from_dict({"name": "c", "sensors": {"camera": {"width": 640, "height": 480, "fovy": 45,
+                                                                  "position": [0.1, 0.0, 0.12], "latency": 0.0}}})
+    cam = sc.sensors.camera
+    assert (cam.width, cam.height, cam.fovy, cam.position, cam.latency) == (640, 480, 45.0, (0.1, 0.0, 0.12), 0.0)
+    assert cam.min_markers == CameraParams().min_markers  # absent keys keep their defaults
+    assert scenario_from_dict(sc.to_dict()) == sc
+    assert scenario_from_dict({"name": "c"}).sensors.camera == CameraParams()
+
+
+@pytest.mark.parametrize("table, fld, says", [
+    ({"fovy": 0}, "fovy", "out of range"), ({"fovy": 170.5}, "fovy", "out of range"),
+    ({"width": 31}, "width", "out of range"), ({"height": 4097}, "height", "out of range"),
+    ({"width": 64.5}, "width", "wrong type"), ({"position": [0.0, 0.05, 0.0]}, "position", "inside the hull"),
+    ({"position": [0.0, 0.0]}, "position", "expected 3 numbers"), ({"zoom": 2}, "zoom", "unknown camera key"),
+])
+def test_scenario_camera_table_rejects_bad_values(table, fld, says):
+    from ucat_twin.core.errors import ScenarioError
+    from ucat_twin.sim.scenario import scenario_from_dict
+
+    with pytest.raises(ScenarioError, match=rf"sensors\.camera\.{fld}: {says}") as e:
+        scenario_from_dict({"name": "c", "sensors": {"camera": table}})
+    assert "\n" not in str(e.value)
+
+
+def test_cli_refuses_a_bad_camera_in_one_line_and_writes_nothing(tmp_path, capsys):
+    from ucat_twin.app.cli import main
+
+    f = tmp_path / "cam.toml"
+    f.write_text('name = "cam"\nduration = 0.1\n[sensors.camera]\nfovy = 180.0\n')
+    out = tmp_path / "out"
+    assert main(["run", str(f), "--out", str(out)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "sensors.camera.fovy" in err[0] and "(0, 170] deg" in err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_missing_opencv_is_one_line(monkeypatch):
+    from ucat_twin.plant import opencv
+
+    monkeypatch.setattr(opencv, "_CV2", None)
+    monkeypatch.setitem(sys.modules, "cv2", None)  # import cv2 raises ImportError
+    with pytest.raises(ConfigError, match=r"OpenCV is not installed, and the onboard camera needs it; allowed: "
+                                          r"install the camera extra") as e:
+        opencv.require_cv2()
+    assert "\n" not in str(e.value)
+
+
+def test_the_camera_refuses_a_model_without_the_marker_floor():
+    pytest.importorskip("cv2")
+    from ucat_twin.plant.camera import CameraSensor
+    from ucat_twin.plant.mjcf import build_model
+
+    with pytest.raises(ConfigError, match=r"the camera needs the pool's marker floor.*open_water"):
+        CameraSensor(build_model(scene="open_water"))

@@ -523,7 +523,8 @@ def test_each_vocabulary_has_one_home():
     assert sc.ALLOCATIONS is allocation.NOMINAL_METHODS
     assert sc.MAX_FAILED_FINS == controller.MAX_ALLOCATION_FAULTS
     assert sc.MAX_RENDER_SIZE == constants.RENDER_SIZE_MAX
-    assert sc._TABLES["sensors"] == tuple(f.name for f in __import__("dataclasses").fields(sc.SensorParams))
+    assert sc._TABLES["sensors"] == tuple(f.name for f in __import__("dataclasses").fields(sc.SensorParams)) + ("camera",)
+    assert sc._NESTED["sensors.camera"] == (tuple(f.name for f in __import__("dataclasses").fields(sc.CameraParams)),)
 
 
 def test_the_tangent_heading_of_the_guidance_is_allowed_and_reaches_it(tmp_path):

@@ -42,11 +42,9 @@ import copy
 import math
 from dataclasses import dataclass, field, fields
 
-import mujoco
 import numpy as np
 
 from ucat_twin.core.errors import ConfigError
-from ucat_twin.core.frames import pose_to_mj
 from ucat_twin.core.params import HullParams, PoolParams, WaterParams
 from ucat_twin.plant.opencv import require_cv2
 
@@ -65,7 +63,7 @@ def _param(default, unit: str, doc: str, allowed: str):
     return field(default=default, metadata={"unit": unit, "doc": doc, "allowed": allowed})
 
 
-_RES_ALLOWED = f"an integer in [{RESOLUTION_RANGE[0]}, {RESOLUTION_RANGE[1]}]"
+_RES_ALLOWED = f"an integer in [{RESOLUTION_RANGE[0]}, {RESOLUTION_RANGE[1]}] px"
 
 
 @dataclass(frozen=True)
@@ -75,16 +73,16 @@ class CameraParams:
 
     width: int = _param(320, "px", "image width", _RES_ALLOWED)
     height: int = _param(240, "px", "image height", _RES_ALLOWED)
-    fovy: float = _param(60.0, "deg", "vertical field of view (pinhole, no distortion)", "a number in (0, 170]")
+    fovy: float = _param(60.0, "deg", "vertical field of view (pinhole, no distortion)", "a number in (0, 170] deg")
     position: tuple[float, float, float] = _param(
         (0.0, 0.0, 0.11), "m", "optical centre in the body frame [forward, starboard, down]; the camera looks "
         "down along body z, image right = forward", "3 finite numbers, outside the hull's ellipsoid "
         "(semi-axes 0.28, 0.165, 0.10 m)")
     latency: float = _param(0.05, "s", "time from the image to the fix being ready (t_ready = t_image + latency)",
-                            "a number in [0, 1]")
+                            "a number in [0, 1] s")
     min_markers: int = _param(2, "-", "fewest detected markers that give a fix", "an integer in [1, 288]")
-    blur: float = _param(0.0, "px", "std of a Gaussian blur of the image (0 = none)", "a number in [0, 10]")
-    noise: float = _param(0.0, "grey levels", "std of Gaussian pixel noise (0 = none)", "a number in [0, 100]")
+    blur: float = _param(0.0, "px", "std of a Gaussian blur of the image (0 = none)", "a number in [0, 10] px")
+    noise: float = _param(0.0, "grey levels", "std of Gaussian pixel noise (0 = none)", "a number in [0, 100] grey levels")
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
@@ -179,6 +177,9 @@ def place_robot(model: mujoco.MjModel, data: mujoco.MjData, eta) -> None:
     ``anchor``, attitude in the ``attitude`` ball joint) at pose ``eta`` (NED [x, y, z, phi, theta,
     psi]), fins and slides at zero, and update the kinematics and cameras (for rendering a
     frame at a known pose; as ``Twin.reset`` places it)."""
+    import mujoco
+
+    from ucat_twin.core.frames import pose_to_mj
     from ucat_twin.plant.mjcf import ANCHOR_BODY, ATTITUDE_JOINT
 
     pos, quat = pose_to_mj(np.asarray(eta, float))
@@ -213,6 +214,8 @@ class CameraSensor:
 
     def __init__(self, model: mujoco.MjModel, params: CameraParams = CameraParams(), *,
                  water: WaterParams = WaterParams(), pool: PoolParams = PoolParams(), seed: int = 0):
+        import mujoco
+
         from ucat_twin.plant.mjcf import HULL_CAMERA, hull_camera_pose_mj
         from ucat_twin.plant.scene import configure_scene
 
@@ -236,6 +239,7 @@ class CameraSensor:
         vm.vis.global_.offwidth = max(int(vm.vis.global_.offwidth), params.width)
         vm.vis.global_.offheight = max(int(vm.vis.global_.offheight), params.height)
         vm.vis.quality.offsamples = 0  # no anti-aliasing for the onboard camera
+        self._mujoco = mujoco
         self._model = vm
         self._data = mujoco.MjData(vm)
         self._cam = cam
@@ -262,6 +266,7 @@ class CameraSensor:
     def _sync(self, data: mujoco.MjData) -> mujoco.MjData:
         """The sensor's own MjData at the state of ``data`` (positions and mocap poses copied,
         kinematics and cameras recomputed with the sensor's camera), so ``data`` is only read."""
+        mujoco = self._mujoco
         d = self._data
         d.qpos[:] = data.qpos
         d.mocap_pos[:] = data.mocap_pos

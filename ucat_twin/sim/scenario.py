@@ -46,9 +46,10 @@ from ucat_twin.core.constants import CAMERAS, FAULT_KINDS, RENDER_SIZE_MAX, REND
 from ucat_twin.core.faults import EFFECTIVENESS_KINDS
 from ucat_twin.core.constants import SCENE_KINDS
 from ucat_twin.core import inputs as _inputs
-from ucat_twin.core.errors import ScenarioError
+from ucat_twin.core.errors import ConfigError, ScenarioError
 from ucat_twin.core.resources import data_dir
 from ucat_twin.core.types import FaultSpec
+from ucat_twin.plant.camera import CameraParams, camera_fields
 from ucat_twin.plant.sensors import SensorParams
 from ucat_twin.core.params import (
     DOF_NAMES,
@@ -375,11 +376,22 @@ class WaterSection:
                                 "true plant's: the controller's model keeps its set's nominal value)")
 
 
-SensorSection = SensorParams
-"""[sensors]: the sensor model's own parameters (:class:`ucat_twin.plant.sensors.SensorParams`):
-sampling and Gaussian noise (standard deviations) of the measurements; the keys of the section
-are its fields, so the list of sensor settings lives in one place. ``position_rate`` must lie in
-(0, control rate]; None (key absent) = a fix at every control tick."""
+def _dump_camera(section) -> dict:
+    """[sensors.camera] as written by to_dict: every key of the camera."""
+    return {"camera": {f.name: _plain(getattr(section.camera, f.name)) for f in camera_fields()}}
+
+
+@dataclass(frozen=True)
+class SensorSection(SensorParams):
+    """[sensors]: the sensor model's own parameters (:class:`ucat_twin.plant.sensors.SensorParams`):
+    sampling and Gaussian noise (standard deviations) of the measurements; the keys of the section
+    are its fields, so the list of sensor settings lives in one place. ``position_rate`` must lie in
+    (0, control rate]; None (key absent) = a fix at every control tick. ``[sensors.camera]``: the
+    onboard camera (:class:`ucat_twin.plant.camera.CameraParams`, its fields are the table's keys)."""
+
+    camera: CameraParams = field(default=CameraParams(), metadata={
+        "unit": "", "doc": "the onboard camera (ucat_twin.plant.camera.CameraParams)", "dump": _dump_camera,
+        "allowed": "a [sensors.camera] table"})
 
 
 @dataclass(frozen=True)
@@ -539,12 +551,14 @@ _TABLES: dict[str, tuple[str, ...]] = {key: _file_keys(cls) for key, cls in _SEC
 _NESTED: dict[str, tuple[tuple[str, ...], ...]] = {
     **{f"controller.{law}": (keys, DOF_NAMES) for law, keys in GAIN_TABLES.items()},
     "controller.nominal_scale": (SCALE_AXES,),
+    "sensors.camera": (tuple(f.name for f in camera_fields()),),
 }
 """Tables inside a section (dotted key -> the allowed keys at each level; the leaves are values).
 They merge over their base key by key at every level, like the sections."""
 _NESTED_WHAT: dict[str, tuple[str, ...]] = {
     **{f"controller.{law}": ("gain", "degree of freedom") for law in GAIN_TABLES},
     "controller.nominal_scale": ("scale axis",),
+    "sensors.camera": ("camera key",),
 }
 _FAULT_FIELDS: tuple[tuple[str, str, Any, str, str], ...] = (
     ("fin", "", None, _oneof(FIN_NAMES), "the fin that fails (required)"),
@@ -1034,12 +1048,37 @@ def _build_sensors(ck: "_Checker", sim: SimSection) -> SensorSection:
     values: dict[str, Any] = {}
     for f in dataclasses.fields(SensorParams):
         key = f"sensors.{f.name}"
+        if f.name == "camera":
+            continue
         if f.name == "position_rate":
             if ck.has(key):
                 values[f.name] = ck.num_field(key, 0.0, 0.0, sim.control_rate * (1 + 1e-12), lo_open=True)
         else:
             values[f.name] = ck.num_field(key, f.default, 0.0, None)
-    return SensorSection(**values)
+    return SensorSection(**values, camera=_build_camera(ck))
+
+
+def _build_camera(ck: "_Checker") -> CameraParams:
+    """[sensors.camera] over CameraParams' defaults, key by key; each value checked by CameraParams
+    itself (its one-line message, with the file that set the key)."""
+    values: dict[str, Any] = {}
+    for f in camera_fields():
+        key = f"sensors.camera.{f.name}"
+        if not ck.has("sensors.camera") or f.name not in ck.get("sensors.camera"):
+            continue
+        raw, allowed = ck.get("sensors.camera")[f.name], f.metadata["allowed"]
+        if f.name == "position":
+            values[f.name] = ck.vector(key, raw, 3, allowed)
+        elif isinstance(f.default, int):
+            values[f.name] = ck.integer(key, raw, allowed)
+        else:
+            values[f.name] = ck.number(key, raw, allowed)
+        try:
+            CameraParams(**{f.name: values[f.name]})
+        except ConfigError as e:
+            problem = "inside the hull" if "inside the hull" in str(e) else "out of range"
+            raise ck.fail(key, problem, raw, allowed) from None
+    return CameraParams(**values)
 
 
 def _build_initial(ck: "_Checker") -> InitialSection:
@@ -1188,6 +1227,10 @@ def scenario_fields():
                            if what != "damping" else f"factor on the controller's model: D's {dof} entry "
                            "(linear and quadratic)")
                     yield FieldInfo(f"controller.nominal_scale.{axis}", "-", 1.0, bounds_text(lo, hi, lo_open), doc)
+                continue
+            if cls is SensorSection and f.name == "camera":
+                for cf in camera_fields():
+                    yield _info(f"sensors.camera.{cf.name}", cf, cf.default)
                 continue
             info = _info(f"{table}.{f.name}", f, _default_of(f))
             if cls is SensorSection and not f.metadata.get("allowed"):
