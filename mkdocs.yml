@@ -68,6 +68,7 @@ nav:
   - Getting started: getting-started.md
   - Scenarios: scenarios.md
   - The model: model.md
+  - The camera: camera.md
   - The robot: robot.md
   - Fault kinds: faults.md
   - Controller: controller.md

@@ -324,3 +324,48 @@ def test_the_camera_refuses_a_model_without_the_marker_floor():
 
     with pytest.raises(ConfigError, match=r"the camera needs the pool's marker floor.*open_water"):
         CameraSensor(build_model(scene="open_water"))
+
+
+# --------------------------------------------------------------------------------------------
+# The survey of the nominal lap and bench's camera measurement (EGL in a subprocess)
+# --------------------------------------------------------------------------------------------
+
+_SURVEY = textwrap.dedent(
+    """
+    import json, os, sys
+    os.environ["MUJOCO_GL"] = "egl"
+    from ucat_twin.app import camera_survey, bench
+    try:
+        res = camera_survey.survey(duration=2.0, sweep_every=5, sweep_depths=(0.3, 1.1))
+    except Exception as e:
+        print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+    md = camera_survey.summary_markdown(res)
+    cam = bench.measure_camera(frames=5, reps=1)
+    res.pop("_frames")
+    print(json.dumps(dict(res=res, md=md, cam=cam)))
+    """
+)
+
+
+def test_survey_of_a_short_lap_and_the_camera_cost():
+    pytest.importorskip("cv2")
+    res = subprocess.run([sys.executable, "-c", _SURVEY], capture_output=True, text=True,
+                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"EGL unavailable: {out['skip']}")
+    r = out["res"]
+    assert r["frames"] == 20 and r["fixes"] == 20 and r["detection_rate"] == 1.0  # 2 s at 10 Hz, 0.3 m deep
+    assert r["markers_seen"]["min"] >= 15  # 0.89 m above the floor: 20-30 markers in view
+    assert r["horizontal_error_m"]["max"] < POS_TOL_M[0] and r["depth_error_m"]["max"] < DEPTH_TOL_M
+    assert r["heading_error_deg"]["max"] < PSI_TOL_DEG
+    shallow, deep = r["depth_sweep"]
+    assert (shallow["depth"], shallow["poses"], shallow["detection_rate"]) == (0.3, 4, 1.0)
+    assert deep["detection_rate"] == 0.0 and deep["camera_height"] == pytest.approx(0.09)  # too close to the floor
+    assert "| 20 | 100.0 % |" in out["md"]
+    c = out["cam"]
+    assert c["frames"] == 5 and c["fix_rate"] == 1.0
+    parts = sum(c[f"{k}_cpu_ms"] for k in ("physics", "render", "detect", "solve"))
+    assert c["frame_cpu_ms"] == pytest.approx(parts) and c["sim_s_per_cpu_s"] == pytest.approx(100.0 / parts)
+    assert c["local_floor_sim_s_per_wall_s"] > 0

@@ -597,6 +597,92 @@ def measure_render(width: int, height: int, frames: int = 120, variant: str = "a
     }
 
 
+CAMERA_TARGET = 10.0
+"""simulated s per wall s of a camera-in-the-loop lap on one core (the onboard camera's target)."""
+
+
+def measure_camera(frames: int = 200, reps: int = 2) -> dict:
+    """The onboard camera's cost per 10 Hz frame on the nominal lap, on one core: the physics of
+    the frame's ten control ticks, the render of ``hull_camera`` (ucat_twin.plant.camera,
+    default ``[sensors.camera]``), the marker detection and the pose solve, each timed apart (wall
+    and CPU, best of ``reps`` passes of ``frames`` frames), then the camera lap in simulated s per
+    wall s and per CPU s (0.1 s of simulation per frame) and the floor measured around it. Call it
+    in a fresh process (GL backend and Mesa threads fixed at load)."""
+    from ucat_twin.plant.camera import CameraSensor
+    from ucat_twin.plant.opencv import require_cv2
+    from ucat_twin.sim.loop import Simulation
+
+    require_cv2().setNumThreads(1)  # one core: no OpenCV worker threads
+    warm = Simulation(_scenario("nominal_smc", duration=0.1))
+    while not warm.done:
+        warm.tick()
+    sc = _scenario("nominal_smc", duration=frames * 0.1 + 1.0)
+    every = max(1, int(round(0.1 / sc.sim.control_period)))
+    before = local_floor()
+    best: dict[str, list] = {k: [] for k in ("physics", "render", "detect", "solve")}
+    markers = fixes = 0
+    for _ in range(reps):
+        sim = Simulation(sc, log="none")
+        with CameraSensor(sim.twin.model, sc.sensors.camera, seed=sc.seed) as cam:
+            cam.fix(sim.twin.data, sim.t)  # first frame outside the timing (GL warm-up)
+            acc = {k: [0.0, 0.0] for k in best}
+            markers = fixes = 0
+            for _ in range(frames):
+                c0, t0 = time.process_time(), time.perf_counter()
+                for _ in range(every):
+                    sim.tick()
+                c1, t1 = time.process_time(), time.perf_counter()
+                img = cam.render(sim.twin.data)
+                c2, t2 = time.process_time(), time.perf_counter()
+                corners, ids = cam.detect(img)
+                c3, t3 = time.process_time(), time.perf_counter()
+                fix = cam.solve(corners, ids, sim.t)
+                c4, t4 = time.process_time(), time.perf_counter()
+                for k, (w, c) in zip(best, ((t1 - t0, c1 - c0), (t2 - t1, c2 - c1), (t3 - t2, c3 - c2),
+                                            (t4 - t3, c4 - c3))):
+                    acc[k][0] += w
+                    acc[k][1] += c
+                markers += 0 if ids is None else len(ids)
+                fixes += fix is not None
+            for k in best:
+                best[k].append(acc[k])
+    after = local_floor()
+    out = {"frames": frames, "size": f"{sc.sensors.camera.width}x{sc.sensors.camera.height}",
+           "markers_per_frame": markers / frames, "fix_rate": fixes / frames}
+    for k, samples in best.items():
+        out[f"{k}_wall_ms"] = 1e3 * min(x[0] for x in samples) / frames
+        out[f"{k}_cpu_ms"] = 1e3 * min(x[1] for x in samples) / frames
+    wall = sum(out[f"{k}_wall_ms"] for k in best)
+    cpu = sum(out[f"{k}_cpu_ms"] for k in best)
+    out.update(frame_wall_ms=wall, frame_cpu_ms=cpu, sim_s_per_wall_s=100.0 / wall, sim_s_per_cpu_s=100.0 / cpu)
+    return _with_local_floor(out, before, after, _floor_twin().model.opt.timestep)
+
+
+def camera_figure(say, quick: bool = False) -> dict | None:
+    """Print the onboard camera's cost line (one pinned process, LP_NUM_THREADS=1 as in a render
+    worker); None when the camera cannot run here (no OpenCV, no EGL)."""
+    from ucat_twin.viz.pool import worker_environment
+
+    env = {"MUJOCO_GL": worker_environment()["MUJOCO_GL"], "LP_NUM_THREADS": "1"}
+    try:
+        r = _measure_in_child("camera", {"frames": 40 if quick else 200, "reps": 1 if quick else 2}, pin=True, env=env)
+    except Exception as err:  # noqa: BLE001 - a machine without OpenCV or EGL still gets the other figures
+        say(f"7. camera lap      : unavailable ({err})")
+        return None
+    w, c = r["sim_s_per_wall_s"], r["sim_s_per_cpu_s"]
+    parts = ", ".join(f"{k} {r[f'{k}_wall_ms']:.2f} ({r[f'{k}_cpu_ms']:.2f})" for k in ("physics", "render", "detect",
+                                                                                     "solve"))
+    say(f"7. camera lap      : {r['frame_wall_ms']:.1f} ms wall ({r['frame_cpu_ms']:.1f} ms CPU) per 10 Hz frame of the "
+        f"nominal lap at {r['size']} = {w:.1f} simulated s per wall s, {c:.1f} per CPU s, one core "
+        f"[target >= {CAMERA_TARGET:g}: {_mark(w, CAMERA_TARGET)} by wall time, {_mark(c, CAMERA_TARGET)} by CPU time]; "
+        f"= {w / r['local_floor_sim_s_per_wall_s']:.3f} of the floor by wall time "
+        f"(floor here {r['local_floor_sim_s_per_wall_s']:.0f} sim s/wall s)")
+    say(f"   per frame, ms   : wall (CPU): {parts}; {r['markers_per_frame']:.1f} markers per frame, "
+        f"{100 * r['fix_rate']:.0f}% of frames give a fix; a lap of 1,047 frames: "
+        f"{1047 * r['frame_wall_ms'] / 1e3:.0f} s wall")
+    return r
+
+
 def main_job_frames() -> tuple[int, int, int]:
     """(scenarios, frames, control ticks) of the main job ``render --all``: every scenario file at
     its own duration and fps."""
@@ -678,7 +764,7 @@ def peak_memory_mib() -> dict:
 
 
 MEASUREMENTS = {"floor": measure_floor, "run": measure_run, "lockstep": measure_lockstep, "memory": measure_memory,
-                "render": measure_render, "tune": measure_tune}
+                "render": measure_render, "tune": measure_tune, "camera": measure_camera}
 """What a measurement process can be asked for (_child_main)."""
 
 
@@ -875,6 +961,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         f"{own['children_mib']:.0f} MiB (largest measurement process)")
 
     startup_figure(say, quick=quick)  # 6. start-up
+    camera_figure(say, quick=quick)  # 7. the onboard camera
     say(f"bench took {time.perf_counter() - t_start:.0f} s")
     return 0
 

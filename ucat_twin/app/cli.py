@@ -387,6 +387,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated s per run (default: one lap)")
     p.set_defaults(func=cmd_diagnose)
 
+    p = sub.add_parser("camera-survey", help="what the onboard camera sees on the nominal lap: fix errors, markers, depth",
+                       description="Run the nominal lap (ideal sensing: the camera only watches), render the onboard "
+                       "camera at 10 Hz from the true state, detect the floor's ArUco markers and solve each fix; then "
+                       "put the lap's poses at depths 0 to 1.1 m and measure the detection rate against depth; write "
+                       "OUT/camera_survey.md, OUT/camera_survey.json and OUT/camera_survey.png. Needs OpenCV (the "
+                       "camera extra) and an offscreen OpenGL backend (EGL).",
+                       epilog="example: ucat-twin camera-survey --duration 10 --out /tmp/cam")
+    p.add_argument("--out", type=Path, default=RENDERS_DIR, help="output folder (default renders/)")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="simulated s of the lap (default: one lap)")
+    p.set_defaults(func=cmd_camera_survey)
+
     p = sub.add_parser("readings", help="the paper's claims in three readings of its trial, side by side",
                        description="Run the ten paper runs and the findings_robustness campaign in each reading: "
                        "(a) the paper's gains with the plant as the SMC's nominal model, (b) the paper's gains with "
@@ -690,6 +702,15 @@ def cmd_diagnose(args) -> int:
     diagnostics.check_duration(args.duration)  # before any folder is made: a bad value is exit 2
     check_writable_dir(args.out)
     return diagnostics.run_cli(args.out, duration=args.duration)
+
+
+def cmd_camera_survey(args) -> int:
+    from ucat_twin.app import camera_survey
+    from ucat_twin.plant.opencv import require_cv2
+
+    require_cv2("camera-survey")  # before any folder is made: a missing OpenCV is exit 2
+    check_writable_dir(args.out)
+    return camera_survey.run_cli(args.out, duration=args.duration)
 
 
 from ucat_twin.core.signals import RECEIVED as _RECEIVED  # noqa: E402  (signals received, in order)

@@ -19,7 +19,8 @@ The paper gives neither the camera's pose nor its optics; the twin's assumptions
   both off by default;
 * detection: ``cv2.aruco.ArucoDetector`` with the floor's dictionary and OpenCV's default
   ``DetectorParameters`` except ``cornerRefinementMethod = CORNER_REFINE_SUBPIX`` (sub-pixel
-  corners, window 5 px, the default); then ``Board.matchImagePoints`` on the floor's board
+  corners, window 5 px, the default) and ``adaptiveThreshWinSizeMin = 13`` (thresholding windows
+  13 and 23 px instead of 3, 13 and 23: :data:`ADAPTIVE_WINDOW_MIN`); then ``Board.matchImagePoints`` on the floor's board
   (:func:`floor_board`, object points of every marker id from :func:`ucat_twin.plant.scene.marker_layout`)
   and ``cv2.solvePnP(..., flags=SOLVEPNP_SQPNP)`` (the globally optimal least-squares solver; IPPE,
   OpenCV's planar solver, left errors of 10-30 mm on 20-30 markers: it does not minimise the
@@ -50,6 +51,11 @@ from ucat_twin.plant.opencv import require_cv2
 
 __all__ = ["CameraParams", "Fix", "CameraSensor", "require_cv2", "floor_board", "camera_matrix", "place_robot",
            "camera_fields"]
+
+ADAPTIVE_WINDOW_MIN = 13
+"""px, smallest adaptive-threshold window of the detector (OpenCV's default 3): on 66 frames rendered
+at depths 0 to 1 m the 3 px window found no marker the 13 and 23 px ones missed (1113 markers
+either way) and took a third of the detection time."""
 
 RESOLUTION_RANGE = (32, 4096)
 """px, allowed width and height of the camera image (inclusive)."""
@@ -256,6 +262,7 @@ class CameraSensor:
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, pool.marker_dictionary))
         dp = cv2.aruco.DetectorParameters()
         dp.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        dp.adaptiveThreshWinSizeMin = ADAPTIVE_WINDOW_MIN
         self._detector = cv2.aruco.ArucoDetector(dictionary, dp)
         self._cv2 = cv2
         self._rng = np.random.default_rng(seed)

@@ -4,7 +4,7 @@ MuJoCo reads ``MUJOCO_GL`` when it is first imported and keeps that backend for 
 the choice must be made before anything imports MuJoCo, and by the program, not by whichever
 module happens to be imported first. This module imports nothing but the standard library.
 
-* Offscreen work (``ucat-twin render``, ``bench``, the render pool's workers): EGL unless the user
+* Offscreen work (``ucat-twin render``, ``bench``, ``camera-survey``, the render pool's workers): EGL unless the user
   set ``MUJOCO_GL`` (``egl``, ``osmesa``, ``glfw``): :func:`use_offscreen`.
 * The interactive viewer (``ucat-twin view``): the platform's default (GLFW windows), i.e.
   ``MUJOCO_GL`` left as the user set it or unset: :func:`use_window`.
@@ -20,7 +20,7 @@ __all__ = ["OFFSCREEN_BACKEND", "use_offscreen", "use_window", "mujoco_imported"
 OFFSCREEN_BACKEND = "egl"
 """the backend for offscreen rendering when the user chose none (headless, GPU or Mesa)."""
 
-OFFSCREEN_COMMANDS = ("render", "bench")
+OFFSCREEN_COMMANDS = ("render", "bench", "camera-survey")
 WINDOW_COMMANDS = ("view",)
 
 
