@@ -204,8 +204,16 @@ _ROUND_TRIP = textwrap.dedent(
         out.append(dict(eta=eta, truth=truth, ids=[] if ids is None else ids.ravel().tolist(),
                         corners=[c.reshape(4, 2).tolist() for c in corners],
                         fix=None if fix is None else fix.__dict__))
+    # the same state gives the same fix, bit for bit; the image model is seeded
+    place_robot(m, d, {poses!r}[1])
+    same = [cam.fix(d, 0.5).__dict__ for _ in range(2)]
     cam.close()
-    print(json.dumps(out))
+    noisy = []
+    for seed in (3, 3, 4):
+        with CameraSensor(m, CameraParams(blur=1.0, noise=8.0), seed=seed) as c:
+            img = c.render(d)
+            noisy.append(dict(fix=c.solve(*c.detect(img), 0.5).__dict__, checksum=int(img.astype(np.int64).sum())))
+    print(json.dumps(dict(frames=out, same=same, noisy=noisy)))
     """
 )
 
@@ -218,14 +226,27 @@ def round_trip():
                          env=env, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    if isinstance(out, dict) and "skip" in out:
+    if "skip" in out:
         pytest.skip(f"EGL unavailable: {out['skip']}")
     return out
 
 
+def test_round_trip_is_deterministic_and_the_image_model_is_seeded(round_trip):
+    a, b = round_trip["same"]
+    assert a == b  # render, detect and solve: the same numbers from the same state
+    n3, n3b, n4 = round_trip["noisy"]
+    assert n3 == n3b  # the same seed, the same noisy image and fix
+    assert n4["checksum"] != n3["checksum"]  # another seed, another noise
+    # blurred and noisy, still a fix, within the few-marker tolerance
+    eta = POSES[1]
+    for n in (n3, n4):
+        assert math.hypot(n["fix"]["x"] - eta[0], n["fix"]["y"] - eta[1]) <= POS_TOL_M[1]
+        assert n["fix"]["reproj_px"] > a["reproj_px"]
+
+
 def test_round_trip_finds_every_marker_in_view_with_its_corners(round_trip):
     w, h = CameraParams().width, CameraParams().height
-    for frame in round_trip:
+    for frame in round_trip["frames"]:
         expected = set()
         for i, uv in frame["truth"].items():
             uv = np.array(uv)
@@ -243,7 +264,7 @@ def test_round_trip_finds_every_marker_in_view_with_its_corners(round_trip):
 
 def test_round_trip_pose_within_the_stated_errors(round_trip):
     deep = 0
-    for frame in round_trip:
+    for frame in round_trip["frames"]:
         x, y, z, _, _, psi = frame["eta"]
         f = frame["fix"]
         if len(frame["ids"]) < CameraParams().min_markers:
@@ -342,7 +363,19 @@ _SURVEY = textwrap.dedent(
     md = camera_survey.summary_markdown(res)
     cam = bench.measure_camera(frames=5, reps=1)
     res.pop("_frames")
-    print(json.dumps(dict(res=res, md=md, cam=cam)))
+    # a camera watching every tick leaves the run's numbers alone, bit for bit
+    import numpy as np
+    from ucat_twin.plant.camera import CameraSensor
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+    sc = load_scenario(SCENARIO_DIR / "nominal_smc.toml").with_overrides(duration=0.5)
+    plain = Simulation(sc)
+    plain.run()
+    watched = Simulation(sc)
+    with CameraSensor(watched.twin.model, sc.sensors.camera) as c:
+        watched.run(on_tick=lambda s: c.fix(s.twin.data, s.t))
+    same = bool(np.array_equal(plain.log.data, watched.log.data)) and plain.result().metrics == watched.result().metrics
+    print(json.dumps(dict(res=res, md=md, cam=cam, same=same, rows=int(len(plain.log)))))
     """
 )
 
@@ -369,3 +402,4 @@ def test_survey_of_a_short_lap_and_the_camera_cost():
     parts = sum(c[f"{k}_cpu_ms"] for k in ("physics", "render", "detect", "solve"))
     assert c["frame_cpu_ms"] == pytest.approx(parts) and c["sim_s_per_cpu_s"] == pytest.approx(100.0 / parts)
     assert c["local_floor_sim_s_per_wall_s"] > 0
+    assert out["same"] and out["rows"] >= 50  # rendering never changes the numbers of a run
