@@ -403,3 +403,48 @@ def test_survey_of_a_short_lap_and_the_camera_cost():
     assert c["frame_cpu_ms"] == pytest.approx(parts) and c["sim_s_per_cpu_s"] == pytest.approx(100.0 / parts)
     assert c["local_floor_sim_s_per_wall_s"] > 0
     assert out["same"] and out["rows"] >= 50  # rendering never changes the numbers of a run
+
+
+_INSET = textwrap.dedent(
+    """
+    import json, os, sys
+    os.environ["MUJOCO_GL"] = "egl"
+    import numpy as np
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+    from ucat_twin.viz.frames import FrameRenderer
+    from ucat_twin.viz.options import RenderOptions
+    from ucat_twin.viz.onboard import INSET_HEIGHT
+    sc = load_scenario(SCENARIO_DIR / "nominal_smc.toml").with_overrides(duration=0.5)
+    sim = Simulation(sc)
+    for _ in range(20):
+        sim.tick()
+    try:
+        plain = FrameRenderer(sim, RenderOptions(width=480, height=270))
+    except Exception as e:
+        print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+    a = plain.render(sim).copy(); plain.close()
+    with FrameRenderer(sim, RenderOptions(width=480, height=270, onboard=True)) as fr:
+        b = fr.render(sim).copy()
+    h = int(round(270 * INSET_HEIGHT)); w = int(round(h * 4 / 3))
+    diff = np.any(a != b, axis=2)
+    rows, cols = np.nonzero(diff)
+    print(json.dumps(dict(inset=[int(rows.min()), int(cols.min())], h=h, w=w, changed=int(diff.sum()),
+                          green=int(np.sum((b[..., 1] > 200) & (b[..., 0] < 90) & (b[..., 2] < 110))))))
+    """
+)
+
+
+def test_onboard_inset_draws_only_its_corner():
+    pytest.importorskip("cv2")
+    res = subprocess.run([sys.executable, "-c", _INSET], capture_output=True, text=True,
+                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"EGL unavailable: {out['skip']}")
+    # every changed pixel lies in the bottom-right inset (with its 2 px border), and markers are outlined
+    r0, c0 = out["inset"]
+    assert r0 >= 270 - out["h"] - 4 - 2 and c0 >= 480 - out["w"] - 4 - 2
+    assert out["changed"] > 0.8 * out["h"] * out["w"]
+    assert out["green"] > 50

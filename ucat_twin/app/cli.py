@@ -219,6 +219,8 @@ def _add_render_options(p):
     p.add_argument("--height", type=_size("--height"), help="frame height, px (default 540)")
     p.add_argument("--fps", type=_fps, help="frames per second (default 30)")
     p.add_argument("--camera", choices=CAMERAS, help=f"camera (default {CAMERAS[0]})")
+    p.add_argument("--onboard", action="store_true",
+                   help="picture-in-picture of the onboard camera with its detected markers (needs OpenCV)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -539,6 +541,13 @@ def cmd_render(args) -> int:
             options.resolve(sc)
         except ConfigError as err:
             raise BadInput(f"{sc.source or sc.name}: render options: {err}") from None
+        if options.onboard and sc.scene.kind != "pool":
+            raise BadInput(f"{sc.source or sc.name}: --onboard needs the pool's marker floor, and [scene] kind = "
+                           f"{sc.scene.kind!r} has none; allowed: a pool scenario")
+    if options.onboard:
+        from ucat_twin.plant.opencv import require_cv2
+
+        require_cv2("render --onboard")
     prepare_scenarios(scenarios, keep=False)
     if out.suffix.lower() == ".mp4":
         check_writable_dir(out.parent if str(out.parent) else Path("."))

@@ -141,6 +141,11 @@ class FrameRenderer:
         self._free = mujoco.MjvCamera()
         self._text = TextPainter(max(9, int(round(o.height * 0.034)))) if o.caption else None
         self._buffer = np.empty((o.height, o.width, 3), dtype=np.uint8)
+        self._inset = None
+        if o.onboard:  # the onboard camera's picture-in-picture (OpenCV, imported only then)
+            from ucat_twin.viz.onboard import OnboardInset
+
+            self._inset = OnboardInset(sim, o.width, o.height)
         self.observe(sim)
 
     # -- per tick ---------------------------------------------------------------------------
@@ -212,9 +217,14 @@ class FrameRenderer:
         self._decorate(sim)
         frame = self._renderer.render(out=self._buffer)
         self._caption(frame, sim)
+        if self._inset is not None:
+            self._inset.draw(frame, sim)
         return frame
 
     def close(self) -> None:
+        if getattr(self, "_inset", None) is not None:
+            self._inset.close()
+            self._inset = None
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

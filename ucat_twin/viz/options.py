@@ -91,6 +91,9 @@ class RenderOptions:
     skybox: bool | None = None
     water_slab: bool | None = None
     offscreen: str = "frame"
+    onboard: bool = False
+    """draw the onboard camera's view with its detected markers as a picture-in-picture
+    (:mod:`ucat_twin.viz.onboard`; needs OpenCV); off by default."""
 
     _PRESETS = PRESETS
 
@@ -103,6 +106,7 @@ class RenderOptions:
             height=getattr(args, "height", None),
             fps=getattr(args, "fps", None),
             camera=getattr(args, "camera", None),
+            onboard=bool(getattr(args, "onboard", False)),
         )
 
     def resolve(self, scenario=None) -> "RenderOptions":
@@ -145,6 +149,8 @@ class RenderOptions:
             raise ConfigError(f"preset = {out.preset!r} is not allowed; it must be one of {', '.join(PRESETS)}")
         _check_bool_or_none("skybox", out.skybox)
         _check_bool_or_none("water_slab", out.water_slab)
+        if not isinstance(out.onboard, bool):
+            raise ConfigError(f"onboard = {out.onboard!r} is not allowed; it must be true or false")
         if out.offscreen not in OFFSCREEN_CHOICES:
             raise ConfigError(f"offscreen = {out.offscreen!r} is not allowed; it must be one of "
                               f"{', '.join(OFFSCREEN_CHOICES)}")
