@@ -25,7 +25,9 @@ force to the robot):
   image down = east = earth +y, i.e. the NED map seen from above) and ``chase`` (a camera in the
   ``hull`` body in mode ``track``: it keeps a constant world-frame offset from the hull's frame
   origin and a constant world orientation, so it follows the robot smoothly, without the roll,
-  pitch and yaw wobble of the flapping fins);
+  pitch and yaw wobble of the flapping fins); with a scene, :func:`ucat_twin.plant.mjcf.build_model`
+  also adds the robot's onboard ``hull_camera`` (looking down at the markers, see
+  :mod:`ucat_twin.plant.camera`);
 * ``<visual><global offwidth=1920 offheight=1080>``, i.e. an offscreen framebuffer of 1920 x 1080.
 
 Fog is a render flag that MuJoCo leaves off by default; :func:`configure_scene` switches it on
