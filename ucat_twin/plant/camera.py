@@ -259,6 +259,7 @@ class CameraSensor:
         self._option = mujoco.MjvOption()
         self._K = camera_matrix(params)
         self._board = floor_board(water, pool)
+        self._board_ids = frozenset(int(i) for i in self._board.getIds().ravel())
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, pool.marker_dictionary))
         dp = cv2.aruco.DetectorParameters()
         dp.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
@@ -310,7 +311,7 @@ class CameraSensor:
         cv2 = self._cv2
         if ids is None:
             return None
-        keep = [i for i, k in enumerate(ids.ravel()) if 0 <= k < len(self._board.getIds())]
+        keep = [i for i, k in enumerate(ids.ravel()) if int(k) in self._board_ids]
         if len(keep) < self.params.min_markers:
             return None
         corners = tuple(corners[i] for i in keep)
