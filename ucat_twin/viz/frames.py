@@ -171,6 +171,11 @@ class FrameRenderer:
             pts = self._ellipse
             self._ellipse_rows = np.stack([self._block.segment(pts[i], pts[i + 1], REFERENCE_RGBA, self._line_width)
                                            for i in range(len(pts) - 1)]) if len(pts) > 1 else None
+        self._inset = None
+        if o.onboard:  # the onboard camera's picture-in-picture (OpenCV, imported only then)
+            from ucat_twin.viz.onboard import OnboardInset
+
+            self._inset = OnboardInset(sim, o.width, o.height)
         self.observe(sim)
 
     def _set_texture_filter(self, name: str) -> str:
@@ -297,9 +302,14 @@ class FrameRenderer:
         self._decorate(sim)
         frame = self._renderer.render(out=self._buffer)
         self._caption(frame, sim)
+        if self._inset is not None:
+            self._inset.draw(frame, sim)
         return frame
 
     def close(self) -> None:
+        if getattr(self, "_inset", None) is not None:
+            self._inset.close()
+            self._inset = None
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

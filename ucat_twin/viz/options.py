@@ -121,6 +121,9 @@ class RenderOptions:
     texture_filter: str = "nearest_mip"
     yuv: str = "render"
     encoder_threads: int = 1
+    onboard: bool = False
+    """draw the onboard camera's view with its detected markers as a picture-in-picture
+    (:mod:`ucat_twin.viz.onboard`; needs OpenCV); off by default."""
 
     _PRESETS = PRESETS
 
@@ -133,6 +136,7 @@ class RenderOptions:
             height=getattr(args, "height", None),
             fps=getattr(args, "fps", None),
             camera=getattr(args, "camera", None),
+            onboard=bool(getattr(args, "onboard", False)),
         )
 
     def resolve(self, scenario=None) -> "RenderOptions":
@@ -176,6 +180,8 @@ class RenderOptions:
         _check_bool_or_none("skybox", out.skybox)
         _check_bool_or_none("water_slab", out.water_slab)
         _check_bool_or_none("deck", out.deck)
+        if not isinstance(out.onboard, bool):
+            raise ConfigError(f"onboard = {out.onboard!r} is not allowed; it must be true or false")
         if out.offscreen not in OFFSCREEN_CHOICES:
             raise ConfigError(f"offscreen = {out.offscreen!r} is not allowed; it must be one of "
                               f"{', '.join(OFFSCREEN_CHOICES)}")
