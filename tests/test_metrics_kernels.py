@@ -276,7 +276,7 @@ def test_compensated_sums_hold_their_accuracy_over_a_long_run():
 
 # -- the log layout ----------------------------------------------------------------------------------
 def test_log_layout_matches_the_columns():
-    assert L_SIZE == len(COLUMNS) == 59
+    assert L_SIZE == len(COLUMNS) == 67
     expect = {"L_T": "t", "L_ETA": "x", "L_ETA_D": "x_d", "L_NU": "u", "L_TAU": "tau_X", "L_AMP_CMD": "A_cmd_FR",
               "L_ZERO_CMD": "phi_cmd_FR", "L_AMP_REAL": "A_real_FR", "L_ZERO_REAL": "phi_real_FR",
               "L_THRUST": "thrust_FR", "L_FORCE_ALLOC": "force_alloc_FR", "L_FAULT": "fault_FR",
@@ -324,7 +324,7 @@ def test_runlog_over_an_array_the_engine_fills(tmp_path):
     assert np.array_equal(plain.data, log.data)
     with pytest.raises(ValueError, match="outside 0..10"):
         plain.n = 11
-    with pytest.raises(ValueError, match=r"\(capacity, 59\) float64"):
+    with pytest.raises(ValueError, match=rf"\(capacity, {L_SIZE}\) float64"):
         RunLog.over(np.zeros((4, 58)))
     # past its capacity the log grows into a copy of its own (the counter is left alone)
     for _ in range(6):

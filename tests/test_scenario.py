@@ -537,7 +537,7 @@ def test_the_tangent_heading_of_the_guidance_is_allowed_and_reaches_it(tmp_path)
 def test_every_sensor_field_is_read_from_the_file(tmp_path):
     from dataclasses import fields
 
-    names = [f.name for f in fields(sc.SensorParams) if f.name != "position_rate"]
+    names = [f.name for f in fields(sc.SensorParams) if f.name != "position_rate" and "allowed" not in f.metadata]
     body = "".join(f"{n} = {0.001 * (k + 1)}\n" for k, n in enumerate(names))
     s = _load_text(tmp_path, GOOD_HEAD + "[sensors]\nposition_rate = 10.0\n" + body)
     assert s.sensors.position_rate == 10.0

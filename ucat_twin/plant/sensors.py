@@ -43,12 +43,22 @@ from ucat_twin.core.kinematics import wrap_angle_float
 from ucat_twin.core.layout import Layout, adopt_rows, check_row
 from ucat_twin.core.robot import N_FINS
 from ucat_twin.core.types import M_ETA, M_FIN, M_FRESH, M_NU, M_SIZE, Measurement, measurement_from_row
+from ucat_twin.plant import estimator as _est
+from ucat_twin.plant.estimator import EST_P_SIZE, EST_S_SIZE, estimator_kernel, estimator_params_row
+
+POSITION_SOURCES = ("ideal", "camera")
+"""Where position fixes come from: the true state (the synthetic fix model) or the hull camera."""
+VELOCITY_SOURCES = ("ideal", "estimated")
+"""Where the controllers' linear velocities come from: the true state (with rate_noise) or the filter."""
+MAX_FIX_LATENCY = 0.5
+"""s: the largest fix latency (the estimator's ring buffer holds ucat_twin.plant.estimator.RING ticks)."""
 
 
-def _param(default, unit: str, doc: str):
+def _param(default, unit: str, doc: str, **extra):
     """A sensor parameter defined once: default, unit and doc (the field's metadata, which the
-    scenario's ``[sensors]`` section and its field list read)."""
-    return field(default=default, metadata={"unit": unit, "doc": doc})
+    scenario's ``[sensors]`` section and its field list read); ``extra``: choices (a string
+    field's words), allowed (its allowed text), lo/hi (a number's bounds)."""
+    return field(default=default, metadata={"unit": unit, "doc": doc, **extra})
 
 
 @dataclass(frozen=True)
@@ -64,6 +74,23 @@ class SensorParams:
     attitude_noise: float = _param(0.0, "rad", "std of Gaussian noise on phi, theta, psi")
     rate_noise: float = _param(0.0, "m/s, rad/s", "std of Gaussian noise on nu")
     fin_angle_noise: float = _param(0.0, "rad", "encoder noise (std) on the fin angles")
+    position_source: str = _param("ideal", "-", "ideal (fixes from the true state: position_rate, position_noise, "
+                                  "fix_latency, fix_dropout) | camera (fixes from the hull camera's marker "
+                                  "detections; needs [scene] kind = pool)", choices=POSITION_SOURCES,
+                                  allowed="ideal | camera")
+    velocity_source: str = _param("ideal", "-", "ideal (the true body velocity, with rate_noise) | estimated "
+                                  "(the Kalman filter's)", choices=VELOCITY_SOURCES, allowed="ideal | estimated")
+    fix_latency: float = _param(0.0, "s", "delay from a fix's image time to its use (fixes from the true state; "
+                                "needs the filter: velocity_source = estimated or position_source = camera)",
+                                lo=0.0, hi=MAX_FIX_LATENCY, allowed=f"a number in [0, {MAX_FIX_LATENCY:g}]")
+    fix_dropout: float = _param(0.0, "-", "probability that a fix from the true state is lost", lo=0.0, hi=1.0,
+                                allowed="a number in [0, 1)")
+    fix_std: float | None = _param(None, "m", "the filter's std of a position fix; absent = position_noise "
+                                   f"(floor {_est.FIX_STD_FLOOR:g} m) for fixes from the true state, "
+                                   f"{_est.CAMERA_FIX_STD:g} m for the camera", allowed="absent or a number > 0")
+    estimator_accel: float = _param(_est.DEFAULT_ACCEL, "m/s^2", "the filter's largest acceleration: process "
+                                    "noise q = a^2 x the fix period (x, y), a^2 x the control period (z)",
+                                    allowed="a number > 0")
 
     def __post_init__(self) -> None:
         r = self.position_rate
@@ -73,6 +100,45 @@ class SensorParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"sensors.{name}={v!r} is invalid; allowed: a finite number >= 0")
+        self._check_estimator()
+
+    def _check_estimator(self) -> None:
+        """The sources, the fix latency/dropout, the filter's fix_std and accel (one line each)."""
+        if self.position_source not in POSITION_SOURCES:
+            raise ConfigError(f"sensors.position_source={self.position_source!r} is invalid; allowed: ideal | camera")
+        if self.velocity_source not in VELOCITY_SOURCES:
+            raise ConfigError(f"sensors.velocity_source={self.velocity_source!r} is invalid; allowed: ideal | "
+                              "estimated")
+
+        def num(v):
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+        lat, drop = self.fix_latency, self.fix_dropout
+        if not (num(lat) and 0.0 <= lat <= MAX_FIX_LATENCY):
+            raise ConfigError(f"sensors.fix_latency={lat!r} s is invalid; allowed: a number in [0, {MAX_FIX_LATENCY:g}]")
+        if not (num(drop) and 0.0 <= drop < 1.0):
+            raise ConfigError(f"sensors.fix_dropout={drop!r} is invalid; allowed: a number in [0, 1)")
+        if self.fix_std is not None and not (num(self.fix_std) and self.fix_std > 0):
+            raise ConfigError(f"sensors.fix_std={self.fix_std!r} m is invalid; allowed: absent or a number > 0")
+        if not (num(self.estimator_accel) and self.estimator_accel > 0):
+            raise ConfigError(f"sensors.estimator_accel={self.estimator_accel!r} m/s^2 is invalid; allowed: a "
+                              "number > 0")
+        if lat > 0 and not self.estimator:
+            raise ConfigError(f"sensors.fix_latency={lat!r} s needs the filter; allowed: 0, or velocity_source = "
+                              "'estimated' or position_source = 'camera'")
+
+    @property
+    def estimator(self) -> bool:
+        """True when the Kalman filter (ucat_twin.plant.estimator) feeds the controllers."""
+        return self.position_source == "camera" or self.velocity_source == "estimated"
+
+    @property
+    def fix_period(self) -> float | None:
+        """s between fixes (camera frames): 1 / position_rate; the camera's default rate is
+        CAMERA_RATE; None = a fix every control tick."""
+        if self.position_rate is not None:
+            return 1.0 / self.position_rate
+        return 1.0 / CAMERA_RATE if self.position_source == "camera" else None
 
     @property
     def ideal(self) -> bool:
@@ -83,14 +149,21 @@ class SensorParams:
             and self.attitude_noise == 0
             and self.rate_noise == 0
             and self.fin_angle_noise == 0
+            and self.fix_dropout == 0
+            and not self.estimator
         )
+
+
+CAMERA_RATE = 10.0
+"""Hz: the camera's frame rate when position_rate is absent (Paper, Sec. 4.1: 10 Hz)."""
 
 
 SENS_P = Layout(
     ("ideal", 1), ("has_rate", 1), ("period", 1), ("eps", 1), ("position_noise", 1), ("depth_noise", 1),
-    ("attitude_noise", 1), ("rate_noise", 1), ("fin_angle_noise", 1),
+    ("attitude_noise", 1), ("rate_noise", 1), ("fin_angle_noise", 1), ("dropout", 1), ("drop_z", 1),
+    ("est", EST_P_SIZE),
 )
-SENS_S = Layout(("next_fix", 1), ("fix", 3), ("have_fix", 1), ("cursor", 1))
+SENS_S = Layout(("next_fix", 1), ("fix", 3), ("have_fix", 1), ("cursor", 1), ("est", EST_S_SIZE))
 SENS_P_SIZE = SENS_P.size
 SENS_S_SIZE = SENS_S.size
 SP_IDEAL = SENS_P.offset("ideal")
@@ -106,9 +179,18 @@ SS_NEXT_FIX = SENS_S.offset("next_fix")
 SS_FIX = SENS_S.offset("fix")
 SS_HAVE_FIX = SENS_S.offset("have_fix")
 SS_CURSOR = SENS_S.offset("cursor")
+SP_DROPOUT = SENS_P.offset("dropout")
+SP_DROP_Z = SENS_P.offset("drop_z")
+SP_EST = SENS_P.offset("est")
+"""The estimator's EST_P row inside the sensors' row (ucat_twin.plant.estimator)."""
+SS_EST = SENS_S.offset("est")
+"""The estimator's EST_S row inside the sensors' state."""
+SP_EST_ON = SP_EST + _est.EP_ON
+SP_CAMERA = SP_EST + _est.EP_CAMERA
+SS_NEXT_FRAME = SS_EST + _est.ES_NEXT_FRAME
 
-SENS_PER_TICK_MAX = 17
-"""Most standard normals one measurement consumes (3 + 1 + 3 + 6 + 4)."""
+SENS_PER_TICK_MAX = 18
+"""Most standard normals one measurement consumes (1 + 3 + 1 + 3 + 6 + 4)."""
 SENS_ZBUF = 1024
 """Length of a simulation's buffer of pre-drawn standard normals."""
 
@@ -131,17 +213,29 @@ def sensors_kernel(sp, ss, t, eta, nu, fin_angle, z_buf, meas_out) -> int:
     eps = sp[SP_EPS]
     has_rate = sp[SP_HAS_RATE] != 0.0
     fresh = 0.0
-    if (not has_rate) or t + eps >= ss[SS_NEXT_FIX] or ss[SS_HAVE_FIX] == 0.0:
+    camera = sp[SP_CAMERA] != 0.0
+    if (not camera) and ((not has_rate) or t + eps >= ss[SS_NEXT_FIX] or ss[SS_HAVE_FIX] == 0.0):
+        dropped = False
+        if sp[SP_DROPOUT] > 0.0:  # one normal: the fix is lost when it falls below drop_z
+            dropped = z_buf[c] < sp[SP_DROP_Z] and ss[SS_HAVE_FIX] != 0.0
+            c += 1
         s = sp[SP_POS_NOISE]
-        if s > 0:
+        if dropped:
+            if s > 0:
+                c += 3
+            if sp[SP_EST_ON] != 0.0:
+                ss[SS_EST + _est.ES_FRAMES] += 1.0
+                ss[SS_EST + _est.ES_DROPPED] += 1.0
+        elif s > 0:
             for j in range(3):
                 ss[SS_FIX + j] = eta[j] + (0.0 + s * z_buf[c + j])
             c += 3
         else:
             for j in range(3):
                 ss[SS_FIX + j] = eta[j] + 0.0
-        ss[SS_HAVE_FIX] = 1.0
-        fresh = 1.0
+        if not dropped:
+            ss[SS_HAVE_FIX] = 1.0
+            fresh = 1.0
         if has_rate:
             period = sp[SP_PERIOD]
             while ss[SS_NEXT_FIX] <= t + eps:
@@ -181,13 +275,28 @@ def sensors_kernel(sp, ss, t, eta, nu, fin_angle, z_buf, meas_out) -> int:
             meas_out[M_FIN + j] = fin_angle[j] + 0.0
     meas_out[M_FRESH] = fresh
     ss[SS_CURSOR] = c
+    if sp[SP_EST_ON] != 0.0:  # the filter between the sensors and the controller
+        estimator_kernel(sp[SP_EST:SP_EST + EST_P_SIZE], ss[SS_EST:SS_EST + EST_S_SIZE], t, eta, nu, fresh != 0.0,
+                         ss[SS_FIX], ss[SS_FIX + 1], meas_out, M_ETA, M_NU, M_FRESH)
     return c
 
 
-def sensor_params_row(params: SensorParams) -> np.ndarray:
-    """The SENS_P row of validated SensorParams."""
+def sensor_params_row(params: SensorParams, control_period: float = 0.01) -> np.ndarray:
+    """The SENS_P row of validated SensorParams (``control_period``: s, the filter's tick)."""
+    from statistics import NormalDist
+
     r = params.position_rate
+    p = params
+    fp = p.fix_period if p.fix_period is not None else float(control_period)
+    fix_std = p.fix_std
+    if fix_std is None:
+        fix_std = _est.CAMERA_FIX_STD if p.position_source == "camera" else max(p.position_noise, _est.FIX_STD_FLOOR)
+    est = estimator_params_row(on=p.estimator, camera=p.position_source == "camera",
+                               est_vel=p.velocity_source == "estimated", control_period=control_period,
+                               latency=p.fix_latency, accel=p.estimator_accel, fix_period=fp, fix_std=fix_std,
+                               depth_std=max(p.depth_noise, _est.DEPTH_STD_FLOOR))
     return SENS_P.pack(
+        dropout=p.fix_dropout, drop_z=NormalDist().inv_cdf(p.fix_dropout) if p.fix_dropout > 0 else 0.0, est=est,
         ideal=1.0 if params.ideal else 0.0, has_rate=0.0 if r is None else 1.0,
         period=0.0 if r is None else 1.0 / r, eps=SensorModel._EPS,
         position_noise=params.position_noise, depth_noise=params.depth_noise,
@@ -207,12 +316,12 @@ class SensorModel:
 
     _EPS = 1e-9  # s, tolerance on fix times (tick times are sums of floats)
 
-    def __init__(self, params: SensorParams = SensorParams(), seed: int = 0):
+    def __init__(self, params: SensorParams = SensorParams(), seed: int = 0, control_period: float = 0.01):
         if not isinstance(params, SensorParams):
             raise ConfigError(f"sensors={params!r} is invalid; allowed: a SensorParams")
         self.sensor_params = params
         self._ideal = params.ideal
-        self.params = sensor_params_row(params)
+        self.params = sensor_params_row(params, control_period)
         self.state = SENS_S.zeros()
         self.z_buf = np.zeros(SENS_ZBUF)
         self._out = np.zeros(M_SIZE)
@@ -264,6 +373,7 @@ class SensorModel:
 
 
 __all__ = [
-    "SensorParams", "SensorModel", "sensors_kernel", "sensor_params_row", "SENS_P", "SENS_S",
+    "SensorParams", "SensorModel", "sensors_kernel", "sensor_params_row", "SENS_P", "SENS_S", "POSITION_SOURCES",
+    "VELOCITY_SOURCES", "CAMERA_RATE", "SP_CAMERA", "SS_NEXT_FRAME", "SS_EST", "SP_EST",
     "SENS_P_SIZE", "SENS_S_SIZE", "SENS_ZBUF", "SENS_PER_TICK_MAX",
 ]

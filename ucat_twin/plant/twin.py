@@ -214,7 +214,7 @@ class Twin:
         )
         self.state = PLANT_S.zeros()
 
-        self.sensors = SensorModel(sensors, seed)
+        self.sensors = SensorModel(sensors, seed, control_period=self.control_period)
         self._seed = seed
         self.set_current(current)
         self.faults: dict[str, str] = {}

@@ -135,3 +135,13 @@ def build_controller(scenario, *, robot=None):
 
 __all__ = ["build_twin", "build_controller", "twin_model_key", "controller_model_of", "nominal_model_record",
            "nominal_model_note"]
+
+
+def build_camera(scenario, model):
+    """The onboard camera of a scenario with ``[sensors] position_source = "camera"``
+    (ucat_twin.plant.camera.CameraSensor on the twin's compiled pool model; its image noise
+    seeded by the scenario's seed)."""
+    from ucat_twin.plant.camera import CameraParams, CameraSensor
+
+    params = getattr(scenario.sensors, "camera", None) or CameraParams()
+    return CameraSensor(model, params, seed=scenario.seed)

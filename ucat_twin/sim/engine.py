@@ -52,7 +52,8 @@ from ucat_twin.core.robot import N_FINS
 from ucat_twin.core.types import M_SIZE, measurement_row
 from ucat_twin.plant import kernels as pk
 from ucat_twin.plant.mjc import MJ_STEP, pointers
-from ucat_twin.plant.sensors import SENS_PER_TICK_MAX, SP_IDEAL, SS_CURSOR, sensors_kernel
+from ucat_twin.plant.sensors import SENS_PER_TICK_MAX, SP_CAMERA, SP_IDEAL, SS_CURSOR, SS_EST, SS_NEXT_FRAME, sensors_kernel
+from ucat_twin.plant import estimator as est
 from ucat_twin.plant.twin import divergence_error
 from ucat_twin.sim import runlog as rl
 from ucat_twin.sim.build import build_controller, build_twin
@@ -66,6 +67,9 @@ LANE_TICKS = 100
 """Ticks a multi-lane batch runs in its threads before the calling thread looks again (signals)."""
 E_OK, E_DIVERGED, E_REFILL, E_HOOK = 0, 1, 2, 10
 """E_HOOK + the controller kernel's status (ucat_twin.control.controller.ST_*)."""
+E_CAMERA = 3
+"""A camera frame is due (``[sensors] position_source = "camera"``): Python renders the sim's
+MjData, detects the markers and queues the fix (Engine._camera_frame), then calls again."""
 
 
 def check_log_mode(log: str, decimate: int) -> tuple[str, int]:
@@ -78,7 +82,7 @@ def check_log_mode(log: str, decimate: int) -> tuple[str, int]:
 
 # ------------------------------------------------------------------------------------ kernels
 @njit
-def _log_row(k1, T, ps, info, cs, fault_code, row):
+def _log_row(k1, T, ps, info, cs, fault_code, row, ss):
     """The log row after tick k1 - 1 (time k1 T): ucat_twin.sim.runlog's columns."""
     row[rl.L_T] = k1 * T
     for j in range(6):
@@ -97,6 +101,10 @@ def _log_row(k1, T, ps, info, cs, fault_code, row):
         row[rl.L_ALLOC_FAULTY + i] = cs[CS_FAULTY + i]
     row[rl.L_SATURATED] = info[I_ALLOC + AO_SAT]
     row[rl.L_SCALE] = info[I_ALLOC + AO_SCALE]
+    for j in range(6):  # the estimator's error trace of tick k1 - 1 (0 without the estimator)
+        row[rl.L_EST_ERR + j] = ss[SS_EST + est.ES_ERR + j]
+    row[rl.L_FIX_ERR] = ss[SS_EST + est.ES_FIX_ERR]
+    row[rl.L_FIX_FUSED] = ss[SS_EST + est.ES_FIX_FUSED]
 
 
 @njit
@@ -107,6 +115,8 @@ def _pre_one(i, k, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfr
     if MT[i] != k:
         if SP[i, SP_IDEAL] == 0.0 and SS[i, SS_CURSOR] > ZB.shape[1] - SENS_PER_TICK_MAX:
             return E_REFILL  # Python tops up the sim's normals (SensorModel.refill) and calls again
+        if SP[i, SP_CAMERA] != 0.0 and t + 1e-9 >= SS[i, SS_NEXT_FRAME]:
+            return E_CAMERA  # Python takes the frame (Engine._camera_frame) and calls again
         ps = PS[i]
         sensors_kernel(SP[i], SS[i], t, ps[pk.PS_ETA:pk.PS_ETA + 6], ps[pk.PS_NU:pk.PS_NU + 6],
                        ps[pk.PS_FIN:pk.PS_FIN + 4], ZB[i], MEAS[i])
@@ -120,7 +130,7 @@ def _pre_one(i, k, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfr
 
 
 @njit
-def _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row):
+def _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row, SS):
     """After the physics of tick k: divergence, plant state and thrust, log row, metrics."""
     code = E_OK
     ps = PS[i]
@@ -129,7 +139,7 @@ def _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mo
         ps[pk.PS_TICK] = k + 1  # the state stays the last good one
     elif pk.plant_post_kernel(PP[i], ps, k, qpos[i], qvel[i], mocap[i]) != 0:
         code = E_DIVERGED
-    _log_row(k + 1, T, ps, INFO[i], CS[i], FC[i], row)
+    _log_row(k + 1, T, ps, INFO[i], CS[i], FC[i], row, SS[i])
     metrics_accumulate_kernel(ACC[i], row)
     if log_every > 0 and k % log_every == 0:
         r = k // log_every
@@ -153,14 +163,14 @@ def tick_pre_kernel(k, T, active, status, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, 
 
 @njit
 def tick_post_kernel(k, T, active, status, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn,
-                     warn0, row):
+                     warn0, row, SS):
     """After the physics of tick k for every active sim; status[i] = E_DIVERGED for a sim whose
     state diverged. Returns the number of diverged sims."""
     n = 0
     for i in range(active.shape[0]):
         if active[i]:
             status[i] = _post_one(i, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn,
-                                  warn0, row)
+                                  warn0, row, SS)
             if status[i] != E_OK:
                 n += 1
     return n
@@ -180,7 +190,7 @@ def run_single_kernel(step, mp, dp, nsub, k0, k1, T, MT, SP, SS, ZB, PP, PS, CP,
             return
         for _ in range(nsub):
             step(mp, dp)
-        code = _post_one(0, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row)
+        code = _post_one(0, k, T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row, SS)
         k += 1
         if code != E_OK:
             out[0], out[1] = k, code
@@ -289,7 +299,13 @@ class Engine:
         self.tick_count = 0
         self.refused: list[list] = [[] for _ in range(n)]
         self._schedule = self._fault_schedule()
+        self._camera_sims = [i for i, sc in enumerate(self.scenarios) if sc.sensors.position_source == "camera"]
+        if self._camera_sims:
+            nthread = 1  # the camera's GL context lives in the calling thread: one lane
         self._setup_physics(nthread)
+        self.cameras: dict[int, object] = {}
+        for i in self._camera_sims:  # the frame at t = 0 (tick 0's measurement is taken above)
+            self._camera_frame(i, 0)
 
     # -- physics backends --------------------------------------------------------------------
     def _setup_physics(self, nthread: int) -> None:
@@ -321,6 +337,40 @@ class Engine:
         d = lane.batch.get_data(i - lane.a)
         mujoco.mj_forward(lane.batch.get_model(i - lane.a), d)
         return d
+
+    # -- the camera in the loop (position_source = "camera") -------------------------------------
+    def camera(self, i: int):
+        """Sim i's onboard camera (ucat_twin.plant.camera.CameraSensor), made on first use."""
+        cam = self.cameras.get(i)
+        if cam is None:
+            from ucat_twin.sim.build import build_camera
+
+            cam = self.cameras[i] = build_camera(self.scenarios[i], self.twins[i].model)
+        return cam
+
+    def _camera_frame(self, i: int, k: int) -> None:
+        """The frame due at tick k of sim i: render its state (time k T), detect, queue the fix
+        with its ready time and its error against the true pose (the estimator fuses it when it is
+        due); the next frame one period later."""
+        t = k * self.T
+        es = self.SS[i, SS_EST:SS_EST + est.EST_S_SIZE]
+        period = float(self.scenarios[i].sensors.fix_period)
+        nf = es[est.ES_NEXT_FRAME]
+        while nf <= t + 1e-9:
+            nf += period
+        es[est.ES_NEXT_FRAME] = nf
+        es[est.ES_FRAMES] += 1.0
+        fix = self.camera(i).fix(self.get_data(i), t)
+        if fix is not None:
+            eta = self.PS[i, pk.PS_ETA:pk.PS_ETA + 2]  # the true pose at the image's time
+            est.push_fix_kernel(es, float(fix.t_image), float(fix.t_ready), float(fix.x), float(fix.y),
+                                float(fix.x) - float(eta[0]), float(fix.y) - float(eta[1]))
+
+    def close(self) -> None:
+        """Free the cameras' GL contexts (a run without a camera holds none)."""
+        for cam in self.cameras.values():
+            cam.close()
+        self.cameras.clear()
 
     def _lane_of(self, i: int) -> "_Lane":
         for lane in self.lanes:
@@ -382,8 +432,11 @@ class Engine:
         for j in np.flatnonzero(self.active[a:b] & (self.status[a:b] != E_OK)):
             i = a + int(j)
             st = int(self.status[i])
-            if st == E_REFILL:
-                self.twins[i].sensors.refill()
+            while st in (E_REFILL, E_CAMERA):
+                if st == E_REFILL:
+                    self.twins[i].sensors.refill()
+                else:
+                    self._camera_frame(i, k)
                 st = _pre_single(self, lane, i, k)
             if st >= E_HOOK:
                 self.controllers[i].finish_step(st - E_HOOK, t, self.MEAS[i])
@@ -424,7 +477,7 @@ class Engine:
             mujoco.mj_step(tw.model, tw.data, nstep=self.nsub)
         n_div = tick_post_kernel(k, self.T, act, st, self.PP[a:b], self.PS[a:b], self.CS[a:b], self.INFO[a:b],
                                  self.FC[a:b], self.ACC[a:b], self.LOG[a:b], self.log_every, lane.qpos, lane.qvel,
-                                 lane.mocap, lane.warn, lane.warn0, lane.row)
+                                 lane.mocap, lane.warn, lane.warn0, lane.row, self.SS[a:b])
         done = self.ticks_done[a:b]
         done[act] += 1
         if n_div:
@@ -519,6 +572,12 @@ class Engine:
 
         m = metrics_from_acc(self.ACC[i], self.scenarios[i], error=self.errors[i], ticks=int(self.ticks_done[i]))
         m["detected"] = {k: float(v) for k, v in self.controllers[i].detected.items()}
+        sp = self.scenarios[i].sensors
+        if sp.estimator:  # the fixes' error and the estimate's (ucat_twin.plant.estimator)
+            es = self.SS[i, SS_EST:SS_EST + est.EST_S_SIZE]
+            m["fix_error"] = est.fix_error_summary(es)
+            m["estimator"] = {"position_source": sp.position_source, "velocity_source": sp.velocity_source,
+                              **est.estimate_error_summary(es)}
         return m
 
 

@@ -8,8 +8,8 @@ log's rows (:func:`metrics_accumulate_rows_kernel`); a batch's tick is
 :func:`metrics_accumulate_batch_kernel` over (N, ...) rows.
 
 Counting rule (as the metrics have always been counted): every row counts as a tick and its ``t``
-is the run's duration so far; only *finite* rows (every one of the L_SIZE columns finite) enter
-the errors, saturation, scale, depth and thrust. Tracking errors e = eta_d - eta for x, y, z and
+is the run's duration so far; only *finite* rows (every one of the L_SIZE columns finite, the
+estimator's error trace included) enter the errors, saturation, scale, depth and thrust. Tracking errors e = eta_d - eta for x, y, z and
 psi, the heading error wrapped to [-pi, pi) (``(e + pi) % 2 pi - pi``, NumPy's floor-mod rule;
 :func:`ucat_twin.core.kinematics.wrap_angle`).
 

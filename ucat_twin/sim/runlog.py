@@ -6,7 +6,11 @@ Columns (units SI, Fossen frames, fins FR, RR, RL, FL):
   per fin F: A_cmd_F, phi_cmd_F [rad] (filtered commands sent to the fin), A_real_F, phi_real_F
   [rad] (realised over the last cycle), thrust_F [N] (applied mean thrust), force_alloc_F [N]
   (allocated force), fault_F (0 healthy, 1 dead, 2 stuck, 3 partial), alloc_faulty_F (1 when the
-  allocation treats the fin as failed); saturated (0/1), scale (common force scale factor).
+  allocation treats the fin as failed); saturated (0/1), scale (common force scale factor);
+  est_err_x, est_err_y, est_err_z [m], est_err_u, est_err_v, est_err_w [m/s] (the state
+  estimator's estimate minus the truth at the tick before the row's t, position in NED and
+  linear velocity in the body frame; 0 without the estimator), fix_err [m] (mean horizontal error
+  against the truth of the position fixes fused at that tick), fix_fused (their count).
 
 Row layout for kernels (:data:`LOG`, a :class:`~ucat_twin.core.layout.Layout` over the same
 columns, in the same order): one log row is a float64 (L_SIZE,) = (59,) array, fields at
@@ -14,7 +18,8 @@ columns, in the same order): one log row is a float64 (L_SIZE,) = (59,) array, f
   L_T = 0 (1), L_ETA = 1 (6), L_ETA_D = 7 (6), L_NU = 13 (6), L_TAU = 19 (6),
   L_AMP_CMD = 25 (4), L_ZERO_CMD = 29 (4), L_AMP_REAL = 33 (4), L_ZERO_REAL = 37 (4),
   L_THRUST = 41 (4), L_FORCE_ALLOC = 45 (4), L_FAULT = 49 (4), L_ALLOC_FAULTY = 53 (4),
-  L_SATURATED = 57 (1), L_SCALE = 58 (1); L_SIZE = 59.
+  L_SATURATED = 57 (1), L_SCALE = 58 (1), L_EST_ERR = 59 (6), L_FIX_ERR = 65 (1),
+  L_FIX_FUSED = 66 (1); L_SIZE = 67.
 
 The lockstep engine fills such rows in a kernel (into a scratch row every tick for the running
 metrics, :mod:`ucat_twin.sim.metrics`, and into a preallocated (capacity, L_SIZE) array when a
@@ -49,6 +54,9 @@ _VECTOR_FIELDS: list[tuple[str, list[str]]] = [
     ("alloc_faulty", [f"alloc_faulty_{f}" for f in FIN_NAMES]),
     ("saturated", ["saturated"]),
     ("scale", ["scale"]),
+    ("est_err", [f"est_err_{n}" for n in ("x", "y", "z", "u", "v", "w")]),
+    ("fix_err", ["fix_err"]),
+    ("fix_fused", ["fix_fused"]),
 ]
 
 COLUMNS: list[str] = [c for _, cols in _VECTOR_FIELDS for c in cols]
@@ -76,6 +84,9 @@ L_FAULT = LOG.offset("fault")
 L_ALLOC_FAULTY = LOG.offset("alloc_faulty")
 L_SATURATED = LOG.offset("saturated")
 L_SCALE = LOG.offset("scale")
+L_EST_ERR = LOG.offset("est_err")
+L_FIX_ERR = LOG.offset("fix_err")
+L_FIX_FUSED = LOG.offset("fix_fused")
 L_SIZE = LOG.size
 assert L_SIZE == len(COLUMNS) and all(LOG.slice(n) == sl for n, sl in _SLICES.items())
 
@@ -191,4 +202,4 @@ class RunLog:
 
 __all__ = ["COLUMNS", "LOG", "L_T", "L_ETA", "L_ETA_D", "L_NU", "L_TAU", "L_AMP_CMD", "L_ZERO_CMD", "L_AMP_REAL",
            "L_ZERO_REAL", "L_THRUST", "L_FORCE_ALLOC", "L_FAULT", "L_ALLOC_FAULTY", "L_SATURATED", "L_SCALE",
-           "L_SIZE", "RunLog"]
+           "L_EST_ERR", "L_FIX_ERR", "L_FIX_FUSED", "L_SIZE", "RunLog"]

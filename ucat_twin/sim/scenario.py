@@ -1037,9 +1037,49 @@ def _build_sensors(ck: "_Checker", sim: SimSection) -> SensorSection:
         if f.name == "position_rate":
             if ck.has(key):
                 values[f.name] = ck.num_field(key, 0.0, 0.0, sim.control_rate * (1 + 1e-12), lo_open=True)
+        elif f.name in _SENSING_FIELDS:
+            if ck.has(key):
+                values[f.name] = _sensing_field(ck, key, f)
         else:
             values[f.name] = ck.num_field(key, f.default, 0.0, None)
+    _check_sensing(ck, values, sim)
     return SensorSection(**values)
+
+
+_SENSING_FIELDS = ("position_source", "velocity_source", "fix_latency", "fix_dropout", "fix_std", "estimator_accel")
+"""[sensors] fields of the estimator and the camera (ucat_twin.plant.estimator), read by _sensing_field."""
+
+
+def _sensing_field(ck: "_Checker", key: str, f) -> Any:
+    """One estimator/camera field of [sensors]: a choice, or a number within its stated bounds."""
+    md = f.metadata
+    if md.get("choices"):
+        return ck.choice(key, ck.get(key), tuple(md["choices"]), "source")
+    x = ck.number(key, ck.get(key), md["allowed"])
+    lo, hi = md.get("lo"), md.get("hi")
+    bad = (x < lo if lo is not None else x <= 0.0) or (hi is not None and (x >= hi if hi == 1.0 else x > hi))
+    if bad:
+        raise ck.fail(key, "out of range", ck.get(key), md["allowed"])
+    return x
+
+
+def _check_sensing(ck: "_Checker", values: dict, sim: SimSection) -> None:
+    """Cross-field rules: the camera needs the pool's marker floor; a fix latency needs the filter
+    and must fit the filter's ring buffer."""
+    from ucat_twin.plant.estimator import RING
+
+    camera = values.get("position_source") == "camera"
+    if camera and ck.get("scene.kind", "pool") == "open_water":
+        raise ck.fail("sensors.position_source", "the camera needs the pool's marker floor ([scene] kind = "
+                      "'open_water' has none)", "camera", "ideal with [scene] kind = 'open_water'")
+    lat = values.get("fix_latency", 0.0)
+    if lat > 0 and not (camera or values.get("velocity_source") == "estimated"):
+        raise ck.fail("sensors.fix_latency", "needs the filter (velocity_source = 'estimated' or position_source "
+                      "= 'camera')", lat, "0 with ideal sources")
+    ring = (RING - 2) * sim.control_period
+    if lat > ring:
+        raise ck.fail("sensors.fix_latency", f"longer than the filter's ring buffer ({RING - 2} control ticks)",
+                      lat, f"[0, {ring:g}] s")
 
 
 def _build_initial(ck: "_Checker") -> InitialSection:

@@ -1,0 +1,209 @@
+"""The state estimator (ucat_twin.plant.estimator): a Kalman filter fed by late, lossy position
+fixes, run inside the sensors' kernel; its out-of-sequence fusion; its place in the engine's tick,
+the run log and metrics; the [sensors] fields that drive it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from ucat_twin.core.errors import ConfigError, ScenarioError
+from ucat_twin.plant import estimator as est
+from ucat_twin.plant.sensors import SS_EST, SensorModel, SensorParams
+
+T = 0.01
+
+
+def _truth(n: int, q: float, seed: int) -> np.ndarray:
+    """(n, 2, 2) a constant-velocity truth [p, v] per horizontal axis driven by white acceleration
+    of spectral density q, sampled exactly per tick (the filter's own model, so the filter is
+    consistent with it)."""
+    rng = np.random.default_rng(seed)
+    Q = q * np.array([[T ** 3 / 3, T ** 2 / 2], [T ** 2 / 2, T]])
+    L = np.linalg.cholesky(Q)
+    F = np.array([[1.0, T], [0.0, 1.0]])
+    x = np.zeros((n, 2, 2))
+    x[0] = [[0.5, 0.05], [-0.3, 0.02]]
+    for k in range(1, n):
+        for a in range(2):
+            x[k, a] = F @ x[k - 1, a] + L @ rng.standard_normal(2)
+    return x
+
+
+def _drive(params: SensorParams, truth: np.ndarray, seed: int = 3, offset: float = 0.0):
+    """Feed the sensor model (and so the filter) the truth tick by tick; returns the model and
+    per tick the estimate (x, y), the filter's position variances and the fixes fused."""
+    m = SensorModel(params, seed, control_period=T)
+    n = truth.shape[0]
+    out = np.zeros((n, 2))
+    var = np.zeros((n, 2))
+    fused = np.zeros(n)
+    nu = np.zeros(6)
+    for k in range(n):
+        eta = np.array([truth[k, 0, 0], truth[k, 1, 0], 0.3, 0.0, 0.0, 0.0])
+        nu[0], nu[1] = truth[k, 0, 1], truth[k, 1, 1]
+        meas = m.measure(k * T, eta, nu, np.zeros(4))
+        if k == 0 and offset:  # start the filter off the truth: it must converge
+            m.state[SS_EST + est.ES_XS] += offset
+            m.state[SS_EST + est.ES_XS + 2] -= offset
+        out[k] = meas.eta[:2] if k else (m.state[SS_EST + est.ES_XS], m.state[SS_EST + est.ES_XS + 2])
+        P = est.xy_covariance(m.state[SS_EST:])
+        var[k] = P[0, 0, 0], P[1, 0, 0]
+        fused[k] = m.state[SS_EST + est.ES_FIX_FUSED]
+    return m, out, var, fused
+
+
+LAGGED = dict(position_rate=10.0, position_noise=0.02, velocity_source="estimated", fix_latency=0.05,
+              fix_dropout=0.2)
+
+
+def test_the_filter_converges_on_late_lossy_fixes_within_its_own_covariance():
+    """Fixes at 10 Hz, 2 cm noise, 50 ms late, a fifth lost, the filter started 0.3 m off: after
+    the start the position error stays within 3 sigma of the filter's own covariance (Gaussian:
+    99.7 % of ticks; the bound allows 1 %), and its mean squared error is its mean variance."""
+    p = SensorParams(**LAGGED)
+    q = p.estimator_accel ** 2 * 0.1  # the filter's process noise (module rule): the truth is its model
+    n = 3000
+    truth = _truth(n, q, seed=11)
+    m, xy, var, fused = _drive(p, truth, offset=0.3)
+    err = xy - truth[:, :, 0]
+    assert abs(err[0, 0]) == pytest.approx(0.3, abs=1e-9)  # it did start off
+    settled = slice(200, n)  # 2 s: twenty fix periods
+    within = np.abs(err[settled]) <= 3.0 * np.sqrt(var[settled])
+    assert within.mean() >= 0.99, within.mean()
+    # consistent: the mean squared error is the filter's mean variance (normalised error ~ 1;
+    # the errors are correlated over about a fix period, so 2800 ticks are some 280 independent
+    # samples: std of the ratio sqrt(2 / 280) = 0.085, 4 std allowed)
+    ratio = float(np.mean(err[settled] ** 2) / np.mean(var[settled]))
+    assert 1.0 - 0.34 <= ratio <= 1.0 + 0.34, ratio
+    s = est.fix_error_summary(m.state[SS_EST:])
+    assert s["frames"] == 300 and s["fixes"] + s["dropped"] == s["frames"]
+    # a fifth lost: binomial std over 300 frames is 0.023; 4 std either side
+    assert 0.8 - 0.093 <= s["detection_rate"] <= 0.8 + 0.093
+    assert s["fused"] + int(m.state[SS_EST + est.ES_NQ]) == s["fixes"] == fused.sum() + m.state[SS_EST + est.ES_NQ]
+    assert s["latency_mean_s"] == pytest.approx(0.05, abs=1e-12)
+    # the fixes' error is the noise drawn: RMS of a 2-D Gaussian of 0.02 m per axis is 0.028 m
+    assert s["rms_m"] == pytest.approx(0.02 * math.sqrt(2), rel=0.15)
+    assert s["mean_m"] <= s["p95_m"] <= s["max_m"]
+
+
+def test_out_of_sequence_fusion_equals_in_order_fusion_bit_for_bit():
+    """The same fixes (same seed: the same noise, the same dropouts) delivered 50 ms late and
+    fused at their image times, or delivered at once: once the late ones have all arrived the
+    filter's state and covariance are the same numbers."""
+    truth = _truth(1000, 0.05, seed=5)
+    late = SensorParams(**LAGGED)
+    now = SensorParams(**{**LAGGED, "fix_latency": 0.0})
+    m_late, xy_late, _, fused_late = _drive(late, truth)
+    m_now, xy_now, _, fused_now = _drive(now, truth)
+    assert fused_late.sum() == fused_now.sum() > 50
+    # every fix of tick k arrives at k + 5 in the late run
+    assert np.array_equal(np.flatnonzero(fused_late), np.flatnonzero(fused_now) + 5)
+    # at ticks 5..9 of each period the last fix has arrived in both: the estimates agree exactly
+    ticks = [k for k in range(15, 1000) if k % 10 >= 5]
+    assert np.array_equal(xy_late[ticks], xy_now[ticks])
+    a, b = m_late.state[SS_EST:], m_now.state[SS_EST:]
+    for name in ("xs", "pxy", "zs", "pz"):
+        assert np.array_equal(a[est.EST_S.slice(name)], b[est.EST_S.slice(name)]), name
+    # while a fix is in flight they differ (the late filter has not seen it yet)
+    assert not np.array_equal(xy_late[[k for k in range(15, 1000) if k % 10 < 5]],
+                              xy_now[[k for k in range(15, 1000) if k % 10 < 5]])
+
+
+def test_a_fix_older_than_the_ring_is_counted_stale_not_fused():
+    m = SensorModel(SensorParams(velocity_source="estimated", position_rate=10.0), 0, control_period=T)
+    eta, nu = np.zeros(6), np.zeros(6)
+    m.measure(0.0, eta, nu, np.zeros(4))
+    es = m.state[SS_EST:]
+    est.push_fix_kernel(es, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0)  # an image of t = 0 ...
+    t_late = (est.RING + 1) * T
+    m.measure(t_late, eta, nu, np.zeros(4))  # ... that arrives past the ring
+    assert es[est.ES_STALE] == 1.0
+
+
+def test_estimated_velocities_reach_the_controller_in_the_body_frame():
+    """The measurement row's u, v come from the filter (R^T of the earth velocity with the IMU's
+    heading), not the truth; the angular rates stay the IMU's."""
+    p = SensorParams(velocity_source="estimated")
+    m = SensorModel(p, 0, control_period=T)
+    psi = 0.7
+    v_earth = np.array([0.2, -0.1])
+    eta = np.array([0.0, 0.0, 0.3, 0.0, 0.0, psi])
+    for k in range(400):  # a fix every tick at the true position, moving at v_earth
+        eta[:2] = v_earth * k * T
+        nu = np.array([9.0, 9.0, 0.0, 0.01, 0.02, 0.03])  # a true u, v the filter must not pass on
+        meas = m.measure(k * T, eta, nu, np.zeros(4))
+    c, s = math.cos(psi), math.sin(psi)
+    u, v = c * v_earth[0] + s * v_earth[1], -s * v_earth[0] + c * v_earth[1]
+    assert meas.nu[0] == pytest.approx(u, abs=2e-3) and meas.nu[1] == pytest.approx(v, abs=2e-3)
+    assert list(meas.nu[3:]) == [0.01, 0.02, 0.03]
+
+
+# ------------------------------------------------------------------------------ in the engine
+def _short(seconds: float = 6.0, **sensors):
+    from ucat_twin.sim.scenario import load_scenario
+    from pathlib import Path
+
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "nominal_smc.toml")
+    return dataclasses.replace(sc, duration=seconds, sensors=dataclasses.replace(sc.sensors, **sensors))
+
+
+def test_an_estimated_lap_logs_the_error_trace_and_fix_metrics_deterministically():
+    from ucat_twin.sim.engine import Engine
+    from ucat_twin.sim.loop import Simulation
+
+    sc = _short(**LAGGED)
+    runs = [Simulation(sc).run() for _ in range(2)]
+    a, b = runs
+    assert a.complete and np.array_equal(a.log.data, b.log.data)  # same scenario + seed: same numbers
+    assert np.all(np.isfinite(a.log.data))
+    fe = a.metrics["fix_error"]
+    assert fe["frames"] == 60 and fe["fused"] == a.log["fix_fused"].sum() == fe["fixes"]
+    e = a.log["est_err"]
+    assert np.any(e[:, :2] != 0.0) and np.any(e[:, 3:] != 0.0)
+    rms = a.metrics["estimator"]
+    assert rms["rms_x"] == pytest.approx(float(np.sqrt(np.mean(e[:, 0] ** 2))), rel=1e-9)
+    # the lockstep batch (two sims in one engine) gives the same numbers as the run alone
+    eng = Engine([sc, sc.with_overrides(seed=4)])
+    eng.run()
+    assert np.array_equal(eng.log(0).data, a.log.data)
+    assert not np.array_equal(eng.log(1).data, a.log.data)  # another seed, other noise
+    # without the estimator its columns are zero and metrics.json has no fix_error
+    plain = Simulation(_short(1.0)).run()
+    assert not plain.log["est_err"].any() and "fix_error" not in plain.metrics
+
+
+@pytest.mark.parametrize("text, field", [
+    ('[sensors]\nvelocity_source = "kalman"\n', "sensors.velocity_source"),
+    ('[sensors]\nposition_source = "camera"\n[scene]\nkind = "open_water"\n', "sensors.position_source"),
+    ('[sensors]\nfix_latency = 0.05\n', "sensors.fix_latency"),
+    ('[sensors]\nvelocity_source = "estimated"\nfix_latency = 0.6\n', "sensors.fix_latency"),
+    ('[sensors]\nfix_dropout = 1.0\n', "sensors.fix_dropout"),
+    ('[sensors]\nfix_std = 0.0\n', "sensors.fix_std"),
+    ('[sensors]\nestimator_accel = -1\n', "sensors.estimator_accel"),
+])
+def test_bad_sensing_fields_are_refused_in_one_line(tmp_path, text, field):
+    from ucat_twin.sim.scenario import load_scenario
+
+    f = tmp_path / "s.toml"
+    f.write_text('base = "nominal_smc.toml"\n' + text)
+    import shutil
+    from pathlib import Path
+
+    shutil.copy(Path(__file__).resolve().parents[1] / "scenarios" / "nominal_smc.toml", tmp_path)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(f)
+    msg = str(info.value)
+    assert field in msg and "\n" not in msg and "allowed" in msg
+
+
+def test_sensor_params_refuse_bad_sensing_values():
+    with pytest.raises(ConfigError, match="fix_latency"):
+        SensorParams(fix_latency=0.1)  # late fixes need the filter
+    with pytest.raises(ConfigError, match="position_source"):
+        SensorParams(position_source="gps")
+    assert SensorParams(velocity_source="estimated", fix_latency=0.1).estimator
+    assert not SensorParams().estimator and SensorParams().ideal
