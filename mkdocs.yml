@@ -74,6 +74,7 @@ nav:
   - Tuning: tuning.md
   - Results against the paper: results.md
   - Diagnostics: diagnostics.md
+  - State estimator and camera: estimator.md
   - Campaigns: campaigns.md
   - Reliability: reliability.md
   - Engine: engine.md

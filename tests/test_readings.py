@@ -53,7 +53,8 @@ def test_tuned_reading_takes_the_gains_files_and_keeps_the_rest(tmp_path):
 def test_a_reading_that_cannot_be_built_is_reported_and_the_others_run(tmp_path):
     # the paper's gains with either model, 1 s runs, no campaign; the tuned reading without gains files
     out = tmp_path / "out"
-    assert rd.run_cli(out, duration=1.0, campaign=False, scenario_dir=tmp_path, stream=None) == 0
+    assert rd.run_cli(out, keys=rd.READING_KEYS[:3], duration=1.0, campaign=False, scenario_dir=tmp_path,
+                      stream=None) == 0
     study = json.loads((out / "readings.json").read_text())
     a, b, c = study["readings"]
     assert c["available"] is False and "tuned_pid.toml: missing" in c["reason"] and "claims" not in c

@@ -677,8 +677,80 @@ def peak_memory_mib() -> dict:
     return {"self_mib": own, "children_mib": children}
 
 
+CAMERA_LAP_TARGET = 10.0
+"""Simulated s per wall s of a camera-in-the-loop lap on one core (the camera lap's target)."""
+
+
+def measure_camera_lap(duration: float | None = None, reps: int = 1) -> dict:
+    """A camera-in-the-loop lap: nominal_smc with ``[sensors] position_source = "camera"`` and
+    ``velocity_source = "estimated"`` (the camera reading's sensing), ``Simulation.run`` with the
+    full log, after a warm-up (best of ``reps``); the wall and CPU time split into rendering
+    (CameraSensor.render: MuJoCo's offscreen render and the grey image), detection
+    (CameraSensor.detect and .solve: ArUco detection and solvePnP) and the rest (physics, the
+    compiled kernels and the engine's Python), each timed around the camera's own calls."""
+    from dataclasses import replace
+
+    from ucat_twin.sim.loop import Simulation
+
+    _warm_up()
+    sc = _scenario("nominal_smc", duration)
+    sc = replace(sc, sensors=replace(sc.sensors, position_source="camera", velocity_source="estimated"))
+    warm = Simulation(replace(sc, duration=0.3))  # the camera's first GL context and OpenCV loaded
+    warm.run()
+    warm.engine.close()
+    before = local_floor()
+    best = None
+    for _ in range(reps):
+        sim = Simulation(sc, log="full")
+        cam = sim.engine.camera(0)
+        timed = {k: _Timed(getattr(cam, k)) for k in ("render", "detect", "solve")}
+        for k, tm in timed.items():
+            setattr(cam, k, tm)  # the instance's own calls (CameraSensor.fix) go through the timers
+        t = _clocks()
+        result = sim.run()
+        w, c, o = _since(t)
+        if best is None or w < best[0]:
+            best = (w, c, o, {k: (tm.total, tm.cpu) for k, tm in timed.items()}, sim, result)
+        sim.engine.close()
+    after = local_floor()
+    w, c, o, parts, sim, result = best
+    sim_s = sim.tick_count * sim.control_period
+    render_w, render_c = parts["render"]
+    detect_w, detect_c = parts["detect"][0] + parts["solve"][0], parts["detect"][1] + parts["solve"][1]
+    fe = result.metrics.get("fix_error", {})
+    return _with_local_floor({
+        "scenario": sc.name, "simulated_s": sim_s, "complete": result.complete,
+        "sim_s_per_wall_s": sim_s / w, "sim_s_per_cpu_s": sim_s / c, "wall_s": w, "cpu_s": c,
+        "render_wall_s": render_w, "render_cpu_s": render_c, "detect_wall_s": detect_w, "detect_cpu_s": detect_c,
+        "rest_wall_s": w - render_w - detect_w, "rest_cpu_s": c - render_c - detect_c,
+        "frames": int(fe.get("frames", 0)), "fixes": int(fe.get("fixes", 0)),
+        "fix_error_mean_m": fe.get("mean_m"), "rms_position": result.metrics.get("rms_position"),
+        "others_cpus": o / max(w, 1e-9), "reps": reps,
+    }, before, after, float(sc.sim.timestep))
+
+
+def camera_lap_figure(say, quick: bool = False) -> dict | None:
+    """7. The camera-in-the-loop lap (:func:`measure_camera_lap`) beside its target, one line and
+    its split; None (and a line saying why) when the camera cannot run here."""
+    try:
+        r = _measure_in_child("camera_lap", {"duration": 10.0 if quick else None, "reps": 1}, pin=True)
+    except Exception as err:  # no GL backend or no OpenCV: the figure is unavailable, the rest stands
+        say(f"7. camera lap      : unavailable ({' '.join(str(err).split())})")
+        return None
+    w = r["wall_s"]
+    say(f"7. camera lap      : {r['sim_s_per_wall_s']:.1f} simulated s per wall s [target >= {CAMERA_LAP_TARGET:g}: "
+        f"{_mark(r['sim_s_per_wall_s'], CAMERA_LAP_TARGET)}] ({r['scenario']} with position_source = camera, "
+        f"velocity_source = estimated, {r['simulated_s']:.1f} s simulated, {r['frames']} frames, {r['fixes']} fixes; "
+        f"{r['sim_s_per_cpu_s']:.1f} per CPU s; {r['sim_s_per_wall_s'] / r['local_floor_sim_s_per_wall_s']:.3f} of "
+        f"the floor here, {r['local_floor_sim_s_per_wall_s']:.0f} sim s/wall s)")
+    say(f"   split (wall)    : rendering {100 * r['render_wall_s'] / w:.0f}%, detection {100 * r['detect_wall_s'] / w:.0f}%, "
+        f"physics, kernels and engine {100 * r['rest_wall_s'] / w:.0f}%; per frame rendering "
+        f"{1e3 * r['render_wall_s'] / max(r['frames'], 1):.1f} ms, detection {1e3 * r['detect_wall_s'] / max(r['frames'], 1):.1f} ms")
+    return r
+
+
 MEASUREMENTS = {"floor": measure_floor, "run": measure_run, "lockstep": measure_lockstep, "memory": measure_memory,
-                "render": measure_render, "tune": measure_tune}
+                "render": measure_render, "tune": measure_tune, "camera_lap": measure_camera_lap}
 """What a measurement process can be asked for (_child_main)."""
 
 
@@ -875,6 +947,7 @@ def main(quick: bool = False, main_job: bool = False, out=sys.stdout) -> int:
         f"{own['children_mib']:.0f} MiB (largest measurement process)")
 
     startup_figure(say, quick=quick)  # 6. start-up
+    camera_lap_figure(say, quick=quick)  # 7. the camera in the loop
     say(f"bench took {time.perf_counter() - t_start:.0f} s")
     return 0
 

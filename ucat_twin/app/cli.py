@@ -405,8 +405,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_float("--duration"), default=None,
                    help="simulated s per run (default: one lap)")
     p.add_argument("--only", nargs="+", default=None, metavar="READING",
-                   help="only these readings (paper_gains_plant_model, paper_gains_lab_sim_model, tuned_gains)")
+                   help="only these readings (paper_gains_plant_model, paper_gains_lab_sim_model, tuned_gains, "
+                   "camera_in_the_loop)")
     p.add_argument("--no-campaign", action="store_true", help="the ten paper runs only, no robustness campaign")
+    p.add_argument("--merge", action="store_true", help="keep the readings of OUT/readings.json that this run does "
+                   "not compute (e.g. --only camera_in_the_loop --merge: the camera reading alone)")
     p.set_defaults(func=cmd_readings)
     return ap
 
@@ -633,7 +636,7 @@ def cmd_readings(args) -> int:
     check_writable_dir(args.out)
     return readings.run_cli(args.out, keys=args.only, samples=args.samples, workers=args.workers,
                             duration=args.duration, runs_dir=args.runs or readings.DEFAULT_RUNS,
-                            campaign=not args.no_campaign)
+                            campaign=not args.no_campaign, merge=args.merge)
 
 
 def _int_option(name: str, text: str, lo: int) -> int:

@@ -1,4 +1,4 @@
-"""``ucat-twin readings``: the paper's claims under three readings of its trial, side by side.
+"""``ucat-twin readings``: the paper's claims under four readings of its trial, side by side.
 
 The paper tuned both controllers on its robot in the nominal case and ran the faults with the
 gains frozen (Sec. 4.1); its SMC (Eq. 44) uses the authors' own model M of the robot, which they
@@ -15,7 +15,12 @@ set's uncertainty box) in each of three readings:
 (c) ``tuned_gains``: the gains ``ucat-twin tune`` found on this plant's nominal lap
     (``scenarios/gains/tuned_pid.toml``, ``scenarios/gains/tuned_smc.toml``), frozen for every
     fault run, with the nominal model they were tuned with (the file's ``[controller]`` fields, as
-    a scenario that bases on the file gets them).
+    a scenario that bases on the file gets them);
+(d) ``camera_in_the_loop``: reading (a) with the robot's own sensing, as on the robot (Sec. 4.1):
+    position fixes from the hull camera's marker detections, position and velocity from the state
+    estimator (``[sensors] position_source = "camera"``, ``velocity_source = "estimated"``); the
+    ten runs only (no campaign). ``--only camera_in_the_loop --merge`` recomputes it alone and
+    keeps the other readings of the existing readings.json.
 
 Each reading changes the scenarios only: the plants, faults, seeds and the claims table are the
 same. No reading, band or tuning objective was chosen by looking at the fault runs or at the
@@ -65,6 +70,10 @@ class Reading:
     gains_files: dict
     """controller type -> gains file under scenarios/ whose ``[controller.<type>]`` table replaces
     the scenario's gains (empty: the paper's Tables 4 and 5)."""
+    sensors: dict = dataclasses.field(default_factory=dict)
+    """``[sensors]`` fields set in every scenario (the camera reading's sources)."""
+    campaign: bool = True
+    """False: the ten paper runs only (the camera reading: 640 camera laps are beyond its budget)."""
 
 
 READINGS: tuple[Reading, ...] = (
@@ -77,6 +86,10 @@ READINGS: tuple[Reading, ...] = (
     Reading("tuned_gains", "(c) gains tuned on nominal, frozen",
             "the gains ucat-twin tune found on this plant's nominal lap, the same for every fault run",
             {}, {"pid": "gains/tuned_pid.toml", "smc": "gains/tuned_smc.toml"}),
+    Reading("camera_in_the_loop", "(d) camera in the loop, paper gains, model = plant",
+            "reading (a) with the robot's own sensing: position from the hull camera's marker fixes "
+            "(position_source = camera), position and velocity from the Kalman filter (velocity_source = estimated)",
+            {"nominal_model": "plant"}, {}, {"position_source": "camera", "velocity_source": "estimated"}, False),
 )
 READING_KEYS = tuple(r.key for r in READINGS)
 
@@ -119,6 +132,8 @@ def reading_scenario(reading: Reading, base, scenario_dir: Path | None = None):
     data = copy.deepcopy(base.to_dict())
     ctl = data.setdefault("controller", {})
     ctl.update(reading.controller)
+    if reading.sensors:
+        data["sensors"] = {**(data.get("sensors") or {}), **reading.sensors}
     ctype = ctl.get("type")
     if ctype in reading.gains_files:
         # as a scenario that bases on the gains file: its [controller] fields over the scenario's
@@ -220,10 +235,10 @@ def run_readings(*, keys: Sequence[str] = READING_KEYS, samples: int | None = No
             progress(f"{reading.key}: the ten paper runs")
         metrics = paper_runs(reading, duration, scenario_dir)
         entry["runs"] = {n: {k: m.get(k) for k in ("complete", "rms", "rms_position", "saturation_fraction", "gains",
-                                                    "nominal_model")}
+                                                    "nominal_model", "fix_error", "estimator") if k in m}
                          for n, m in metrics.items()}
         entry["claims"] = claims_from_metrics(metrics)
-        if campaign:
+        if campaign and reading.campaign:
             if progress:
                 progress(f"{reading.key}: campaign {CAMPAIGN}")
             entry["robustness"] = robustness(reading, Path(runs_dir) / reading.key / CAMPAIGN, samples=samples,
@@ -249,7 +264,7 @@ def readings_markdown(study: dict) -> str:
 
     rd = study["readings"]
     bands = study["bands"]
-    lines = ["The paper's claims in three readings of its trial: the verdict on the ten paper runs, one column "
+    lines = [f"The paper's claims in {len(rd)} readings of its trial: the verdict on the ten paper runs, one column "
              "per reading" + (f" (runs of {study['duration']:g} s, not one lap: a quick configuration)"
                               if study.get("duration") else "") + ".", ""]
     for r in rd:
@@ -275,8 +290,51 @@ def readings_markdown(study: dict) -> str:
             ids = [f"{c['id']}@{100 * b:g}" for b in bands] if c["banded"] else [c["id"]]
             cells = [" / ".join(_fraction(t.get(i)) for i in ids) for t in tables]
             lines.append(f"| {c['title']} | " + " | ".join(cells) + " |")
+    lines += _sensing_lines(rd)
     lines += ["", study["statement"]]
     return "\n".join(lines) + "\n"
+
+
+def _sensing_lines(rd: list) -> list[str]:
+    """Per reading whose runs carry the estimator's metrics: per run the position RMS, the fixes'
+    error against the truth, the detection rate and the estimate's error."""
+    out: list[str] = []
+    for r in rd:
+        runs = {n: m for n, m in (r.get("runs") or {}).items() if m.get("fix_error")}
+        if not runs:
+            continue
+        out += ["", f"Sensing in {r['label']}: per run the 3-D position RMS, the position fixes' horizontal error "
+                "against the truth (mean / p95 / max), the share of camera frames that gave a fix, the mean fix "
+                "latency, and the RMS of the estimate minus the truth (position x, y; body velocity u, v).", "",
+                "| run | position RMS (m) | fix error mean / p95 / max (m) | detection rate | latency (s) | "
+                "estimate x / y (m) | estimate u / v (m/s) |", "|---|---|---|---|---|---|---|"]
+        for n, m in runs.items():
+            fe, es = m["fix_error"], m.get("estimator") or {}
+            pos = m.get("rms_position")
+            out.append(f"| {n} | {'-' if pos is None else f'{pos:.3f}'} | {fe['mean_m']:.4f} / {fe['p95_m']:.4f} / "
+                       f"{fe['max_m']:.4f} | {fe['detection_rate']:.3f} | {fe['latency_mean_s']:.3f} | "
+                       f"{es.get('rms_x', 0.0):.4f} / {es.get('rms_y', 0.0):.4f} | "
+                       f"{es.get('rms_u', 0.0):.4f} / {es.get('rms_v', 0.0):.4f} |")
+    return out
+
+
+def merged_study(path: Path, study: dict) -> dict:
+    """``study`` with the readings it did not run taken from the study already at ``path``
+    (``readings --merge``: one reading recomputed alone, the others kept), in READINGS' order.
+    A study of another run length (``duration``) is not merged: ConfigError."""
+    path = Path(path)
+    if not path.is_file():
+        return study
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+        kept = {r["key"]: r for r in old["readings"]}
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"--merge: {path} is not a readings file ({' '.join(str(err).split())})") from None
+    if old.get("duration") != study.get("duration"):
+        raise ConfigError(f"--merge: {path} holds runs of duration {old.get('duration')!r}, not "
+                          f"{study.get('duration')!r}; allowed: the same --duration")
+    kept.update({r["key"]: r for r in study["readings"]})
+    return {**study, "readings": [kept[k] for k in READING_KEYS if k in kept]}
 
 
 def check_out(folder: Path) -> Path:
@@ -288,7 +346,7 @@ def check_out(folder: Path) -> Path:
 
 def run_cli(out: Path, *, keys: Sequence[str] | None = None, samples: int | None = None, workers: int | None = None,
             duration: float | None = None, runs_dir: Path = DEFAULT_RUNS, campaign: bool = True, stream=None,
-            scenario_dir: Path | None = None) -> int:
+            scenario_dir: Path | None = None, merge: bool = False) -> int:
     """The command: check the options, run every reading, write OUT/readings.md and .json
     (``scenario_dir``: where the gains files are looked for, default the shipped scenarios/)."""
     import sys
@@ -313,6 +371,8 @@ def run_cli(out: Path, *, keys: Sequence[str] | None = None, samples: int | None
     study = run_readings(keys=keys, samples=samples, workers=workers, duration=duration, runs_dir=runs_dir,
                          campaign=campaign, progress=lambda text: print(text, file=stream, flush=True),
                          scenario_dir=scenario_dir)
+    if merge:
+        study = merged_study(out / "readings.json", study)
     md = readings_markdown(study)
     text = json_text(findings_jsonable(study))
     out.mkdir(parents=True, exist_ok=True)
@@ -323,4 +383,4 @@ def run_cli(out: Path, *, keys: Sequence[str] | None = None, samples: int | None
 
 
 __all__ = ["CAMPAIGN", "READINGS", "READING_KEYS", "Reading", "STATEMENT", "paper_runs", "reading_campaign",
-           "reading_scenario", "readings_markdown", "robustness", "run_cli", "run_readings"]
+           "reading_scenario", "readings_markdown", "robustness", "run_cli", "run_readings", "merged_study"]

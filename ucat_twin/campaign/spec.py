@@ -64,6 +64,7 @@ from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import DOF_NAMES, FIN_NAMES, WaterParams
 from ucat_twin.core.paramsets import parameter_set, vary
 from ucat_twin.control.nominal_model import NOMINAL_MODELS, SCALE_AXES, scale_allowed
+from ucat_twin.plant.sensors import MAX_FIX_LATENCY, POSITION_SOURCES, VELOCITY_SOURCES
 from ucat_twin.plant.scene import OPEN_WATER_SEABED_DEPTH, OPEN_WATER_SPAN, scene_limits
 from ucat_twin.sim.scenario import (
     PAPER_SCENARIOS,
@@ -168,6 +169,17 @@ _AXIS_LIST = (
     AxisDef("attitude_noise", "float", "rad", "sensor noise on phi, theta, psi", 0.0, math.pi),
     AxisDef("rate_noise", "float", "rad/s", "sensor noise on p, q, r", 0.0, 10.0),
     AxisDef("fin_angle_noise", "float", "rad", "sensor noise on the fin hinge angles", 0.0, math.pi),
+    AxisDef("position_source", "choice", "", "where the position fixes come from ([sensors] position_source): "
+            "ideal (the true state) | camera (the hull camera's marker detections; the bases' scene must be "
+            "the pool)", choices=POSITION_SOURCES),
+    AxisDef("velocity_source", "choice", "", "the controllers' linear velocities ([sensors] velocity_source): "
+            "ideal | estimated (the Kalman filter's)", choices=VELOCITY_SOURCES),
+    AxisDef("fix_latency", "float", "s", "delay of a position fix from the true state ([sensors] fix_latency; "
+            "needs the filter)", 0.0, MAX_FIX_LATENCY),
+    AxisDef("fix_dropout", "float", "-", "probability that a position fix from the true state is lost",
+            0.0, 1.0, hi_open=True),
+    AxisDef("camera_noise", "float", "grey levels", "std of the camera image's Gaussian pixel noise "
+            "([sensors.camera] noise; used with position_source = camera)", 0.0, 100.0),
     AxisDef("initial_x", "float", "m", "initial north position (the rest of the pose from the base, "
             "or the pool's recommended start); each sample's scene limits it (the pool: inside its walls, "
             f"|x| <= {_POOL_LIMITS[0]:g} m; open water: its span)", -OPEN_WATER_SPAN, OPEN_WATER_SPAN),
@@ -184,6 +196,7 @@ AXES: dict[str, AxisDef] = {a.name: a for a in _AXIS_LIST}
 """Every axis a campaign may vary, by name."""
 _FAULT_AXES = ("fault_fin", "fault_kind", "fault_time", "fault_effectiveness")
 _NOISE_AXES = ("position_noise", "depth_noise", "attitude_noise", "rate_noise", "fin_angle_noise")
+_SENSING_AXES = ("position_source", "velocity_source", "fix_latency", "fix_dropout")
 _INITIAL_AXES = {"initial_x": 0, "initial_y": 1, "initial_z": 2, "initial_psi": 5}
 
 
@@ -455,6 +468,14 @@ def apply_point(base: Scenario, point: dict, duration: float | None = None) -> d
     for k in _NOISE_AXES:
         if k in point:
             data["sensors"] = dict(data["sensors"], **{k: float(point[k])})
+    for k in _SENSING_AXES:  # the estimator's and the camera's [sensors] fields
+        if k in point:
+            v = point[k]
+            data["sensors"] = dict(data["sensors"], **{k: v if isinstance(v, str) else float(v)})
+    if "camera_noise" in point:
+        sens = dict(data["sensors"])
+        sens["camera"] = dict(sens.get("camera") or {}, noise=float(point["camera_noise"]))
+        data["sensors"] = sens
     if any(k in point for k in _INITIAL_AXES):
         from ucat_twin.plant.scene import POOL_START_NED
 
