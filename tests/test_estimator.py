@@ -207,3 +207,16 @@ def test_sensor_params_refuse_bad_sensing_values():
         SensorParams(position_source="gps")
     assert SensorParams(velocity_source="estimated", fix_latency=0.1).estimator
     assert not SensorParams().estimator and SensorParams().ideal
+
+
+def test_the_cli_refuses_the_camera_over_open_water_in_one_line_and_writes_nothing(tmp_path, capsys):
+    from ucat_twin.app.cli import main
+
+    f = tmp_path / "cam_open.toml"
+    f.write_text('name = "cam_open"\nduration = 1.0\n[controller]\ntype = "smc"\n[sensors]\n'
+                 'position_source = "camera"\nvelocity_source = "estimated"\n[scene]\nkind = "open_water"\n')
+    out = tmp_path / "out"
+    assert main(["run", str(f), "--out", str(out)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "sensors.position_source" in err[0] and "open_water" in err[0]
+    assert "Traceback" not in err[0] and not out.exists()
