@@ -220,3 +220,89 @@ def test_the_cli_refuses_the_camera_over_open_water_in_one_line_and_writes_nothi
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "sensors.position_source" in err[0] and "open_water" in err[0]
     assert "Traceback" not in err[0] and not out.exists()
+
+
+# ------------------------------------------------------------------------ the camera in the loop
+_CAMERA_LAP = """
+import json, os, sys
+os.environ["MUJOCO_GL"] = "egl"
+import dataclasses
+import numpy as np
+from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+from ucat_twin.sim.loop import Simulation
+try:
+    import cv2  # noqa: F401
+    from ucat_twin.plant.camera import CameraSensor, CameraParams
+    from ucat_twin.plant.mjcf import build_model
+    import mujoco
+    m = build_model(scene="pool"); d = mujoco.MjData(m)
+    cam = CameraSensor(m, CameraParams())
+except Exception as e:
+    print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+out = {}
+from ucat_twin.plant.camera import place_robot
+place_robot(m, d, (0.4, -0.2, 0.3, 0.0, 0.0, 0.5))
+a = cam.render(d); b = cam.render(d); c = CameraSensor(m, CameraParams()).render(d)
+out["render_same"] = bool(np.array_equal(a, b) and np.array_equal(a, c))
+base = load_scenario(SCENARIO_DIR / "nominal_smc.toml")
+sens = dataclasses.replace(base.sensors, position_source="camera", velocity_source="estimated")
+lap = Simulation(dataclasses.replace(base, sensors=sens)).run()
+ideal = Simulation(base).run()
+out["lap"] = dict(complete=lap.complete, finite=bool(np.all(np.isfinite(lap.log.data))), rows=len(lap.log),
+                  metrics={k: lap.metrics[k] for k in ("rms_position", "fix_error", "estimator")},
+                  fused=float(lap.log["fix_fused"].sum()), ideal_rms_position=ideal.metrics["rms_position"])
+short = dataclasses.replace(base, duration=3.0, sensors=sens)
+r1, r2 = Simulation(short).run(), Simulation(short).run()
+r3 = Simulation(short).run(on_tick=lambda sim: None)  # the tick-by-tick path (a renderer's)
+out["same_compiled"] = bool(np.array_equal(r1.log.data, r2.log.data))
+out["same_tick_path"] = bool(np.array_equal(r1.log.data, r3.log.data))
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def camera_lap():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("cv2")
+    res = subprocess.run([sys.executable, "-c", _CAMERA_LAP], capture_output=True, text=True,
+                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"camera unavailable: {out['skip']}")
+    return out
+
+
+def test_a_camera_in_the_loop_nominal_lap_completes_with_its_fixes_and_estimate(camera_lap):
+    """nominal_smc, one lap, position from the hull camera's marker fixes and position and
+    velocity from the filter: it completes with every logged number finite; a frame every
+    1 / CAMERA_RATE s from t = 0; every fix fused but the last in flight; the fixes' error within
+    the camera's round-trip bound (CAMERA_FIX_STD); the position RMS of the lap is stated beside
+    the ideal lap's."""
+    from ucat_twin.plant.camera import CameraParams
+    from ucat_twin.plant.sensors import CAMERA_RATE
+    from ucat_twin.sim.scenario import ONE_LAP
+
+    lap = camera_lap["lap"]
+    assert lap["complete"] and lap["finite"] and lap["rows"] == round(ONE_LAP / T)
+    fe = lap["metrics"]["fix_error"]
+    assert fe["frames"] == math.floor(ONE_LAP * CAMERA_RATE + 1e-9) + 1
+    assert fe["dropped"] == 0 and fe["stale"] == 0 and fe["detection_rate"] == fe["fixes"] / fe["frames"] > 0.5
+    assert fe["fixes"] - fe["fused"] <= 1 and lap["fused"] == fe["fused"]
+    assert fe["mean_m"] <= fe["p95_m"] <= fe["max_m"] and fe["mean_m"] < est.CAMERA_FIX_STD
+    assert fe["latency_mean_s"] == pytest.approx(CameraParams().latency, abs=1e-9)  # the camera's stated latency
+    e = lap["metrics"]["estimator"]
+    assert e["position_source"] == "camera" and e["rms_x"] < est.CAMERA_FIX_STD and e["rms_y"] < est.CAMERA_FIX_STD
+    # stated, not bounded by a tuned number: the lap's position RMS with the camera and without
+    print(f"camera lap rms_position {lap['metrics']['rms_position']:.4f} m, ideal {lap['ideal_rms_position']:.4f} m")
+    assert math.isfinite(lap["metrics"]["rms_position"])
+
+
+def test_a_camera_run_is_deterministic_on_both_paths_and_the_render_repeats(camera_lap):
+    assert camera_lap["render_same"]  # the same state renders the same image (a fresh sensor too)
+    assert camera_lap["same_compiled"]  # the same scenario and seed: the same numbers, bit for bit
+    assert camera_lap["same_tick_path"]  # tick by tick (as a renderer steps it): the same numbers

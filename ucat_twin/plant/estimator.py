@@ -66,9 +66,10 @@ quoted as the upper edge of the bin that holds it (capped by the largest error).
 FIX_STD_FLOOR = 0.001
 """m: the filter's std of a fix from the true state when position_noise is 0 (a 1 mm floor: a
 Kalman gain of exactly one would make the velocity a raw difference of fixes)."""
-CAMERA_FIX_STD = 0.01
-"""m: the filter's std of a camera fix (Twin's modelling choice, of the order of the marker
-pose's error at the lap's 0.3 m depth; the camera page measures the real one)."""
+CAMERA_FIX_STD = 0.005
+"""m: the filter's std of a camera fix: the camera's horizontal round-trip bound with at least
+ten markers in view (tests/test_camera.py, POS_TOL_M; measured there at most 1.4 mm), a bound
+fixed before any lap ran with the camera in the loop."""
 DEPTH_STD_FLOOR = 0.002
 """m: the pressure sensor's std floor when depth_noise is 0: a 0.2 mbar resolution
 (MS5837-class sensors) is 2 mm of water."""

@@ -355,10 +355,7 @@ class Engine:
         t = k * self.T
         es = self.SS[i, SS_EST:SS_EST + est.EST_S_SIZE]
         period = float(self.scenarios[i].sensors.fix_period)
-        nf = es[est.ES_NEXT_FRAME]
-        while nf <= t + 1e-9:
-            nf += period
-        es[est.ES_NEXT_FRAME] = nf
+        es[est.ES_NEXT_FRAME] = period * (math.floor((t + 1e-9) / period) + 1)  # frames at j / rate, no drift
         es[est.ES_FRAMES] += 1.0
         fix = self.camera(i).fix(self.get_data(i), t)
         if fix is not None:
