@@ -738,14 +738,18 @@ def camera_lap_figure(say, quick: bool = False) -> dict | None:
         say(f"7. camera lap      : unavailable ({' '.join(str(err).split())})")
         return None
     w = r["wall_s"]
-    say(f"7. camera lap      : {r['sim_s_per_wall_s']:.1f} simulated s per wall s [target >= {CAMERA_LAP_TARGET:g}: "
-        f"{_mark(r['sim_s_per_wall_s'], CAMERA_LAP_TARGET)}] ({r['scenario']} with position_source = camera, "
+    say(f"7. camera lap      : {r['sim_s_per_wall_s']:.1f} simulated s per wall s, {r['sim_s_per_cpu_s']:.1f} per CPU s "
+        f"[target >= {CAMERA_LAP_TARGET:g} on one core: {_mark(r['sim_s_per_wall_s'], CAMERA_LAP_TARGET)} by wall time, "
+        f"{_mark(r['sim_s_per_cpu_s'], CAMERA_LAP_TARGET)} by CPU time; on CPU {100 * r['cpu_s'] / w:.0f}% of the wall "
+        f"time, other processes {r['others_cpus']:.2f} CPUs] ({r['scenario']} with position_source = camera, "
         f"velocity_source = estimated, {r['simulated_s']:.1f} s simulated, {r['frames']} frames, {r['fixes']} fixes; "
-        f"{r['sim_s_per_cpu_s']:.1f} per CPU s; {r['sim_s_per_wall_s'] / r['local_floor_sim_s_per_wall_s']:.3f} of "
+        f"{r['sim_s_per_wall_s'] / r['local_floor_sim_s_per_wall_s']:.3f} of "
         f"the floor here, {r['local_floor_sim_s_per_wall_s']:.0f} sim s/wall s)")
     say(f"   split (wall)    : rendering {100 * r['render_wall_s'] / w:.0f}%, detection {100 * r['detect_wall_s'] / w:.0f}%, "
         f"physics, kernels and engine {100 * r['rest_wall_s'] / w:.0f}%; per frame rendering "
-        f"{1e3 * r['render_wall_s'] / max(r['frames'], 1):.1f} ms, detection {1e3 * r['detect_wall_s'] / max(r['frames'], 1):.1f} ms")
+        f"{1e3 * r['render_wall_s'] / max(r['frames'], 1):.1f} ms, detection {1e3 * r['detect_wall_s'] / max(r['frames'], 1):.1f} ms; "
+        f"by CPU time rendering {100 * r['render_cpu_s'] / r['cpu_s']:.0f}%, detection {100 * r['detect_cpu_s'] / r['cpu_s']:.0f}%, "
+        f"the rest {100 * r['rest_cpu_s'] / r['cpu_s']:.0f}%")
     return r
 
 
