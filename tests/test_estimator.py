@@ -256,6 +256,12 @@ r1, r2 = Simulation(short).run(), Simulation(short).run()
 r3 = Simulation(short).run(on_tick=lambda sim: None)  # the tick-by-tick path (a renderer's)
 out["same_compiled"] = bool(np.array_equal(r1.log.data, r2.log.data))
 out["same_tick_path"] = bool(np.array_equal(r1.log.data, r3.log.data))
+from ucat_twin.sim.engine import Engine
+eng = Engine([short, short.with_overrides(seed=7)], nthread=2)
+eng.run()
+out["batch_lanes"] = len(eng.lanes)
+out["same_batched"] = bool(np.array_equal(eng.log(0).data, r1.log.data))
+eng.close()
 print(json.dumps(out))
 """
 
@@ -306,3 +312,21 @@ def test_a_camera_run_is_deterministic_on_both_paths_and_the_render_repeats(came
     assert camera_lap["render_same"]  # the same state renders the same image (a fresh sensor too)
     assert camera_lap["same_compiled"]  # the same scenario and seed: the same numbers, bit for bit
     assert camera_lap["same_tick_path"]  # tick by tick (as a renderer steps it): the same numbers
+    # in a lockstep batch (one lane: the camera's GL context stays in the calling thread) sim 0 has
+    # the numbers it has alone
+    assert camera_lap["batch_lanes"] == 1 and camera_lap["same_batched"]
+
+
+def test_the_campaign_axes_set_the_sensing_fields():
+    from ucat_twin.campaign.spec import AXES, apply_point
+    from ucat_twin.sim.scenario import scenario_from_dict
+
+    base = _short(1.0)
+    sc = scenario_from_dict(apply_point(base, {"position_source": "camera", "velocity_source": "estimated",
+                                               "camera_noise": 4.0, "fix_latency": 0.0}))
+    assert sc.sensors.position_source == "camera" and sc.sensors.velocity_source == "estimated"
+    assert sc.sensors.camera.noise == 4.0 and sc.sensors.estimator
+    sc = scenario_from_dict(apply_point(base, {"velocity_source": "estimated", "fix_latency": 0.1,
+                                               "fix_dropout": 0.25}))
+    assert (sc.sensors.fix_latency, sc.sensors.fix_dropout, sc.sensors.position_source) == (0.1, 0.25, "ideal")
+    assert AXES["fix_dropout"].inside(0.0) and not AXES["fix_dropout"].inside(1.0)

@@ -387,11 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated s per run (default: one lap)")
     p.set_defaults(func=cmd_diagnose)
 
-    p = sub.add_parser("readings", help="the paper's claims in three readings of its trial, side by side",
+    p = sub.add_parser("readings", help="the paper's claims in four readings of its trial, side by side",
                        description="Run the ten paper runs and the findings_robustness campaign in each reading: "
                        "(a) the paper's gains with the plant as the SMC's nominal model, (b) the paper's gains with "
                        "the lab_sim model, (c) gains tuned on the nominal lap (scenarios/gains/tuned_*.toml), "
-                       "frozen; write OUT/readings.md (one verdict column per reading, the robustness fractions) "
+                       "frozen, (d) reading (a) with the camera in the loop and the state estimator (the ten runs "
+                       "only); write OUT/readings.md (one verdict column per reading, the robustness fractions) "
                        "and OUT/readings.json. A reading that cannot be built is reported as not available.",
                        epilog="examples:\n  ucat-twin readings                       # full: 3 x (10 + 640) laps\n"
                        "  ucat-twin readings --samples 2 --duration 5 --out quick-look   # a quick look",

@@ -5,7 +5,10 @@ This is the only stepping path. A normal run, a render and the viewer are a batc
 many. Per control tick k (time t = k T), for every active simulation i::
 
     faults due at this tick       Python (rare): Simulation.fail -> controller, then twin rows/gains
-    tick_pre_kernel               compiled: sensors (Measurement row), controller (guidance ->
+    camera frame                  Python, only with [sensors] position_source = "camera", once per
+                                  frame (E_CAMERA): render, detect, queue the fix (Engine._camera_frame)
+    tick_pre_kernel               compiled: sensors (Measurement row; the state estimator, when on,
+                                  inside the sensors' kernel: ucat_twin.plant.estimator), controller (guidance ->
                                   law -> allocation -> command filters), fin set-points and the
                                   hull's applied wrench written into row i of the MuJoCo arrays
     hooks                         Python, only for a sim whose law is a Python ControlLaw or
