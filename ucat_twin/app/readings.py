@@ -53,7 +53,8 @@ CAMPAIGN = "findings_robustness"
 """The campaign each reading runs (scenarios/campaigns/findings_robustness.toml)."""
 DEFAULT_RUNS = Path("runs") / "readings"
 STATEMENT = ("No reading, band or tuning objective was chosen by looking at the fault runs or at the claims' "
-             "verdicts: the three readings are the ones the paper's text allows, the claims' readings and bands "
+             "verdicts: the readings are the three the paper's text allows and the paper's own sensing (the camera "
+             "in the loop, with the estimator's model and noise stated before it ran), the claims' readings and bands "
              "were written from its words, and the tuning objective was fixed, before any of them was run; the "
              "results are reported whatever they are.")
 
