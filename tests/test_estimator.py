@@ -330,3 +330,31 @@ def test_the_campaign_axes_set_the_sensing_fields():
                                                "fix_dropout": 0.25}))
     assert (sc.sensors.fix_latency, sc.sensors.fix_dropout, sc.sensors.position_source) == (0.1, 0.25, "ideal")
     assert AXES["fix_dropout"].inside(0.0) and not AXES["fix_dropout"].inside(1.0)
+
+
+def test_the_video_renderer_does_not_change_a_camera_run(tmp_path):
+    """The camera is a sensor with its own renderer: a run rendered to MP4 (the chase camera's
+    frames interleaved with the hull camera's) logs the numbers of the same run headless."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("cv2")
+    base = Path(__file__).resolve().parents[1] / "scenarios" / "nominal_smc.toml"
+    f = tmp_path / "cam_short.toml"
+    f.write_text(f'name = "cam_short"\nbase = "{base.as_posix()}"\nduration = 1.0\n[sensors]\n'
+                 'position_source = "camera"\nvelocity_source = "estimated"\n')
+    env = dict(os.environ, MUJOCO_GL="egl")
+    cmd = [sys.executable, "-m", "ucat_twin"]
+    r = subprocess.run(cmd + ["render", str(f), "--out", str(tmp_path / "video"), "--width", "160", "--height", "96",
+                              "--jobs", "1"], capture_output=True, text=True, env=env, timeout=600)
+    if r.returncode != 0 and ("EGL" in r.stderr or "render" in r.stderr.lower() and "GL" in r.stderr):
+        pytest.skip(f"no offscreen GL here: {r.stderr.strip()[-200:]}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    h = subprocess.run(cmd + ["run", str(f), "--out", str(tmp_path / "headless")], capture_output=True, text=True,
+                       env=env, timeout=600)
+    assert h.returncode == 0, h.stderr[-2000:]
+    a = (tmp_path / "video" / "runs" / "cam_short" / "log.csv").read_text()
+    b = (tmp_path / "headless" / "cam_short" / "log.csv").read_text()
+    assert a == b and len(a.splitlines()) == 101

@@ -307,6 +307,8 @@ class Engine:
             nthread = 1  # the camera's GL context lives in the calling thread: one lane
         self._setup_physics(nthread)
         self.cameras: dict[int, object] = {}
+        self.camera_fixes: dict[int, list] = {i: [] for i in self._camera_sims}
+        """Per camera sim, per fix: (t_image, n_markers, reproj_px, horizontal error against the truth in m)."""
         for i in self._camera_sims:  # the frame at t = 0 (tick 0's measurement is taken above)
             self._camera_frame(i, 0)
 
@@ -365,6 +367,9 @@ class Engine:
             eta = self.PS[i, pk.PS_ETA:pk.PS_ETA + 2]  # the true pose at the image's time
             est.push_fix_kernel(es, float(fix.t_image), float(fix.t_ready), float(fix.x), float(fix.y),
                                 float(fix.x) - float(eta[0]), float(fix.y) - float(eta[1]))
+            ex, ey = float(fix.x) - float(eta[0]), float(fix.y) - float(eta[1])
+            self.camera_fixes[i].append((float(fix.t_image), int(fix.n_markers), float(fix.reproj_px),
+                                         math.hypot(ex, ey)))
 
     def close(self) -> None:
         """Free the cameras' GL contexts (a run without a camera holds none)."""
@@ -576,6 +581,11 @@ class Engine:
         if sp.estimator:  # the fixes' error and the estimate's (ucat_twin.plant.estimator)
             es = self.SS[i, SS_EST:SS_EST + est.EST_S_SIZE]
             m["fix_error"] = est.fix_error_summary(es)
+            recs = self.camera_fixes.get(i)
+            if recs:  # the camera's fixes: markers matched and reprojection error
+                m["fix_error"]["markers_mean"] = float(np.mean([r[1] for r in recs]))
+                m["fix_error"]["markers_min"] = int(min(r[1] for r in recs))
+                m["fix_error"]["reproj_px_mean"] = float(np.mean([r[2] for r in recs]))
             m["estimator"] = {"position_source": sp.position_source, "velocity_source": sp.velocity_source,
                               **est.estimate_error_summary(es)}
         return m
