@@ -204,8 +204,16 @@ _ROUND_TRIP = textwrap.dedent(
         out.append(dict(eta=eta, truth=truth, ids=[] if ids is None else ids.ravel().tolist(),
                         corners=[c.reshape(4, 2).tolist() for c in corners],
                         fix=None if fix is None else fix.__dict__))
+    # the same state gives the same fix, bit for bit; the image model is seeded
+    place_robot(m, d, {poses!r}[1])
+    same = [cam.fix(d, 0.5).__dict__ for _ in range(2)]
     cam.close()
-    print(json.dumps(out))
+    noisy = []
+    for seed in (3, 3, 4):
+        with CameraSensor(m, CameraParams(blur=1.0, noise=8.0), seed=seed) as c:
+            img = c.render(d)
+            noisy.append(dict(fix=c.solve(*c.detect(img), 0.5).__dict__, checksum=int(img.astype(np.int64).sum())))
+    print(json.dumps(dict(frames=out, same=same, noisy=noisy)))
     """
 )
 
@@ -218,14 +226,27 @@ def round_trip():
                          env=env, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    if isinstance(out, dict) and "skip" in out:
+    if "skip" in out:
         pytest.skip(f"EGL unavailable: {out['skip']}")
     return out
 
 
+def test_round_trip_is_deterministic_and_the_image_model_is_seeded(round_trip):
+    a, b = round_trip["same"]
+    assert a == b  # render, detect and solve: the same numbers from the same state
+    n3, n3b, n4 = round_trip["noisy"]
+    assert n3 == n3b  # the same seed, the same noisy image and fix
+    assert n4["checksum"] != n3["checksum"]  # another seed, another noise
+    # blurred and noisy, still a fix, within the few-marker tolerance
+    eta = POSES[1]
+    for n in (n3, n4):
+        assert math.hypot(n["fix"]["x"] - eta[0], n["fix"]["y"] - eta[1]) <= POS_TOL_M[1]
+        assert n["fix"]["reproj_px"] > a["reproj_px"]
+
+
 def test_round_trip_finds_every_marker_in_view_with_its_corners(round_trip):
     w, h = CameraParams().width, CameraParams().height
-    for frame in round_trip:
+    for frame in round_trip["frames"]:
         expected = set()
         for i, uv in frame["truth"].items():
             uv = np.array(uv)
@@ -243,7 +264,7 @@ def test_round_trip_finds_every_marker_in_view_with_its_corners(round_trip):
 
 def test_round_trip_pose_within_the_stated_errors(round_trip):
     deep = 0
-    for frame in round_trip:
+    for frame in round_trip["frames"]:
         x, y, z, _, _, psi = frame["eta"]
         f = frame["fix"]
         if len(frame["ids"]) < CameraParams().min_markers:
@@ -324,3 +345,106 @@ def test_the_camera_refuses_a_model_without_the_marker_floor():
 
     with pytest.raises(ConfigError, match=r"the camera needs the pool's marker floor.*open_water"):
         CameraSensor(build_model(scene="open_water"))
+
+
+# --------------------------------------------------------------------------------------------
+# The survey of the nominal lap and bench's camera measurement (EGL in a subprocess)
+# --------------------------------------------------------------------------------------------
+
+_SURVEY = textwrap.dedent(
+    """
+    import json, os, sys
+    os.environ["MUJOCO_GL"] = "egl"
+    from ucat_twin.app import camera_survey, bench
+    try:
+        res = camera_survey.survey(duration=2.0, sweep_every=5, sweep_depths=(0.3, 1.1))
+    except Exception as e:
+        print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+    md = camera_survey.summary_markdown(res)
+    cam = bench.measure_camera(frames=5, reps=1)
+    res.pop("_frames")
+    # a camera watching every tick leaves the run's numbers alone, bit for bit
+    import numpy as np
+    from ucat_twin.plant.camera import CameraSensor
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+    sc = load_scenario(SCENARIO_DIR / "nominal_smc.toml").with_overrides(duration=0.5)
+    plain = Simulation(sc)
+    plain.run()
+    watched = Simulation(sc)
+    with CameraSensor(watched.twin.model, sc.sensors.camera) as c:
+        watched.run(on_tick=lambda s: c.fix(s.twin.data, s.t))
+    same = bool(np.array_equal(plain.log.data, watched.log.data)) and plain.result().metrics == watched.result().metrics
+    print(json.dumps(dict(res=res, md=md, cam=cam, same=same, rows=int(len(plain.log)))))
+    """
+)
+
+
+def test_survey_of_a_short_lap_and_the_camera_cost():
+    pytest.importorskip("cv2")
+    res = subprocess.run([sys.executable, "-c", _SURVEY], capture_output=True, text=True,
+                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"EGL unavailable: {out['skip']}")
+    r = out["res"]
+    assert r["frames"] == 20 and r["fixes"] == 20 and r["detection_rate"] == 1.0  # 2 s at 10 Hz, 0.3 m deep
+    assert r["markers_seen"]["min"] >= 15  # 0.89 m above the floor: 20-30 markers in view
+    assert r["horizontal_error_m"]["max"] < POS_TOL_M[0] and r["depth_error_m"]["max"] < DEPTH_TOL_M
+    assert r["heading_error_deg"]["max"] < PSI_TOL_DEG
+    shallow, deep = r["depth_sweep"]
+    assert (shallow["depth"], shallow["poses"], shallow["detection_rate"]) == (0.3, 4, 1.0)
+    assert deep["detection_rate"] == 0.0 and deep["camera_height"] == pytest.approx(0.09)  # too close to the floor
+    assert "| 20 | 100.0 % |" in out["md"]
+    c = out["cam"]
+    assert c["frames"] == 5 and c["fix_rate"] == 1.0
+    parts = sum(c[f"{k}_cpu_ms"] for k in ("physics", "render", "detect", "solve"))
+    assert c["frame_cpu_ms"] == pytest.approx(parts) and c["sim_s_per_cpu_s"] == pytest.approx(100.0 / parts)
+    assert c["local_floor_sim_s_per_wall_s"] > 0
+    assert out["same"] and out["rows"] >= 50  # rendering never changes the numbers of a run
+
+
+_INSET = textwrap.dedent(
+    """
+    import json, os, sys
+    os.environ["MUJOCO_GL"] = "egl"
+    import numpy as np
+    from ucat_twin.sim.loop import Simulation
+    from ucat_twin.sim.scenario import SCENARIO_DIR, load_scenario
+    from ucat_twin.viz.frames import FrameRenderer
+    from ucat_twin.viz.options import RenderOptions
+    from ucat_twin.viz.onboard import INSET_HEIGHT
+    sc = load_scenario(SCENARIO_DIR / "nominal_smc.toml").with_overrides(duration=0.5)
+    sim = Simulation(sc)
+    for _ in range(20):
+        sim.tick()
+    try:
+        plain = FrameRenderer(sim, RenderOptions(width=480, height=270))
+    except Exception as e:
+        print(json.dumps(dict(skip=repr(e)))); sys.exit(0)
+    a = plain.render(sim).copy(); plain.close()
+    with FrameRenderer(sim, RenderOptions(width=480, height=270, onboard=True)) as fr:
+        b = fr.render(sim).copy()
+    h = int(round(270 * INSET_HEIGHT)); w = int(round(h * 4 / 3))
+    diff = np.any(a != b, axis=2)
+    rows, cols = np.nonzero(diff)
+    print(json.dumps(dict(inset=[int(rows.min()), int(cols.min())], h=h, w=w, changed=int(diff.sum()),
+                          green=int(np.sum((b[..., 1] > 200) & (b[..., 0] < 90) & (b[..., 2] < 110))))))
+    """
+)
+
+
+def test_onboard_inset_draws_only_its_corner():
+    pytest.importorskip("cv2")
+    res = subprocess.run([sys.executable, "-c", _INSET], capture_output=True, text=True,
+                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"EGL unavailable: {out['skip']}")
+    # every changed pixel lies in the bottom-right inset (with its 2 px border), and markers are outlined
+    r0, c0 = out["inset"]
+    assert r0 >= 270 - out["h"] - 4 - 2 and c0 >= 480 - out["w"] - 4 - 2
+    assert out["changed"] > 0.8 * out["h"] * out["w"]
+    assert out["green"] > 50
