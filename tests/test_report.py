@@ -295,7 +295,7 @@ def test_folder_without_run_files_raises_config_error(tmp_path, paper_runs):
     with pytest.raises(ConfigError, match="metrics.json is not readable JSON"):
         runs.load_run(bad)
     (bad / "metrics.json").write_text((dirs[0] / "metrics.json").read_text())
-    with pytest.raises(ConfigError, match=r"log.csv: column 't' missing \(and 58 more\)"):
+    with pytest.raises(ConfigError, match=rf"log.csv: column 't' missing \(and {len(RunLog.columns) - 1} more\)"):
         runs.load_run(bad)
     with pytest.raises(ConfigError, match="empty list"):
         make_report([], tmp_path / "out")
