@@ -407,11 +407,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated s of the lap (default: one lap)")
     p.set_defaults(func=cmd_camera_survey)
 
-    p = sub.add_parser("readings", help="the paper's claims in three readings of its trial, side by side",
+    p = sub.add_parser("readings", help="the paper's claims in four readings of its trial, side by side",
                        description="Run the ten paper runs and the findings_robustness campaign in each reading: "
                        "(a) the paper's gains with the plant as the SMC's nominal model, (b) the paper's gains with "
                        "the lab_sim model, (c) gains tuned on the nominal lap (scenarios/gains/tuned_*.toml), "
-                       "frozen; write OUT/readings.md (one verdict column per reading, the robustness fractions) "
+                       "frozen, (d) reading (a) with the camera in the loop and the state estimator (the ten runs "
+                       "only); write OUT/readings.md (one verdict column per reading, the robustness fractions) "
                        "and OUT/readings.json. A reading that cannot be built is reported as not available.",
                        epilog="examples:\n  ucat-twin readings                       # full: 3 x (10 + 640) laps\n"
                        "  ucat-twin readings --samples 2 --duration 5 --out quick-look   # a quick look",
@@ -425,8 +426,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_float("--duration"), default=None,
                    help="simulated s per run (default: one lap)")
     p.add_argument("--only", nargs="+", default=None, metavar="READING",
-                   help="only these readings (paper_gains_plant_model, paper_gains_lab_sim_model, tuned_gains)")
+                   help="only these readings (paper_gains_plant_model, paper_gains_lab_sim_model, tuned_gains, "
+                   "camera_in_the_loop)")
     p.add_argument("--no-campaign", action="store_true", help="the ten paper runs only, no robustness campaign")
+    p.add_argument("--merge", action="store_true", help="keep the readings of OUT/readings.json that this run does "
+                   "not compute (e.g. --only camera_in_the_loop --merge: the camera reading alone)")
     p.set_defaults(func=cmd_readings)
     return ap
 
@@ -669,7 +673,7 @@ def cmd_readings(args) -> int:
     check_writable_dir(args.out)
     return readings.run_cli(args.out, keys=args.only, samples=args.samples, workers=args.workers,
                             duration=args.duration, runs_dir=args.runs or readings.DEFAULT_RUNS,
-                            campaign=not args.no_campaign)
+                            campaign=not args.no_campaign, merge=args.merge)
 
 
 def _int_option(name: str, text: str, lo: int) -> int:
