@@ -123,13 +123,13 @@ def reward_kernel(active, PS, INFO, c_sat, bounds, reward, out_of_pool):
 
 
 @njit
-def post_kernel(K, T, active, status, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row):
+def post_kernel(K, T, active, status, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn, warn0, row, SS):
     """The engine's post stage of tick K[i] for every active sim, then K[i] += 1; status[i] = E_*."""
     n = 0
     for i in range(active.shape[0]):
         if active[i]:
             status[i] = eg._post_one(i, K[i], T, PP, PS, CS, INFO, FC, ACC, LOG, log_every, qpos, qvel, mocap, warn,
-                                     warn0, row)
+                                     warn0, row, SS)
             K[i] += 1
             if status[i] != eg.E_OK:
                 n += 1
@@ -334,8 +334,11 @@ class TrackBatch:
     def _observe_slow(self, i: int) -> None:
         e = self.engine
         st = int(self.status[i])
-        if st == eg.E_REFILL:
-            e.twins[i].sensors.refill()
+        while st in (eg.E_REFILL, eg.E_CAMERA):
+            if st == eg.E_REFILL:
+                e.twins[i].sensors.refill()
+            else:
+                e._camera_frame(i, int(self.K[i]))
             st = int(eg.observe_one(i, self.K[i], self.T, e.MT, e.SP, e.SS, e.ZB, e.PS, e.CP, e.CS, e.MEAS, e.INFO))
         if st >= eg.E_HOOK:
             e.controllers[i].finish_step(st - eg.E_HOOK, float(self.K[i] * self.T), e.MEAS[i])  # raises its ConfigError
@@ -379,7 +382,7 @@ class TrackBatch:
             tw = e.twins[0]
             mujoco.mj_step(tw.model, tw.data, nstep=e.nsub)
         n_div = post_kernel(self.K, self.T, run, self.status, e.PP, e.PS, e.CS, e.INFO, e.FC, e.ACC, e.LOG, 0,
-                            lane.qpos, lane.qvel, lane.mocap, lane.warn, lane.warn0, lane.row)
+                            lane.qpos, lane.qvel, lane.mocap, lane.warn, lane.warn0, lane.row, e.SS)
         self.reward[:] = 0.0
         reward_kernel(run, e.PS, e.INFO, C_SAT, self.bounds, self.reward, self.out)
         terminated = run & self.out

@@ -214,6 +214,8 @@ def observe_one(i, k, T, MT, SP, SS, ZB, PS, CP, CS, MEAS, INFO):
     if MT[i] != k:
         if SP[i, SP_IDEAL] == 0.0 and SS[i, SS_CURSOR] > ZB.shape[1] - SENS_PER_TICK_MAX:
             return E_REFILL
+        if SP[i, SP_CAMERA] != 0.0 and k * T + 1e-9 >= SS[i, SS_NEXT_FRAME]:
+            return E_CAMERA  # as in _pre_one
         ps = PS[i]
         sensors_kernel(SP[i], SS[i], k * T, ps[pk.PS_ETA:pk.PS_ETA + 6], ps[pk.PS_NU:pk.PS_NU + 6],
                        ps[pk.PS_FIN:pk.PS_FIN + 4], ZB[i], MEAS[i])
@@ -615,6 +617,9 @@ class Engine:
         sc = scenario
         if sc.sim.control_period != self.scenarios[0].sim.control_period or sc.sim.timestep != self.scenarios[0].sim.timestep:
             raise ConfigError(f"scenario {sc.name!r}: its control period/time step differ from the engine's")
+        if (sc.sensors.position_source == "camera") != (i in self.camera_fixes):
+            raise ConfigError(f"scenario {sc.name!r}: position_source = {sc.sensors.position_source!r} differs from "
+                              f"sim {i}'s; a restart keeps whether a sim has a camera")
         self.twins[i].heal()  # a batch of one: the old twin's faults are in the model's own fields
         tw0 = self.twins[0]
         tw = build_twin(sc, scene=self._scene, parameters=parameters, model=tw0.model)
@@ -646,6 +651,9 @@ class Engine:
         self.refused[i] = []
         self.status[i] = E_OK
         lane.warn0[j] = lane.warn[j]
+        if i in self.camera_fixes:  # a camera sim: its fixes start afresh, with the frame at t = 0
+            self.camera_fixes[i] = []
+            self._camera_frame(i, 0)
 
     # -- the external-action input (ucat_twin.control.controller.EXTERNAL_INPUT) ----------------
     def set_command_mode(self, mode: str, sims=None) -> None:
