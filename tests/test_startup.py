@@ -178,11 +178,14 @@ def test_the_program_loads_no_gl_backend_for_run_and_main_leaves_it_alone(tmp_pa
             "argv = ['run', 'fr_smc', '--duration', '0.2', '--out', 'runs']\n"
             "sys.argv = ['ucat-twin', *argv]\n"
             "from ucat_twin.app import cli\n"
-            "try:\n"
-            "    rc = cli.entry() if os.environ['HOW'] == 'entry' else cli.main(argv)\n"
-            "except SystemExit as e:\n"
-            "    rc = e.code\n"
-            "print(json.dumps([rc, os.environ.get('MUJOCO_GL'), sorted(sys.modules)]))\n")
+            "def report(rc):\n"
+            "    print(json.dumps([rc, os.environ.get('MUJOCO_GL'), sorted(sys.modules)]), flush=True)\n"
+            "end = cli.exit_now\n"
+            "cli.exit_now = lambda rc: (report(rc), end(rc))\n"  # entry ends `run` here
+            "if os.environ['HOW'] == 'entry':\n"
+            "    cli.entry()\n"
+            "else:\n"
+            "    report(cli.main(argv))\n")
     base = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     base["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
     for how, user, expected in (("entry", None, "disable"), ("entry", "egl", "egl"), ("main", None, None)):
