@@ -362,3 +362,25 @@ def test_the_video_renderer_does_not_change_a_camera_run(tmp_path):
     a = (tmp_path / "video" / "runs" / "cam_short" / "log.csv").read_text()
     b = (tmp_path / "headless" / "cam_short" / "log.csv").read_text()
     assert a == b and len(a.splitlines()) == 101
+
+
+def test_cli_run_with_the_camera_in_the_loop_picks_offscreen_gl(tmp_path):
+    """`run` turns MuJoCo's GL off (it draws nothing) unless a scenario's onboard camera is in the
+    loop: then the program takes the offscreen backend instead, with MUJOCO_GL unset by the user."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from ucat_twin.sim.scenario import SCENARIO_DIR
+
+    pytest.importorskip("cv2")
+    (tmp_path / "cam.toml").write_text(
+        f'name = "cam_cli"\nbase = "{(SCENARIO_DIR / "nominal_smc.toml").as_posix()}"\nduration = 0.3\n'
+        '[sensors]\nposition_source = "camera"\nvelocity_source = "estimated"\n')
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    p = subprocess.run([sys.executable, "-m", "ucat_twin", "run", "cam.toml", "--out", "o"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    fe = json.loads((tmp_path / "o" / "cam_cli" / "metrics.json").read_text())["fix_error"]
+    assert fe["frames"] == 3 and fe["fixes"] == 3, fe

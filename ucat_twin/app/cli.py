@@ -498,6 +498,10 @@ def cmd_run(args) -> int:
     from ucat_twin.core.io import remove_empty_dirs
 
     scenarios = load_scenarios(args.scenarios, args.duration, args.seed)
+    if any(sc.sensors.position_source == "camera" for sc in scenarios):
+        from ucat_twin.viz.gl import use_offscreen_after_all
+
+        use_offscreen_after_all()  # the onboard camera renders: EGL rather than no GL at all
     sims = prepare_scenarios(scenarios, keep=True, log=args.log)  # all input validated before anything is written
     out = args.out
     created = check_writable_dir(out)

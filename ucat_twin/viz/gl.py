@@ -16,7 +16,7 @@ import os
 import sys
 
 __all__ = ["OFFSCREEN_BACKEND", "use_offscreen", "use_window", "mujoco_imported", "backend_for_command",
-           "HEADLESS_COMMANDS", "use_headless"]
+           "HEADLESS_COMMANDS", "use_headless", "use_offscreen_after_all"]
 
 OFFSCREEN_BACKEND = "egl"
 """the backend for offscreen rendering when the user chose none (headless, GPU or Mesa)."""
@@ -55,8 +55,26 @@ def use_headless(command: str | None) -> str | None:
     set it (before MuJoCo is imported); returns the backend in force. Only the program calls
     this, for its one command: ``main()`` called in a process that may render later (a test) must
     not turn rendering off for it."""
+    global _HEADLESS_BY_US
     if command in HEADLESS_COMMANDS and not os.environ.get("MUJOCO_GL") and not mujoco_imported():
         os.environ["MUJOCO_GL"] = HEADLESS_BACKEND
+        _HEADLESS_BY_US = True
+    return os.environ.get("MUJOCO_GL") or None
+
+
+_HEADLESS_BY_US = False
+"""Whether :func:`use_headless` (not the user) turned GL off in this process."""
+
+
+def use_offscreen_after_all() -> str | None:
+    """A headless command that turns out to draw (``run`` of a scenario whose onboard camera is in
+    the loop, ``[sensors] position_source = "camera"``): the offscreen backend instead of the GL
+    that :func:`use_headless` turned off, while MuJoCo is not imported yet; a backend the user set
+    is kept. Returns the backend in force."""
+    global _HEADLESS_BY_US
+    if _HEADLESS_BY_US and not mujoco_imported():
+        os.environ["MUJOCO_GL"] = OFFSCREEN_BACKEND
+        _HEADLESS_BY_US = False
     return os.environ.get("MUJOCO_GL") or None
 
 
