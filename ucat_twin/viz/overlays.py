@@ -169,6 +169,9 @@ def add_geom(scn: mujoco.MjvScene) -> mujoco.MjvGeom | None:
         return None
     g = scn.geoms[scn.ngeom]
     scn.ngeom += 1
+    # a decoration, of no model object: mjv_initGeom leaves these three as the slot had them (a
+    # geom of an earlier scene in that memory), which made a line pass for a fin geom at random
+    g.objtype, g.objid, g.category = mujoco.mjtObj.mjOBJ_UNKNOWN, -1, mujoco.mjtCatBit.mjCAT_DECOR
     return g
 
 
