@@ -177,6 +177,11 @@ POSES = [  # NED [x, y, z, phi, theta, psi]: depths 0.05..0.9 m, headings all ro
     (1.2, 0.3, 0.6, 0.02, 0.0, -0.3),
     (-1.6, -1.2, 0.6, 0.0, -0.05, 1.2),
     (0.2, 0.1, 0.85, 0.0, 0.0, 0.4),
+    # a pose of the nominal lap where OpenCV's default smallest candidate (9.6 px of perimeter) let a
+    # dark cell 6 x 3 px inside another marker's bit pattern decode as marker 0, far outside the view:
+    # a fix 0.51 m off with a reprojection error of 2900 px (MIN_CELL_PX's bound keeps it out)
+    (0.5230900953036384, -0.8429123301351416, 0.3009061865771768, 0.0009408181660618318, -0.030543975156636694,
+     -3.1061128113399823),
 ]
 
 _ROUND_TRIP = textwrap.dedent(
@@ -204,6 +209,18 @@ _ROUND_TRIP = textwrap.dedent(
         out.append(dict(eta=eta, truth=truth, ids=[] if ids is None else ids.ravel().tolist(),
                         corners=[c.reshape(4, 2).tolist() for c in corners],
                         fix=None if fix is None else fix.__dict__))
+    # a marker misread as another id of the board (the first frame's first marker relabelled as the
+    # board's farthest id): the fix is rejected by the reprojection rule and counted, once
+    place_robot(m, d, {poses!r}[0])
+    corners, ids = cam.detect(cam.render(d))
+    far = max((mk for mk in layout), key=lambda mk: float(np.hypot(*mk.center)))
+    bad = ids.copy(); bad.reshape(-1)[0] = far.id
+    r0 = cam.rejected
+    bad_fix = cam.solve(corners, bad, 0.0)
+    relabelled = dict(fix=None if bad_fix is None else bad_fix.__dict__, rejected=cam.rejected - r0)
+    good = cam.solve(corners, ids, 0.0)
+    relabelled = dict(fix=relabelled["fix"], rejected=relabelled["rejected"], after=cam.rejected - r0,
+                      good_reproj=good.reproj_px)
     # the same state gives the same fix, bit for bit; the image model is seeded
     place_robot(m, d, {poses!r}[1])
     same = [cam.fix(d, 0.5).__dict__ for _ in range(2)]
@@ -213,7 +230,7 @@ _ROUND_TRIP = textwrap.dedent(
         with CameraSensor(m, CameraParams(blur=1.0, noise=8.0), seed=seed) as c:
             img = c.render(d)
             noisy.append(dict(fix=c.solve(*c.detect(img), 0.5).__dict__, checksum=int(img.astype(np.int64).sum())))
-    print(json.dumps(dict(frames=out, same=same, noisy=noisy)))
+    print(json.dumps(dict(frames=out, same=same, noisy=noisy, relabelled=relabelled)))
     """
 )
 
@@ -281,6 +298,25 @@ def test_round_trip_pose_within_the_stated_errors(round_trip):
         assert abs(dpsi) <= PSI_TOL_DEG, frame["eta"]
         assert 0 < f["reproj_px"] < 1.0
     assert deep <= 1  # only the deepest pose (0.25 m above the floor) may see too few markers
+
+
+def test_a_fix_that_reprojects_beyond_twice_the_corner_bound_is_rejected_and_counted(round_trip):
+    from ucat_twin.plant.camera import CORNER_BOUND_PX, REPROJ_REJECT_PX
+
+    assert CORNER_BOUND_PX == CORNER_TOL_PX and REPROJ_REJECT_PX == 2 * CORNER_TOL_PX  # the rule's stated bound
+    r = round_trip["relabelled"]
+    assert r["fix"] is None and r["rejected"] == 1 and r["after"] == 1  # the good detections are not rejected
+    assert 0 < r["good_reproj"] < REPROJ_REJECT_PX
+
+
+def test_the_detectors_smallest_candidate_has_a_pixel_per_cell():
+    from ucat_twin.plant.camera import MIN_CELL_PX, min_perimeter_rate
+
+    p = CameraParams()
+    assert MIN_CELL_PX == 1.0
+    # ArUco's original dictionary: 5 x 5 bits and a border, 7 cells a side, 28 around
+    assert min_perimeter_rate(p, 5) * max(p.width, p.height) == pytest.approx(28.0)
+    assert min_perimeter_rate(CameraParams(width=640, height=480), 5) == pytest.approx(28.0 / 640)
 
 
 # --------------------------------------------------------------------------------------------

@@ -299,9 +299,12 @@ def test_a_camera_in_the_loop_nominal_lap_completes_with_its_fixes_and_estimate(
     assert fe["frames"] == math.floor(ONE_LAP * CAMERA_RATE + 1e-9) + 1
     assert fe["dropped"] == 0 and fe["stale"] == 0 and fe["detection_rate"] == fe["fixes"] / fe["frames"] > 0.5
     assert fe["fixes"] - fe["fused"] <= 1 and lap["fused"] == fe["fused"]
-    # the fixes' error within the camera's round-trip bound, but for rare gross fixes (a wrong pose
-    # now and then: the max is stated, not bounded), so the bound is on the 95th percentile
-    assert fe["mean_m"] <= fe["p95_m"] <= fe["max_m"] and fe["p95_m"] < est.CAMERA_FIX_STD
+    # every fix within the camera's round-trip bound with ten markers and more (CAMERA_FIX_STD):
+    # no misread marker reaches the filter (a candidate under a pixel per cell once decoded as a
+    # board id metres away and gave a fix 0.5 m off); the reprojection rule's rejections are counted
+    assert fe["markers_min"] >= 10
+    assert fe["mean_m"] <= fe["p95_m"] <= fe["max_m"] <= est.CAMERA_FIX_STD
+    assert fe["rejected"] >= 0 and fe["fixes"] + fe["rejected"] <= fe["frames"]
     assert fe["latency_mean_s"] == pytest.approx(CameraParams().latency, abs=1e-9)  # the camera's stated latency
     e = lap["metrics"]["estimator"]
     assert e["position_source"] == "camera" and e["ticks"] == lap["rows"]

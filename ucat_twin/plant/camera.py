@@ -20,12 +20,15 @@ The paper gives neither the camera's pose nor its optics; the twin's assumptions
 * detection: ``cv2.aruco.ArucoDetector`` with the floor's dictionary and OpenCV's default
   ``DetectorParameters`` except ``cornerRefinementMethod = CORNER_REFINE_SUBPIX`` (sub-pixel
   corners, window 5 px, the default) and ``adaptiveThreshWinSizeMin = 13`` (thresholding windows
-  13 and 23 px instead of 3, 13 and 23: :data:`ADAPTIVE_WINDOW_MIN`); then ``Board.matchImagePoints`` on the floor's board
+  13 and 23 px instead of 3, 13 and 23: :data:`ADAPTIVE_WINDOW_MIN`) and ``minMarkerPerimeterRate``
+  for at least one pixel per cell (:data:`MIN_CELL_PX`: smaller candidates cannot carry their bits
+  and decoded as wrong ids of the board); then ``Board.matchImagePoints`` on the floor's board
   (:func:`floor_board`, object points of every marker id from :func:`ucat_twin.plant.scene.marker_layout`)
   and ``cv2.solvePnP(..., flags=SOLVEPNP_SQPNP)`` (the globally optimal least-squares solver; IPPE,
   OpenCV's planar solver, left errors of 10-30 mm on 20-30 markers: it does not minimise the
   reprojection error over more than one marker) on all matched corners;
-* a frame with fewer than ``min_markers`` markers gives no fix;
+* a frame with fewer than ``min_markers`` markers gives no fix; a fix whose RMS reprojection error
+  exceeds twice the measured corner bound (:data:`REPROJ_REJECT_PX`) is rejected and counted;
 * latency: a fix carries the image's time ``t_image`` and ``t_ready = t_image + latency``, the
   stated ``latency`` (default 0.05 s, half the 10 Hz frame period: a Twin choice for exposure,
   transfer and detection on the robot's computer; the twin's own detection time is measured by
@@ -50,12 +53,33 @@ from ucat_twin.core.params import HullParams, PoolParams, WaterParams
 from ucat_twin.plant.opencv import require_cv2
 
 __all__ = ["CameraParams", "Fix", "CameraSensor", "require_cv2", "floor_board", "camera_matrix", "place_robot",
-           "camera_fields"]
+           "camera_fields", "min_perimeter_rate", "MIN_CELL_PX", "CORNER_BOUND_PX", "REPROJ_REJECT_PX"]
 
 ADAPTIVE_WINDOW_MIN = 13
 """px, smallest adaptive-threshold window of the detector (OpenCV's default 3): on 66 frames rendered
 at depths 0 to 1 m the 3 px window found no marker the 13 and 23 px ones missed (1113 markers
 either way) and took a third of the detection time."""
+
+MIN_CELL_PX = 1.0
+"""px, narrowest cell (one bit of the marker's grid, border included) of a candidate the detector
+may decode: a candidate whose perimeter is under 4 (bits + 2) MIN_CELL_PX pixels has less than one
+pixel per cell, so its bits are not in the image (a pattern of cells is sampled below its Nyquist
+rate) and any id it decodes to is aliasing. Without this bound OpenCV's default smallest perimeter
+(3 % of the image's larger side, 9.6 px at 320 x 240) let a 6 x 3 px dark cell inside one marker's
+bit pattern decode as another id of the board, metres away, and pull the pose off by a metre. Set
+through ``minMarkerPerimeterRate`` (:func:`min_perimeter_rate`)."""
+
+CORNER_BOUND_PX = 1.5
+"""px, the camera's measured corner accuracy: every detected corner lies within this distance of the
+true corner projected by the true camera (the round-trip test's bound, tests/test_camera.py), so a
+correct fix's RMS reprojection error is at most this (the least-squares pose reprojects no worse than
+the true one)."""
+
+REPROJ_REJECT_PX = 2.0 * CORNER_BOUND_PX
+"""px, a fix whose RMS reprojection error exceeds twice the corner bound is rejected (no fix) and
+counted (``CameraSensor.rejected``): its matched corners cannot all be correct detections. The rule
+and its factor were stated from the corner bound before any run was checked against it; the factor
+two leaves room for the optional blur and noise of the image model."""
 
 RESOLUTION_RANGE = (32, 4096)
 """px, allowed width and height of the camera image (inclusive)."""
@@ -203,6 +227,12 @@ def place_robot(model: mujoco.MjModel, data: mujoco.MjData, eta) -> None:
     mujoco.mj_camlight(model, data)
 
 
+def min_perimeter_rate(params: CameraParams, marker_bits: int) -> float:
+    """OpenCV's ``minMarkerPerimeterRate`` for :data:`MIN_CELL_PX`: the smallest candidate perimeter,
+    4 (marker_bits + 2) MIN_CELL_PX px, over the image's larger side."""
+    return 4.0 * (marker_bits + 2) * MIN_CELL_PX / max(params.width, params.height)
+
+
 def _dcm_to_psi(r: np.ndarray) -> float:
     return math.atan2(float(r[1, 0]), float(r[0, 0]))
 
@@ -264,12 +294,15 @@ class CameraSensor:
         dp = cv2.aruco.DetectorParameters()
         dp.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         dp.adaptiveThreshWinSizeMin = ADAPTIVE_WINDOW_MIN
+        dp.minMarkerPerimeterRate = min_perimeter_rate(params, int(dictionary.markerSize))
         self._detector = cv2.aruco.ArucoDetector(dictionary, dp)
         self._cv2 = cv2
         self._rng = np.random.default_rng(seed)
         self._r_cam = np.asarray(params.position, float)
         self.frames = 0
         self.fixes = 0
+        self.rejected = 0
+        """frames whose fix was rejected by the reprojection rule (:data:`REPROJ_REJECT_PX`)."""
 
     def _sync(self, data: mujoco.MjData) -> mujoco.MjData:
         """The sensor's own MjData at the state of ``data`` (positions and mocap poses copied,
@@ -307,7 +340,8 @@ class CameraSensor:
 
     def solve(self, corners, ids, t_image: float) -> Fix | None:
         """The fix from detected markers (ids not on the board are dropped), or None when fewer
-        than ``min_markers`` remain or the solver fails."""
+        than ``min_markers`` remain, the solver fails or the fix's RMS reprojection error exceeds
+        :data:`REPROJ_REJECT_PX` (then counted in ``rejected``)."""
         cv2 = self._cv2
         if ids is None:
             return None
@@ -326,6 +360,9 @@ class CameraSensor:
             return None
         proj, _ = cv2.projectPoints(obj, rvec, tvec, self._K, None)
         reproj = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
+        if reproj > REPROJ_REJECT_PX:  # some matched corner is no correct detection: no fix, counted
+            self.rejected += 1
+            return None
         r_cw, _ = cv2.Rodrigues(rvec)  # earth -> camera
         r_wc = r_cw.T  # camera axes in the earth frame = body axes (the mount is unrotated)
         p_cam = -r_wc @ tvec.ravel()

@@ -309,6 +309,8 @@ class Engine:
         self.cameras: dict[int, object] = {}
         self.camera_fixes: dict[int, list] = {i: [] for i in self._camera_sims}
         """Per camera sim, per fix: (t_image, n_markers, reproj_px, horizontal error against the truth in m)."""
+        self.camera_rejected: dict[int, int] = {i: 0 for i in self._camera_sims}
+        """Per camera sim, the frames whose fix the camera rejected (ucat_twin.plant.camera.REPROJ_REJECT_PX)."""
         for i in self._camera_sims:  # the frame at t = 0 (tick 0's measurement is taken above)
             self._camera_frame(i, 0)
 
@@ -363,6 +365,7 @@ class Engine:
         es[est.ES_NEXT_FRAME] = period * (math.floor((t + 1e-9) / period) + 1)  # frames at j / rate, no drift
         es[est.ES_FRAMES] += 1.0
         fix = self.camera(i).fix(self.get_data(i), t)
+        self.camera_rejected[i] = int(self.camera(i).rejected)
         if fix is not None:
             eta = self.PS[i, pk.PS_ETA:pk.PS_ETA + 2]  # the true pose at the image's time
             est.push_fix_kernel(es, float(fix.t_image), float(fix.t_ready), float(fix.x), float(fix.y),
@@ -586,6 +589,8 @@ class Engine:
                 m["fix_error"]["markers_mean"] = float(np.mean([r[1] for r in recs]))
                 m["fix_error"]["markers_min"] = int(min(r[1] for r in recs))
                 m["fix_error"]["reproj_px_mean"] = float(np.mean([r[2] for r in recs]))
+            if i in self.camera_rejected:  # fixes the camera's reprojection rule rejected
+                m["fix_error"]["rejected"] = int(self.camera_rejected[i])
             m["estimator"] = {"position_source": sp.position_source, "velocity_source": sp.velocity_source,
                               **est.estimate_error_summary(es)}
         return m
