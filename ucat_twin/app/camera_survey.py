@@ -85,6 +85,7 @@ def survey(scenario: str = SCENARIO, duration: float | None = None, *, sweep_eve
             frames.append(rec)
 
         sim.run(on_tick=on_tick)
+        lap_rejected = int(cam.rejected)  # the lap's fixes rejected by the reprojection rule
         if progress:
             progress(f"lap: {len(frames)} frames")
         # the depth sweep: the lap's poses at other depths
@@ -118,7 +119,7 @@ def survey(scenario: str = SCENARIO, duration: float | None = None, *, sweep_eve
     return {
         "scenario": sc.name, "duration_s": float(sc.duration), "frame_rate_hz": SURVEY_RATE,
         "camera": {f: (list(v) if isinstance(v, tuple) else v) for f, v in params.__dict__.items()},
-        "frames": len(frames), "fixes": len(got), "detection_rate": len(got) / n,
+        "frames": len(frames), "fixes": len(got), "detection_rate": len(got) / n, "rejected": lap_rejected,
         "markers_seen": _stats([f["n_detected"] for f in frames]) | {"min": int(min((f["n_detected"] for f in frames),
                                                                                   default=0))},
         "horizontal_error_m": _stats(horiz), "depth_error_m": _stats(depth), "heading_error_deg": _stats(head),
@@ -189,7 +190,7 @@ def floor_markdown() -> str:
     """One paragraph on the floor's markers, from the layout itself (the docs quote its numbers)."""
     from ucat_twin.core.params import PoolParams, WaterParams
     from ucat_twin.plant import scene
-    from ucat_twin.plant.camera import ADAPTIVE_WINDOW_MIN
+    from ucat_twin.plant.camera import ADAPTIVE_WINDOW_MIN, MIN_CELL_PX, REPROJ_REJECT_PX
 
     water, pool = WaterParams(), PoolParams()
     layout = scene.marker_layout(water, pool)
@@ -205,7 +206,8 @@ def floor_markdown() -> str:
             f"{scene.FLOOR_PX_PER_M} px/m, {scene.FLOOR_PX_PER_M * pool.small_marker / cells:.0f} px per cell of a "
             f"{pool.small_marker:g} m marker and {scene.FLOOR_PX_PER_M * pool.big_marker / cells:.0f} px per cell of a "
             f"{pool.big_marker:g} m one; corners on a grid of 1/{scene.FLOOR_PX_PER_M} m. Detector: sub-pixel corners, "
-            f"adaptive-threshold windows from {ADAPTIVE_WINDOW_MIN} px.")
+            f"adaptive-threshold windows from {ADAPTIVE_WINDOW_MIN} px, candidates of at least {MIN_CELL_PX:g} px per "
+            f"cell; a fix reprojecting beyond {REPROJ_REJECT_PX:g} px RMS is rejected.")
 
 
 def summary_markdown(res: dict) -> str:
@@ -229,6 +231,8 @@ def summary_markdown(res: dict) -> str:
         f"{_f(h['p95'], 1e3, 2)} / {_f(h['max'], 1e3, 2)} | {_f(z['mean'], 1e3, 2)} / {_f(z['p95'], 1e3, 2)} / "
         f"{_f(z['max'], 1e3, 2)} | {_f(p['mean'], 1, 3)} / {_f(p['p95'], 1, 3)} / {_f(p['max'], 1, 3)} | "
         f"{_f(res['reprojection_px']['mean'], 1, 2)} |",
+        "",
+        f"Fixes rejected by the reprojection rule on the lap: {res.get('rejected', 0)}.",
         "",
         f"Detection against depth (every {res.get('sweep_every', SWEEP_EVERY)}th frame of the lap, "
         f"{res['depth_sweep'][0]['poses'] if res['depth_sweep'] else 0} poses, at its x, y and attitude, put at each "
