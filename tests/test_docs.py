@@ -204,3 +204,21 @@ def test_identify_writes_its_tables_as_markdown(tmp_path):
     p = subprocess.run([sys.executable, "-m", "ucat_twin.app.identify", "--markdown", "x.md"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "--markdown" in p.stderr and list(tmp_path.iterdir()) == []
+
+
+def _first_claims_table(text: str) -> list[str]:
+    lines = text.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith("| claim |"))
+    out = []
+    for line in lines[i:]:
+        if not line.startswith("|"):
+            break
+        out.append(line)
+    return out
+
+
+def test_readmes_results_table_is_the_generated_readings_table():
+    """The README's table of verdicts is renders/readings.md's (written by `ucat-twin readings`),
+    row for row: a re-run that changes a verdict cannot leave the front page behind."""
+    generated = _first_claims_table((ROOT / "renders" / "readings.md").read_text())
+    assert _first_claims_table(README.read_text()) == generated
