@@ -4,7 +4,7 @@ The paper tuned both controllers on its robot in the nominal case and ran the fa
 gains frozen (Sec. 4.1); its SMC (Eq. 44) uses the authors' own model M of the robot, which they
 do not publish. The twin can read that trial in more than one way; this command runs the paper's
 ten runs and the ``findings_robustness`` campaign (the ten runs on plants drawn from the derived
-set's uncertainty box) in each of three readings:
+set's uncertainty box) in each of the first three readings, and the ten runs in the fourth:
 
 (a) ``paper_gains_plant_model``: Tables 4 and 5's gains; the SMC's nominal model is the plant's
     own parameter set (``[controller] nominal_model = "plant"``: the designer's best model of

@@ -5,7 +5,7 @@ Modules: :mod:`.paper` (the paper's ten runs: names, labels), :mod:`.schema` (wh
 must hold), :mod:`.runs` (reading and checking run folders), :mod:`.figures` (Figs. 6-11,
 saturation, one figure per other run), :mod:`.tables` (the RMS table), :mod:`.claims` (the claims
 table ``claims.toml`` and its evaluators), :mod:`.findings` (the claims scored on any set of runs'
-metrics), :mod:`.readings` (the claims under three readings of the trial), :mod:`.output` (atomic,
+metrics), :mod:`.readings` (the claims under several readings of the trial), :mod:`.output` (atomic,
 signal-safe writes),
 :mod:`.make` (:func:`make_report`, the whole report). The package exports what the CLI, the
 bench and campaigns use; ``findings`` here is the module (its function ``findings`` reads folders).
