@@ -704,6 +704,8 @@ def measure_render_paired(width: int = 960, height: int = 540, frames: int = 150
     for c in out["setups"].values():
         c["encode_cpu_ms_per_frame"] = c["convert_cpu_ms_per_frame"] + c["ffmpeg_cpu_ms_per_frame"]
     return out
+
+
 CAMERA_TARGET = 10.0
 """simulated s per wall s of a camera-in-the-loop lap on one core (the onboard camera's target)."""
 
@@ -1034,10 +1036,6 @@ def measure_gym(n: int, steps: int, kind: str = "vector", reps: int = 2) -> dict
                              floors[2 * best], floors[2 * best + 1], 0.002)
 
 
-CAMERA_LAP_TARGET = CAMERA_TARGET
-"""Simulated s per wall s of a camera-in-the-loop lap on one core (figure 8's target)."""
-
-
 def measure_camera_lap(duration: float | None = None, reps: int = 1) -> dict:
     """A camera-in-the-loop lap: nominal_smc with ``[sensors] position_source = "camera"`` and
     ``velocity_source = "estimated"`` (the camera reading's sensing), ``Simulation.run`` with the
@@ -1101,8 +1099,8 @@ def camera_lap_figure(say, quick: bool = False) -> dict | None:
         return None
     w = r["wall_s"]
     say(f"9. camera in loop : {r['sim_s_per_wall_s']:.1f} simulated s per wall s, {r['sim_s_per_cpu_s']:.1f} per CPU s "
-        f"[target >= {CAMERA_LAP_TARGET:g} on one core: {_mark(r['sim_s_per_wall_s'], CAMERA_LAP_TARGET)} by wall time, "
-        f"{_mark(r['sim_s_per_cpu_s'], CAMERA_LAP_TARGET)} by CPU time; on CPU {100 * r['cpu_s'] / w:.0f}% of the wall "
+        f"[target >= {CAMERA_TARGET:g} on one core: {_mark(r['sim_s_per_wall_s'], CAMERA_TARGET)} by wall time, "
+        f"{_mark(r['sim_s_per_cpu_s'], CAMERA_TARGET)} by CPU time; on CPU {100 * r['cpu_s'] / w:.0f}% of the wall "
         f"time, other processes {r['others_cpus']:.2f} CPUs] ({r['scenario']} with position_source = camera, "
         f"velocity_source = estimated, {r['simulated_s']:.1f} s simulated, {r['frames']} frames, {r['fixes']} fixes; "
         f"{r['sim_s_per_wall_s'] / r['local_floor_sim_s_per_wall_s']:.3f} of "

@@ -334,11 +334,8 @@ class TrackBatch:
     def _observe_slow(self, i: int) -> None:
         e = self.engine
         st = int(self.status[i])
-        while st in (eg.E_REFILL, eg.E_CAMERA):
-            if st == eg.E_REFILL:
-                e.twins[i].sensors.refill()
-            else:
-                e._camera_frame(i, int(self.K[i]))
+        while st in eg.SENSOR_REQUESTS:
+            e.serve_sensors(i, int(self.K[i]), st)
             st = int(eg.observe_one(i, self.K[i], self.T, e.MT, e.SP, e.SS, e.ZB, e.PS, e.CP, e.CS, e.MEAS, e.INFO))
         if st >= eg.E_HOOK:
             e.controllers[i].finish_step(st - eg.E_HOOK, float(self.K[i] * self.T), e.MEAS[i])  # raises its ConfigError

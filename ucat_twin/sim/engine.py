@@ -75,6 +75,8 @@ E_OK, E_DIVERGED, E_REFILL, E_HOOK = 0, 1, 2, 10
 E_CAMERA = 3
 """A camera frame is due (``[sensors] position_source = "camera"``): Python renders the sim's
 MjData, detects the markers and queues the fix (Engine._camera_frame), then calls again."""
+SENSOR_REQUESTS = (E_REFILL, E_CAMERA)
+"""The statuses with which a kernel asks Python to serve a sim's sensors (Engine.serve_sensors)."""
 
 
 def check_log_mode(log: str, decimate: int) -> tuple[str, int]:
@@ -113,19 +115,31 @@ def _log_row(k1, T, ps, info, cs, fault_code, row, ss):
 
 
 @njit
-def _pre_one(i, k, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
-    """Tick k of sim i up to the physics: sensors (once per tick: MT[i] is the tick MEAS[i] was
-    taken at), controller, fin drive and wrench."""
-    t = k * T
+def _measure_one(i, k, T, MT, SP, SS, ZB, PS, MEAS):
+    """Sim i's measurement of tick k into MEAS[i], once per tick (MT[i] is the tick MEAS[i] was
+    taken at); E_REFILL or E_CAMERA when Python must first top up the sim's normals
+    (SensorModel.refill) or take its camera frame (Engine._camera_frame), then call again."""
     if MT[i] != k:
+        t = k * T
         if SP[i, SP_IDEAL] == 0.0 and SS[i, SS_CURSOR] > ZB.shape[1] - SENS_PER_TICK_MAX:
-            return E_REFILL  # Python tops up the sim's normals (SensorModel.refill) and calls again
+            return E_REFILL
         if SP[i, SP_CAMERA] != 0.0 and t + 1e-9 >= SS[i, SS_NEXT_FRAME]:
-            return E_CAMERA  # Python takes the frame (Engine._camera_frame) and calls again
+            return E_CAMERA
         ps = PS[i]
         sensors_kernel(SP[i], SS[i], t, ps[pk.PS_ETA:pk.PS_ETA + 6], ps[pk.PS_NU:pk.PS_NU + 6],
                        ps[pk.PS_FIN:pk.PS_FIN + 4], ZB[i], MEAS[i])
         MT[i] = k
+    return E_OK
+
+
+@njit
+def _pre_one(i, k, T, MT, SP, SS, ZB, PP, PS, CP, CS, MEAS, INFO, act, ctrl, xfrc):
+    """Tick k of sim i up to the physics: sensors (once per tick: MT[i] is the tick MEAS[i] was
+    taken at), controller, fin drive and wrench."""
+    t = k * T
+    st = _measure_one(i, k, T, MT, SP, SS, ZB, PS, MEAS)
+    if st != E_OK:
+        return st
     st = controller_step_kernel(CP[i], CS[i], t, MEAS[i], INFO[i])
     if st != ST_OK:
         return E_HOOK + st  # the controller's status: Python finishes the tick (Engine._hooks)
@@ -211,15 +225,9 @@ def run_single_kernel(step, mp, dp, nsub, k0, k1, T, MT, SP, SS, ZB, PP, PS, CP,
 @njit
 def observe_one(i, k, T, MT, SP, SS, ZB, PS, CP, CS, MEAS, INFO):
     """Tick k of sim i up to its command: sensors (once per tick) and controller_begin_kernel."""
-    if MT[i] != k:
-        if SP[i, SP_IDEAL] == 0.0 and SS[i, SS_CURSOR] > ZB.shape[1] - SENS_PER_TICK_MAX:
-            return E_REFILL
-        if SP[i, SP_CAMERA] != 0.0 and k * T + 1e-9 >= SS[i, SS_NEXT_FRAME]:
-            return E_CAMERA  # as in _pre_one
-        ps = PS[i]
-        sensors_kernel(SP[i], SS[i], k * T, ps[pk.PS_ETA:pk.PS_ETA + 6], ps[pk.PS_NU:pk.PS_NU + 6],
-                       ps[pk.PS_FIN:pk.PS_FIN + 4], ZB[i], MEAS[i])
-        MT[i] = k
+    st = _measure_one(i, k, T, MT, SP, SS, ZB, PS, MEAS)
+    if st != E_OK:
+        return st
     st = controller_begin_kernel(CP[i], CS[i], k * T, MEAS[i], INFO[i])
     if st != ST_OK:
         return E_HOOK + st
@@ -399,6 +407,14 @@ class Engine:
             cam = self.cameras[i] = build_camera(self.scenarios[i], self.twins[i].model)
         return cam
 
+    def serve_sensors(self, i: int, k: int, status: int) -> None:
+        """What a kernel's E_REFILL or E_CAMERA (SENSOR_REQUESTS) for sim i at tick k asks of
+        Python: top up the sim's normals, or take its camera frame; the caller then calls again."""
+        if status == E_REFILL:
+            self.twins[i].sensors.refill()
+        else:
+            self._camera_frame(i, k)
+
     def _camera_frame(self, i: int, k: int) -> None:
         """The frame due at tick k of sim i: render its state (time k T), detect, queue the fix
         with its ready time and its error against the true pose (the estimator fuses it when it is
@@ -484,11 +500,8 @@ class Engine:
         for j in np.flatnonzero(self.active[a:b] & (self.status[a:b] != E_OK)):
             i = a + int(j)
             st = int(self.status[i])
-            while st in (E_REFILL, E_CAMERA):
-                if st == E_REFILL:
-                    self.twins[i].sensors.refill()
-                else:
-                    self._camera_frame(i, k)
+            while st in SENSOR_REQUESTS:
+                self.serve_sensors(i, k, st)
                 st = _pre_single(self, lane, i, k)
             if st >= E_HOOK:
                 self.controllers[i].finish_step(st - E_HOOK, t, self.MEAS[i])
