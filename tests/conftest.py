@@ -4,8 +4,14 @@ Imported by the test modules as ``from conftest import ...`` (pytest puts this f
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 from types import SimpleNamespace
+
+import pytest
 
 
 def scenario_stub(name: str = "synthetic", controller: str = "smc", faults=(), seed: int = 0,
@@ -35,6 +41,22 @@ def scenario_file(folder: Path, name: str, body: str = "", duration: float = 0.1
     f = Path(folder) / f"{name}.toml"
     f.write_text(f'name = "{name}"\nduration = {duration}\n{body}')
     return f
+
+
+def egl_script_json(script: str, timeout: float, env: dict | None = None,
+                    unavailable: str = "EGL unavailable") -> dict:
+    """Run ``script`` in a fresh interpreter with ``MUJOCO_GL=egl`` (and ``env`` on top of this
+    process's environment) and return the JSON object it prints on its last line of stdout. The
+    script exits 0 either way; it prints ``{"skip": why}`` where it cannot render here, and the
+    test is then skipped ("UNAVAILABLE: why"). A non-zero exit fails the test with the end of the
+    script's stderr."""
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         env={**os.environ, "MUJOCO_GL": "egl", **(env or {})}, timeout=timeout)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if "skip" in out:
+        pytest.skip(f"{unavailable}: {out['skip']}")
+    return out
 
 
 #: The test files whose few tests take longest (a wheel built and installed into a fresh virtual

@@ -7,16 +7,14 @@ tests that need OpenCV skip where it is not installed (the ``camera`` extra)."""
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import subprocess
 import sys
 import textwrap
 
 import numpy as np
 import pytest
 
+from conftest import egl_script_json
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.params import PoolParams, WaterParams
 from ucat_twin.plant import scene
@@ -238,14 +236,7 @@ _ROUND_TRIP = textwrap.dedent(
 @pytest.fixture(scope="module")
 def round_trip():
     pytest.importorskip("cv2")
-    env = dict(os.environ, MUJOCO_GL="egl")
-    res = subprocess.run([sys.executable, "-c", _ROUND_TRIP.format(poses=POSES)], capture_output=True, text=True,
-                         env=env, timeout=300)
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if "skip" in out:
-        pytest.skip(f"EGL unavailable: {out['skip']}")
-    return out
+    return egl_script_json(_ROUND_TRIP.format(poses=POSES), timeout=300)
 
 
 def test_round_trip_is_deterministic_and_the_image_model_is_seeded(round_trip):
@@ -418,12 +409,7 @@ _SURVEY = textwrap.dedent(
 
 def test_survey_of_a_short_lap_and_the_camera_cost():
     pytest.importorskip("cv2")
-    res = subprocess.run([sys.executable, "-c", _SURVEY], capture_output=True, text=True,
-                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=600)
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if "skip" in out:
-        pytest.skip(f"EGL unavailable: {out['skip']}")
+    out = egl_script_json(_SURVEY, timeout=600)
     r = out["res"]
     assert r["frames"] == 20 and r["fixes"] == 20 and r["detection_rate"] == 1.0  # 2 s at 10 Hz, 0.3 m deep
     assert r["markers_seen"]["min"] >= 15  # 0.89 m above the floor: 20-30 markers in view
@@ -473,12 +459,7 @@ _INSET = textwrap.dedent(
 
 def test_onboard_inset_draws_only_its_corner():
     pytest.importorskip("cv2")
-    res = subprocess.run([sys.executable, "-c", _INSET], capture_output=True, text=True,
-                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=300)
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if "skip" in out:
-        pytest.skip(f"EGL unavailable: {out['skip']}")
+    out = egl_script_json(_INSET, timeout=300)
     # every changed pixel lies in the bottom-right inset (with its 2 px border), and markers are outlined
     r0, c0 = out["inset"]
     assert r0 >= 270 - out["h"] - 4 - 2 and c0 >= 480 - out["w"] - 4 - 2

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import egl_script_json
 from ucat_twin.core.errors import ConfigError, ScenarioError
 from ucat_twin.plant import estimator as est
 from ucat_twin.plant.sensors import SS_EST, SensorModel, SensorParams
@@ -268,19 +269,8 @@ print(json.dumps(out))
 
 @pytest.fixture(scope="module")
 def camera_lap():
-    import json
-    import os
-    import subprocess
-    import sys
-
     pytest.importorskip("cv2")
-    res = subprocess.run([sys.executable, "-c", _CAMERA_LAP], capture_output=True, text=True,
-                         env=dict(os.environ, MUJOCO_GL="egl"), timeout=900)
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if "skip" in out:
-        pytest.skip(f"camera unavailable: {out['skip']}")
-    return out
+    return egl_script_json(_CAMERA_LAP, timeout=900, unavailable="camera unavailable")
 
 
 def test_a_camera_in_the_loop_nominal_lap_completes_with_its_fixes_and_estimate(camera_lap):

@@ -5,10 +5,7 @@ the scenario's [scene] kind. Two tests render (EGL, in a subprocess) and skip wh
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
-import sys
 import textwrap
 
 import mujoco
@@ -16,6 +13,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from conftest import egl_script_json
 from ucat_twin.core.errors import ConfigError
 from ucat_twin.core.frames import pose_to_mj
 from ucat_twin.core.params import GuidanceParams, PoolParams, WaterParams
@@ -309,12 +307,7 @@ _RENDER_SCRIPT = textwrap.dedent(
 
 def test_rendered_views(tmp_path, texture):
     script = _RENDER_SCRIPT.format(tests=os.path.dirname(os.path.abspath(__file__)))
-    env = dict(os.environ, MUJOCO_GL="egl", SCENE_OUT=str(tmp_path))
-    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
-    assert res.returncode == 0, res.stderr
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if "skip" in out:
-        pytest.skip(f"EGL unavailable: {out['skip']}")
+    out = egl_script_json(script, timeout=120, env={"SCENE_OUT": str(tmp_path)})
     # the chase camera has the (orange) hull in the middle of its image
     r, g, b = out["chase_centre"]
     assert r > 150 and r > b + 60
@@ -571,12 +564,7 @@ def test_rendered_open_water_views(tmp_path):
     """The robot sits in the middle of both views wherever it is, and the seabed shows texture
     (not the flat fog colour) below it in the top view and at the bottom of the chase view."""
     script = _SEA_RENDER_SCRIPT.format(tests=os.path.dirname(os.path.abspath(__file__)))
-    env = dict(os.environ, MUJOCO_GL="egl")
-    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
-    assert res.returncode == 0, res.stderr
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    if "skip" in out:
-        pytest.skip(f"EGL unavailable: {out['skip']}")
+    out = egl_script_json(script, timeout=120)
     for where in ("start", "far"):
         o = out[where]
         for view in ("top", "chase"):  # the orange hull (tinted by the fog) against blue-green water
